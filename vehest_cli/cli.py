@@ -1,0 +1,188 @@
+"""Command line: parse, load config, call one library function, map errors to exit codes.
+
+Exit codes: 0 success, 1 a trip failed, 2 usage or config error, 3 unreadable or corrupt
+input with nothing usable.  User errors print one or two lines; ``--debug`` shows the
+traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .config import Config, config_from_dict, load_config
+from .errors import EXIT_TRIP_FAILED, EXIT_USAGE, VehestError
+
+log = logging.getLogger("vehest")
+
+
+class State:
+    debug = False
+    quiet = False
+
+
+def _load(config: str | None) -> Config:
+    return load_config(config) if config else config_from_dict({}, source="(no config)")
+
+
+@contextmanager
+def _progress(label: str, enabled: bool):
+    """A byte-based progress bar on stderr; silent when not a TTY or with --quiet."""
+    if not enabled or State.quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.progress import BarColumn, DownloadColumn, Progress, TimeRemainingColumn, TransferSpeedColumn
+    from rich.console import Console
+
+    with Progress("[progress.description]{task.description}", BarColumn(), DownloadColumn(),
+                  TransferSpeedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
+                  transient=True) as bar:
+        task = bar.add_task(label, total=None)
+
+        def update(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total or None)
+
+        yield update
+
+
+def _warn(warnings: list[str]) -> None:
+    if State.quiet:
+        return
+    for w in warnings:
+        click.echo(f"warning: {w}", err=True)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="vehest")
+@click.option("--debug", is_flag=True, help="Show tracebacks and debug logging.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bars or warnings on stderr.")
+def cli(debug: bool, quiet: bool) -> None:
+    """vehest: vehicle logs (BLF, ASC, MCAP) to trip tables, mass estimates and terrain maps."""
+    State.debug, State.quiet = debug, quiet
+    logging.basicConfig(level=logging.DEBUG if debug else (logging.ERROR if quiet else logging.WARNING),
+                        format="%(levelname)s %(name)s: %(message)s")
+
+
+@cli.command()
+@click.argument("log_file", metavar="LOG", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (channels, sources, resample).")
+@click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="DBC/KCD/ARXML file (repeatable); with no channel mapping, every signal becomes a column.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Parquet file to write (atomically).")
+@click.option("--rate", type=float, help="Grid rate in Hz (overrides resample.rate_hz).")
+@click.option("--all-signals", is_flag=True, help="Decode every DBC signal even when the config maps channels.")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary instead of text.")
+def ingest(log_file: Path, config: str | None, dbc: tuple[Path, ...], output: Path, rate: float | None,
+           all_signals: bool, as_json: bool) -> None:
+    """Decode LOG into a time-aligned parquet trip table."""
+    from .io.ingest import ingest_log
+    from .io.tripfile import write_trip
+
+    cfg = _load(config)
+    if rate is not None:
+        if rate <= 0:
+            raise VehestError("--rate must be > 0")
+        cfg.resample.rate_hz = rate
+    if not cfg.sources.dbc and not dbc and log_file.suffix.lower() != ".mcap":
+        raise click.UsageError("CAN logs need a DBC: pass --dbc FILE or set sources.dbc in the config")
+    with _progress(f"reading {log_file.name}", True) as progress:
+        trip = ingest_log(log_file, cfg, list(dbc), progress, all_signals=True if all_signals else None)
+    write_trip(trip, output)
+    rep = trip.meta["reader"]
+    _warn(rep["warnings"])
+    summary = {"output": str(output), "rows": len(trip.data), "channels": trip.channels,
+               "duration_s": trip.meta["duration_s"], "rate_hz": trip.meta["rate_hz"],
+               "data_frames": rep["data_frames"], "truncated": rep["truncated"], "warnings": rep["warnings"]}
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+    else:
+        click.echo(f"{output}: {len(trip.data)} rows x {len(trip.channels)} channels, "
+                   f"{trip.meta['duration_s']:.1f} s at {trip.meta['rate_hz']:g} Hz "
+                   f"({rep['data_frames']} data frames read)")
+
+
+@cli.command()
+@click.argument("log_file", metavar="LOG", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (for its DBC files).")
+@click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="DBC file (repeatable): name the ids and count what it decodes.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (duration_s, data_frames, error_frames, "
+              "remote_frames, ids[], topics[], dbc{}).")
+def info(log_file: Path, config: str | None, dbc: tuple[Path, ...], as_json: bool) -> None:
+    """Show what LOG holds: duration, ids/topics with counts and rates, DBC coverage."""
+    from .io.info import log_info
+
+    cfg = _load(config)
+    with _progress(f"reading {log_file.name}", True) as progress:
+        out = log_info(log_file, cfg, list(dbc), progress)
+    if as_json:
+        click.echo(json.dumps(out, indent=2))
+        return
+    _warn(out["warnings"])
+    _print_info(out)
+
+
+def _print_info(out: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console()
+    con.print(f"[bold]{out['file']}[/bold]  format {out['format']}, {out['duration_s']:.3f} s, "
+              f"{out['data_frames']} data frames, {out['error_frames']} error frames, "
+              f"{out['remote_frames']} remote frames" + (" [red](truncated)[/red]" if out["truncated"] else ""))
+    if out["ids"]:
+        t = Table("id", "ext", "bus", "count", "rate Hz", "message")
+        for r in out["ids"]:
+            t.add_row(r["id"], "x" if r["extended"] else "", str(r["bus"]), str(r["count"]), f"{r['rate_hz']:.2f}",
+                      r["message"] or "-")
+        con.print(t)
+    if out["topics"]:
+        t = Table("topic", "count", "rate Hz", "schema", "encoding", "fields")
+        for r in out["topics"]:
+            t.add_row(r["topic"], str(r["count"]), f"{r['rate_hz']:.2f}", r["schema"] or "-", r["encoding"] or "-",
+                      str(r["fields"]))
+        con.print(t)
+    if "dbc" in out:
+        d = out["dbc"]
+        con.print(f"DBC decodes {d['decoded_frames']} frames; {d['unknown_frames']} frames of "
+                  f"{len(d['unknown_ids'])} unknown ids" + (f"; short frames: {d['short_frames']}" if d["short_frames"] else ""))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: run the click group, turning errors into messages and exit codes."""
+    debug = "--debug" in (argv if argv is not None else sys.argv[1:])
+    try:
+        cli.main(args=argv, prog_name="vehest", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(EXIT_USAGE)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        sys.exit(EXIT_TRIP_FAILED)
+    except VehestError as exc:
+        if debug:
+            raise
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        sys.exit(130)
+    except Exception as exc:  # an internal error: short message unless --debug
+        if debug:
+            raise
+        click.echo(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", err=True)
+        sys.exit(EXIT_TRIP_FAILED)
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()

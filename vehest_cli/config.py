@@ -1,0 +1,145 @@
+"""The YAML config: pydantic models, validated once at load.
+
+Layout (``../shared/docs/DESIGN.md`` section 2)::
+
+    vehicle:   free-form vehicle parameters (validated by the steps that use them)
+    sources:   dbc files, MCAP time base, bus filter, J1939 matching
+    channels:  canonical name -> {signal: MSG.SIG [, bus: N]} | {topic: /t, field: a.b.z}
+    resample:  rate_hz, max_gap_s
+    pipeline:  ordered steps (used by ``vehest estimate``)
+    outputs:   writer options
+
+Paths inside the file are relative to the file.  Errors name the key path, e.g.
+``resample.rate_hz: Input should be greater than 0``.  Unknown keys are errors (typos).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .channels import CANONICAL, canonical, unit_conversion
+from .errors import ConfigError
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ChannelMap(_Strict):
+    """Where one canonical channel comes from, and how to convert it to SI."""
+
+    signal: str | None = Field(None, description="DBC 'MESSAGE.SIGNAL'")
+    bus: int | None = Field(None, ge=0, description="restrict to this bus channel (1-based, as in CANoe)")
+    topic: str | None = Field(None, description="MCAP topic")
+    field: str | None = Field(None, description="dotted field path inside the topic's message, e.g. linear_acceleration.z")
+    unit: str | None = Field(None, description="unit of the source; default: the DBC signal's unit, else SI")
+    scale: float = 1.0
+    offset: float = 0.0
+    invert: bool = False
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "ChannelMap":
+        if (self.signal is None) == (self.topic is None):
+            raise ValueError("give exactly one of 'signal' (DBC MESSAGE.SIGNAL) or 'topic' (+ 'field')")
+        if self.signal is not None and self.signal.count(".") != 1:
+            raise ValueError(f"signal must be 'MESSAGE.SIGNAL', got '{self.signal}'")
+        if self.topic is not None and not self.field:
+            raise ValueError("a 'topic' source needs a 'field' path, e.g. linear_acceleration.z")
+        if self.unit is not None:
+            unit_conversion(self.unit)
+        return self
+
+
+class Sources(_Strict):
+    dbc: list[Path] = Field(default_factory=list)
+    mcap_time: Literal["log_time", "header"] = "log_time"
+    buses: list[int] | None = Field(None, description="keep only frames from these bus channels (1-based)")
+    j1939: bool = Field(False, description="match 29-bit ids by PGN, ignoring priority and source address")
+
+
+class Resample(_Strict):
+    rate_hz: float = Field(100.0, gt=0, le=100_000)
+    max_gap_s: float = Field(0.5, gt=0)
+    duplicates: Literal["error", "keep_last", "mean"] = "keep_last"
+
+
+class Outputs(_Strict):
+    trace_decimation: int = Field(1, ge=1)
+
+
+class Config(_Strict):
+    vehicle: dict[str, Any] = Field(default_factory=dict)
+    sources: Sources = Field(default_factory=Sources)
+    channels: dict[str, ChannelMap] = Field(default_factory=dict)
+    resample: Resample = Field(default_factory=Resample)
+    pipeline: list[dict[str, Any]] | None = None
+    outputs: Outputs = Field(default_factory=Outputs)
+    path: Path | None = Field(None, exclude=True, description="where the config was loaded from")
+
+    @field_validator("channels")
+    @classmethod
+    def _canonical_names(cls, value: dict[str, ChannelMap]) -> dict[str, ChannelMap]:
+        for name, mapping in value.items():
+            try:
+                ch = canonical(name)
+            except KeyError as exc:
+                raise ValueError(str(exc.args[0])) from None
+            if mapping.unit is not None:
+                unit_conversion(mapping.unit, ch.unit)
+        return value
+
+
+def _format_validation_error(exc: ValidationError, source: str) -> str:
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in err["loc"]).replace(".[", "[")
+        msg = err["msg"].removeprefix("Value error, ")
+        got = err.get("input")
+        got_s = f", got {got!r}" if not isinstance(got, (dict, list)) and err["type"] != "missing" else ""
+        lines.append(f"{source}: {loc or '(top level)'}: {msg}{got_s}")
+    return "\n".join(lines)
+
+
+def config_from_dict(raw: Any, source: str = "config", base_dir: Path | None = None) -> Config:
+    """Validate an already-parsed config mapping; relative paths resolve against ``base_dir``."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: the top level must be a mapping of sections, got {type(raw).__name__}")
+    try:
+        cfg = Config.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(_format_validation_error(exc, source)) from None
+    if base_dir is not None:
+        cfg.sources.dbc = [p if p.is_absolute() else (base_dir / p) for p in cfg.sources.dbc]
+    for p in cfg.sources.dbc:
+        if not p.is_file():
+            raise ConfigError(f"{source}: sources.dbc: file not found: {p}")
+    return cfg
+
+
+def load_config(path: str | Path) -> Config:
+    """Load and validate a YAML config file (``yaml.safe_load`` only)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read config {path}: {exc}") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"{path}:{where} not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    cfg = config_from_dict(raw, source=str(path), base_dir=path.parent)
+    cfg.path = path
+    return cfg
+
+
+__all__ = ["Config", "ChannelMap", "Sources", "Resample", "load_config", "config_from_dict", "CANONICAL"]

@@ -1,0 +1,1 @@
+"""Readers, DBC decoding, channel mapping, alignment and TripTable files."""

@@ -1,0 +1,101 @@
+"""Vector ASC reader: python-can's ``ASCReader`` parses the text, batches become columnar.
+
+ASC is text, rarely the bulk of a fleet's data, and its dialects (locales, CANoe versions,
+missing ``Begin Triggerblock``) are what python-can's parser already handles, so it is
+used as is.  ``.asc.gz`` is read through ``gzip``.  Timestamps: python-can gives float
+seconds; they are rounded to int64 ns here (ASC itself stores microseconds or nanoseconds).
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from .frames import FrameBatch, ReadReport
+
+BATCH = 65536
+
+
+class _CountingText(io.TextIOWrapper):
+    """Text stream that remembers the line number python-can is reading."""
+
+    lineno = 0
+
+    def __next__(self) -> str:  # python-can iterates the file line by line
+        line = super().__next__()
+        self.lineno += 1
+        return line
+
+
+class AscReader:
+    format = "asc"
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.report = ReadReport(path=str(path), format="asc")
+        self.bytes_total = self.path.stat().st_size
+        self.bytes_done = 0
+
+    def _open(self):
+        raw = gzip.open(self.path, "rb") if self.path.suffix == ".gz" else open(self.path, "rb")
+        return _CountingText(raw, encoding="utf-8", errors="replace")
+
+    def __iter__(self) -> Iterator[FrameBatch]:
+        import can
+
+        logging.getLogger("can.io.asc").setLevel(logging.ERROR)
+        text = self._open()
+        try:
+            reader = can.ASCReader(text)
+            rows: list = []
+            it = iter(reader)
+            while True:
+                try:
+                    msg = next(it)
+                except StopIteration:
+                    break
+                except Exception as exc:  # python-can raises bare ValueError etc. on damaged lines
+                    self.report.truncated = True
+                    self.report.warnings.append(
+                        f"{self.path.name}: reading stopped at line {text.lineno}: {exc}; frames before it were kept")
+                    break
+                if msg.is_error_frame:
+                    self.report.error_frames += 1
+                    continue
+                if msg.is_remote_frame:
+                    self.report.remote_frames += 1
+                    continue
+                rows.append(msg)
+                if len(rows) >= BATCH:
+                    yield self._batch(rows)
+                    rows = []
+                    self.bytes_done = text.buffer.tell() if hasattr(text.buffer, "tell") else 0
+            if rows:
+                yield self._batch(rows)
+        finally:
+            text.close()
+        self.bytes_done = self.bytes_total
+
+    def _batch(self, msgs: list) -> FrameBatch:
+        n = len(msgs)
+        width = 64 if any(len(m.data) > 8 for m in msgs) else 8
+        data = np.zeros((n, width), np.uint8)
+        for i, m in enumerate(msgs):
+            d = bytes(m.data)
+            data[i, : len(d)] = np.frombuffer(d, np.uint8)
+        chan = [m.channel for m in msgs]
+        bus = np.array([(c + 1) if isinstance(c, int) else 1 for c in chan], np.uint16)
+        batch = FrameBatch(
+            t_ns=np.round(np.array([m.timestamp for m in msgs], np.float64) * 1e9).astype(np.int64),
+            can_id=np.array([m.arbitration_id for m in msgs], np.uint32),
+            extended=np.array([m.is_extended_id for m in msgs], bool), bus=bus,
+            length=np.array([len(m.data) for m in msgs], np.uint8),
+            fd=np.array([m.is_fd for m in msgs], bool), data=data,
+        )
+        self.report.data_frames += n
+        return batch

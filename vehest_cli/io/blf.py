@@ -1,0 +1,348 @@
+"""Vector BLF reader: columnar, container by container, validated against python-can.
+
+Layout (no official spec; the same reverse-engineered layout python-can's ``can/io/blf.py``
+and Toby Lorenz' vector_blf use): a file header (``LOGG``), then objects (``LOBJ``), mostly
+``LOG_CONTAINER`` objects holding a zlib-deflated stream of inner objects that may straddle
+container boundaries.
+
+Why not python-can's ``BLFReader``: it builds one ``can.Message`` per frame (about 2.4 s per
+million frames here) and gives float seconds.  This reader inflates containers with ``zlib``,
+joins them into a working buffer of a few MB, finds every inner object header at once with
+numpy (signature scan, then a vectorised check that each object ends where the next begins),
+and gathers the fields of all objects of a type with fancy indexing.  Buffers whose chain does
+not check out (a ``LOBJ`` byte pattern inside a payload) are walked one object at a time.
+
+Frames are identical to python-can's (the tests compare every file frame for frame), with
+two deliberate differences: timestamps are int64 nanoseconds, and ``bus`` is 1-based like the
+BLF channel field (python-can subtracts one).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterator
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+
+from .frames import FrameBatch, ReadReport
+
+MAGIC = b"LOGG"
+FILE_HEADER = struct.Struct("<4sLBBBBBBBBQQLL8H8H")
+OBJ_BASE = struct.Struct("<4sHHLL")
+CONTAINER = struct.Struct("<H6xL4x")
+
+CAN_MESSAGE = 1
+CAN_ERROR = 2
+LOG_CONTAINER = 10
+CAN_ERROR_EXT = 73
+CAN_MESSAGE2 = 86
+CAN_FD_MESSAGE = 100
+CAN_FD_MESSAGE_64 = 101
+ERROR_TYPES = (CAN_ERROR, CAN_ERROR_EXT)
+
+NO_COMPRESSION = 0
+ZLIB_DEFLATE = 2
+
+# Bounds on sizes claimed inside the file, so a crafted file cannot exhaust memory.
+MAX_OBJECT_BYTES = 64 * 1024 * 1024
+WORK_BUFFER_BYTES = 4 * 1024 * 1024
+_SIG = np.frombuffer(b"LOBJ", np.uint8)
+
+
+class BlfDamage(Exception):
+    """Internal: the inner object stream is inconsistent at ``offset`` of the working buffer."""
+
+
+def systemtime_to_ns(st: tuple[int, ...]) -> int | None:
+    """Windows SYSTEMTIME (year, month, weekday, day, h, m, s, ms) -> ns since epoch, UTC."""
+    try:
+        dt = datetime(st[0], st[1], st[3], st[4], st[5], st[6], st[7] * 1000, tzinfo=timezone.utc)
+    except ValueError:
+        return None
+    return int(dt.timestamp()) * 1_000_000_000 + st[7] * 1_000_000
+
+
+def _u(b: np.ndarray, offsets: np.ndarray, nbytes: int, dtype: str) -> np.ndarray:
+    """Little-endian unsigned integers of ``nbytes`` gathered at each offset of ``b``."""
+    idx = offsets[:, None] + np.arange(nbytes)
+    return np.ascontiguousarray(b[idx]).view(dtype).ravel()
+
+
+def find_objects(b: np.ndarray) -> tuple[np.ndarray, int]:
+    """Positions of the complete inner objects of buffer ``b`` and where its unparsed tail starts.
+
+    Fast path: all ``LOBJ`` signatures found at once, accepted when every object ends within
+    8 bytes (padding) before the next signature, exactly the rule python-can applies one
+    object at a time.  Otherwise an object-by-object walk over the same candidates.
+    Raises ``BlfDamage`` where the stream is inconsistent.
+    """
+    n = b.shape[0]
+    if n < 16:
+        return np.empty(0, np.int64), 0
+    cand = np.flatnonzero(b[: n - 3] == _SIG[0])
+    for k in (1, 2, 3):
+        cand = cand[b[cand + k] == _SIG[k]]
+    if cand.size == 0 or cand[0] > 7:
+        raise BlfDamage(0)
+    whole = cand[cand + 16 <= n]
+    if whole.size:
+        sizes = _u(b, whole + 8, 4, "<u4").astype(np.int64)
+        ends = whole + sizes
+        gaps = whole[1:] - ends[:-1]
+        if np.all((gaps >= 0) & (gaps < 8)) and np.all((sizes >= 16) & (sizes <= MAX_OBJECT_BYTES)):
+            # A consistent chain: only its last object can be incomplete.
+            if ends[-1] > n:
+                return whole[:-1], int(whole[-1])
+            if whole.size < cand.size:
+                nxt = int(cand[whole.size])
+                if 0 <= nxt - ends[-1] < 8:
+                    return whole, nxt
+            return whole, int(min(ends[-1], n))
+    elif cand.size:
+        return np.empty(0, np.int64), int(cand[0])
+    return _walk(b, cand)
+
+
+def _walk(b: np.ndarray, cand: np.ndarray) -> tuple[np.ndarray, int]:
+    """Object-by-object walk (the reference for :func:`find_objects`'s fast path)."""
+    n = b.shape[0]
+    out = []
+    pos = int(cand[0])
+    while True:
+        if pos + 16 > n:
+            return np.asarray(out, np.int64), pos
+        size = int(b[pos + 8]) | int(b[pos + 9]) << 8 | int(b[pos + 10]) << 16 | int(b[pos + 11]) << 24
+        if size < 16 or size > MAX_OBJECT_BYTES:
+            raise BlfDamage(pos)
+        end = pos + size
+        if end > n:
+            return np.asarray(out, np.int64), pos
+        out.append(pos)
+        i = int(np.searchsorted(cand, end))
+        if i < cand.size and cand[i] < end + 8:
+            pos = int(cand[i])
+        elif end + 8 + 16 >= n:  # padding and the next header not yet in this buffer
+            return np.asarray(out, np.int64), min(end, n)
+        else:
+            raise BlfDamage(end)
+
+
+class BlfReader:
+    """Iterate a BLF file as :class:`FrameBatch` es; counts land in ``self.report``.
+
+    A damaged or truncated file yields every intact frame before the damage and records
+    in ``report.warnings`` the byte offset where reading stopped.
+    """
+
+    format = "blf"
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.report = ReadReport(path=str(path), format="blf")
+        self.bytes_total = self.path.stat().st_size
+        self.bytes_done = 0
+
+    # -- outer level: file header and containers -------------------------------------------
+    def _header(self, f: BinaryIO) -> None:
+        raw = f.read(FILE_HEADER.size)
+        if len(raw) < FILE_HEADER.size or raw[:4] != MAGIC:
+            from ..errors import LogFormatError
+
+            raise LogFormatError(f"{self.path}: not a BLF file (no 'LOGG' header)")
+        header = FILE_HEADER.unpack(raw)
+        self.header_size = header[1]
+        self.report.start_ns = systemtime_to_ns(header[14:22])
+        f.seek(max(self.header_size, FILE_HEADER.size))
+
+    def _inflated(self, f: BinaryIO) -> Iterator[bytes]:
+        """Yield the inner object stream, container by container."""
+        while True:
+            at = f.tell()
+            base = f.read(OBJ_BASE.size)
+            if not base:
+                return
+            if len(base) < OBJ_BASE.size:
+                self._stop(f"file ends inside an object header at byte {at}")
+                return
+            sig, _hsize, _hver, size, otype = OBJ_BASE.unpack(base)
+            if sig != b"LOBJ" or size < OBJ_BASE.size or size > MAX_OBJECT_BYTES:
+                self._stop(f"corrupt object header at byte {at}")
+                return
+            body = f.read(size - OBJ_BASE.size)
+            if len(body) < size - OBJ_BASE.size:
+                self._stop(f"file ends inside an object at byte {at} ({size} bytes claimed, "
+                           f"{len(body) + OBJ_BASE.size} present)")
+                return
+            f.read(size % 4)
+            self.bytes_done = f.tell()
+            if otype != LOG_CONTAINER:
+                yield base + body + b"\0" * (size % 4)  # a top-level object outside containers
+                continue
+            method, usize = CONTAINER.unpack_from(body)
+            payload = memoryview(body)[CONTAINER.size:]
+            if method == NO_COMPRESSION:
+                yield bytes(payload)
+            elif method == ZLIB_DEFLATE:
+                try:
+                    z = zlib.decompressobj()
+                    data = z.decompress(payload, min(max(usize, 1), MAX_OBJECT_BYTES))
+                except zlib.error as exc:
+                    self._stop(f"corrupt zlib container at byte {at}: {exc}")
+                    return
+                yield data
+            else:
+                self.report.warnings.append(f"unknown container compression {method} at byte {at}; skipped")
+
+    def _stop(self, why: str) -> None:
+        self.report.truncated = True
+        self.report.warnings.append(f"{self.path.name}: reading stopped: {why}; frames before it were kept")
+
+    # -- inner level: objects to frames ------------------------------------------------------
+    def __iter__(self) -> Iterator[FrameBatch]:
+        with open(self.path, "rb") as f:
+            self._header(f)
+            start = self.report.start_ns or 0
+            tail = b""
+            pending: list[bytes] = []
+            pending_bytes = 0
+            stream = self._inflated(f)
+            exhausted = False
+            while not exhausted:
+                try:
+                    chunk = next(stream)
+                    pending.append(chunk)
+                    pending_bytes += len(chunk)
+                except StopIteration:
+                    exhausted = True
+                if pending_bytes < WORK_BUFFER_BYTES and not exhausted:
+                    continue
+                buf = tail + b"".join(pending)
+                pending, pending_bytes = [], 0
+                if not buf:
+                    continue
+                b = np.frombuffer(buf, np.uint8)
+                try:
+                    pos, cut = find_objects(b)
+                except BlfDamage as exc:
+                    pos, cut = _walk_until(b, int(exc.args[0]))
+                    self._stop(f"inconsistent object stream (about {len(buf) - int(exc.args[0])} bytes "
+                               f"before byte {self.bytes_done})")
+                    batch = self._frames(b, pos, start)
+                    if len(batch):
+                        yield batch
+                    return
+                tail = buf[cut:]
+                batch = self._frames(b, pos, start)
+                if len(batch):
+                    yield batch
+            if len(tail) >= 16 and not self.report.truncated:
+                self._stop("file ends inside an object (last container incomplete)")
+
+    def _frames(self, b: np.ndarray, pos: np.ndarray, start_ns: int) -> FrameBatch:
+        rep = self.report
+        if pos.size == 0:
+            return FrameBatch.empty()
+        otype = _u(b, pos + 12, 4, "<u4")
+        hver = _u(b, pos + 6, 2, "<u2")
+        is_err = np.isin(otype, ERROR_TYPES)
+        rep.error_frames += int(is_err.sum())
+        known = np.isin(otype, (CAN_MESSAGE, CAN_MESSAGE2, CAN_FD_MESSAGE, CAN_FD_MESSAGE_64))
+        rep.other_objects += int((~known & ~is_err).sum())
+        keep = known & ((hver == 1) | (hver == 2))
+        if (known & ~keep).any():
+            rep.warnings.append(f"{int((known & ~keep).sum())} objects with unknown header version skipped")
+        parts = []
+        for kinds, fn in (((CAN_MESSAGE, CAN_MESSAGE2), _classic), ((CAN_FD_MESSAGE,), _fd),
+                          ((CAN_FD_MESSAGE_64,), _fd64)):
+            sel = keep & np.isin(otype, kinds)
+            if not sel.any():
+                continue
+            p = pos[sel]
+            order = np.flatnonzero(sel)
+            flags = _u(b, p + 16, 4, "<u4")
+            ts = _u(b, p + 24, 8, "<u8").astype(np.int64)
+            t_ns = start_ns + np.where(flags == 1, ts * 10_000, ts)
+            payload = p + np.where(hver[sel] == 1, 32, 40)
+            cols = fn(b, p, payload)
+            remote = cols.pop("remote")
+            rep.remote_frames += int(remote.sum())
+            ok = ~remote
+            parts.append((order[ok], FrameBatch(t_ns=t_ns[ok], **{k: v[ok] for k, v in cols.items()})))
+        if not parts:
+            return FrameBatch.empty()
+        order = np.concatenate([o for o, _ in parts])
+        batch = FrameBatch.concat([fb for _, fb in parts])
+        batch = batch.take(np.argsort(order, kind="stable"))
+        rep.data_frames += len(batch)
+        return batch
+
+
+def _walk_until(b: np.ndarray, damage_at: int) -> tuple[np.ndarray, int]:
+    """Objects of a damaged buffer that lie wholly before the damage."""
+    n = b.shape[0]
+    cand = np.flatnonzero(b[: max(n - 3, 0)] == _SIG[0])
+    for k in (1, 2, 3):
+        cand = cand[b[cand + k] == _SIG[k]]
+    cand = cand[cand < damage_at]
+    if cand.size == 0:
+        return np.empty(0, np.int64), 0
+    try:
+        pos, cut = _walk(b[:damage_at], cand)
+    except BlfDamage as exc:
+        return _walk_until(b, int(exc.args[0])) if int(exc.args[0]) < damage_at else (np.empty(0, np.int64), 0)
+    return pos, cut
+
+
+def _classic(b: np.ndarray, p: np.ndarray, q: np.ndarray) -> dict:
+    """CAN_MESSAGE / CAN_MESSAGE2: channel u16, flags u8, dlc u8, id u32, data[8]."""
+    raw_id = _u(b, q + 4, 4, "<u4")
+    dlc = b[q + 3]
+    return dict(
+        can_id=raw_id & 0x1FFFFFFF, extended=(raw_id & 0x80000000) != 0,
+        bus=_u(b, q, 2, "<u2"), length=np.minimum(dlc, 8).astype(np.uint8),
+        fd=np.zeros(p.size, bool), data=_mask_bytes(b[q[:, None] + 8 + np.arange(8)], np.minimum(dlc, 8)),
+        remote=(b[q + 2] & 0x80) != 0,
+    )
+
+
+def _fd(b: np.ndarray, p: np.ndarray, q: np.ndarray) -> dict:
+    """CAN_FD_MESSAGE: channel u16, flags u8, dlc u8, id u32, frame_len u32, bits u8,
+    fd_flags u8, valid_bytes u8, 5 pad, data[64]."""
+    raw_id = _u(b, q + 4, 4, "<u4")
+    valid = np.minimum(b[q + 14], 64)
+    return dict(
+        can_id=raw_id & 0x1FFFFFFF, extended=(raw_id & 0x80000000) != 0,
+        bus=_u(b, q, 2, "<u2"), length=valid.astype(np.uint8), fd=(b[q + 13] & 0x1) != 0,
+        data=_mask_bytes(b[q[:, None] + 20 + np.arange(64)], valid), remote=(b[q + 2] & 0x80) != 0,
+    )
+
+
+def _fd64(b: np.ndarray, p: np.ndarray, q: np.ndarray) -> dict:
+    """CAN_FD_MESSAGE_64 (struct ``<BBBBLLLLLLLHBBL``, 40 bytes, then the data).
+
+    As python-can (its issue 1905): the data field may hold fewer than ``valid_bytes``
+    bytes; the missing ones read as zero, as in CANoe.
+    """
+    raw_id = _u(b, q + 4, 4, "<u4")
+    flags = _u(b, q + 12, 4, "<u4")
+    valid = b[q + 2].astype(np.int64)
+    obj_size = _u(b, p + 8, 4, "<u4").astype(np.int64)
+    header_size = _u(b, p + 4, 2, "<u2").astype(np.int64)
+    ext_off = b[q + 35].astype(np.int64)
+    room = np.where(ext_off != 0, ext_off, obj_size) - header_size - 40
+    present = np.clip(np.minimum(valid, room), 0, 64)
+    idx = np.minimum(q[:, None] + 40 + np.arange(64), b.shape[0] - 1)
+    return dict(
+        can_id=raw_id & 0x1FFFFFFF, extended=(raw_id & 0x80000000) != 0,
+        bus=b[q].astype(np.uint16), length=np.minimum(valid, 64).astype(np.uint8),
+        fd=(flags & 0x1000) != 0, data=_mask_bytes(b[idx], present), remote=(flags & 0x0010) != 0,
+    )
+
+
+def _mask_bytes(data: np.ndarray, n_valid: np.ndarray) -> np.ndarray:
+    """Zero every byte at or beyond each row's valid length."""
+    return np.where(np.arange(data.shape[1]) < np.asarray(n_valid)[:, None], data, 0).astype(np.uint8)

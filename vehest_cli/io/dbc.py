@@ -1,0 +1,305 @@
+"""DBC decoding, vectorised per arbitration id over numpy payload arrays.
+
+The database comes from cantools (DBC, KCD, ARXML, SYM: whatever ``cantools.database.load_file``
+reads); the decoding does not call ``decode_message`` per frame.  For each signal a decode
+plan is computed once (the idea of cantools' ``conversion.py``: choose the cheapest strategy
+per signal up front) and then applied to all frames of its message at once:
+
+* little endian (Intel): the LSB is DBC bit ``start``; with ``b0 = start // 8`` the bytes
+  ``b0..b1`` are combined little-endian into a uint64, shifted right by ``start % 8``, masked;
+* big endian (Motorola): the MSB is at network bit ``m0 = 8*(start//8) + 7 - start%8``
+  (cantools ``utils.start_bit``); the bytes are combined big-endian and shifted right by
+  ``8*nbytes - (m0 % 8) - length``;
+* two's-complement sign extension, IEEE float signals viewed as float32/float64;
+* physical value ``raw * scale + offset`` in float64, as cantools' linear conversion;
+* multiplexed signals are valid only where their multiplexer's raw value is one of their
+  ``multiplexer_ids`` (recursively, for nested multiplexing): elsewhere NaN;
+* a frame shorter than the bytes a signal needs leaves that signal NaN in that frame
+  (the other signals still decode) and is counted.
+
+J1939 matching (``j1939=True``): 29-bit frames match a DBC message by PGN, ignoring priority
+and source address; for PDU1 (PF < 240) the destination byte is not part of the PGN.
+"""
+
+from __future__ import annotations
+
+import difflib
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from .frames import FrameBatch
+
+log = logging.getLogger(__name__)
+
+
+def load_databases(paths: list[Path]):
+    """Load DBC/KCD/ARXML files with cantools into one list of databases.
+
+    A database cantools refuses in strict mode (overlapping signals, signals outside the
+    frame) is retried non-strict with a warning; a file it cannot parse at all is a
+    ``ConfigError`` naming the file and cantools' reason.
+    """
+    import cantools
+
+    dbs = []
+    for p in paths:
+        p = Path(p)
+        if not p.is_file():
+            raise ConfigError(f"DBC file not found: {p}")
+        try:
+            dbs.append(cantools.database.load_file(str(p), strict=True))
+            continue
+        except Exception as strict_exc:  # cantools raises several unrelated types
+            try:
+                db = cantools.database.load_file(str(p), strict=False)
+            except Exception as exc:
+                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise ConfigError(f"{p}: cantools cannot load this database: {reason}") from None
+            log.warning("%s: loaded non-strict (%s)", p, str(strict_exc).splitlines()[0][:200])
+            dbs.append(db)
+    return dbs
+
+
+def pgn_of(frame_id: np.ndarray | int):
+    """J1939 PGN of 29-bit frame ids: bits 8-25, with PS dropped for PDU1 (PF < 240)."""
+    fid = np.asarray(frame_id, dtype=np.uint32)
+    pgn = (fid >> 8) & 0x3FFFF
+    pf = (pgn >> 8) & 0xFF
+    return np.where(pf < 240, pgn & 0x3FF00, pgn).astype(np.uint32)
+
+
+@dataclass
+class SignalPlan:
+    name: str
+    byte0: int
+    nbytes: int
+    shift: int
+    length: int
+    big_endian: bool
+    signed: bool
+    is_float: bool
+    scale: float
+    offset: float
+    mux_signal: str | None
+    mux_ids: tuple[int, ...]
+    unit: str
+    choices: dict[int, str]
+    is_multiplexer: bool = False
+
+    @property
+    def need_bytes(self) -> int:
+        return self.byte0 + self.nbytes
+
+    @classmethod
+    def from_cantools(cls, sig) -> "SignalPlan":
+        length = int(sig.length)
+        if sig.byte_order == "big_endian":
+            m0 = 8 * (sig.start // 8) + (7 - sig.start % 8)
+            byte0, last = m0 // 8, (m0 + length - 1) // 8
+            nbytes = last - byte0 + 1
+            shift = 8 * nbytes - (m0 % 8) - length
+        else:
+            byte0, last = sig.start // 8, (sig.start + length - 1) // 8
+            nbytes = last - byte0 + 1
+            shift = sig.start % 8
+        choices = {int(k): str(v) for k, v in (sig.choices or {}).items()}
+        return cls(
+            name=sig.name, byte0=byte0, nbytes=nbytes, shift=shift, length=length,
+            big_endian=sig.byte_order == "big_endian", signed=bool(sig.is_signed),
+            is_float=bool(sig.is_float), scale=float(sig.scale), offset=float(sig.offset),
+            mux_signal=sig.multiplexer_signal, mux_ids=tuple(sig.multiplexer_ids or ()),
+            unit=sig.unit or "", choices=choices, is_multiplexer=bool(sig.is_multiplexer),
+        )
+
+    def raw(self, data: np.ndarray) -> np.ndarray:
+        """Raw integer field (uint64) of every row of ``data`` (rows long enough)."""
+        cols = data[:, self.byte0:self.byte0 + self.nbytes].astype(np.uint64)
+        mask = np.uint64((1 << self.length) - 1)
+        if self.nbytes <= 8:
+            acc = np.zeros(data.shape[0], np.uint64)
+            for j in range(self.nbytes):
+                k = (self.nbytes - 1 - j) if self.big_endian else j
+                acc |= cols[:, j] << np.uint64(8 * k)
+            return (acc >> np.uint64(self.shift)) & mask
+        # 9-byte span (long unaligned signal): Python integers, rare.
+        out = np.empty(data.shape[0], np.uint64)
+        order = "big" if self.big_endian else "little"
+        m = (1 << self.length) - 1
+        for i, row in enumerate(data[:, self.byte0:self.byte0 + self.nbytes]):
+            out[i] = (int.from_bytes(row.tobytes(), order) >> self.shift) & m
+        return out
+
+    def physical(self, raw: np.ndarray) -> np.ndarray:
+        if self.is_float:
+            if self.length == 32:
+                value = raw.astype(np.uint32).view(np.float32).astype(np.float64)
+            else:
+                value = raw.view(np.float64).copy()
+        elif self.signed:
+            value = raw.view(np.int64).copy()
+            if self.length < 64:
+                neg = (raw >> np.uint64(self.length - 1)) & np.uint64(1) == 1
+                value = np.where(neg, value - (1 << self.length), value)
+            value = value.astype(np.float64)
+        else:
+            value = raw.astype(np.float64)
+        if self.scale != 1.0 or self.offset != 0.0:
+            value = value * self.scale + self.offset
+        return value
+
+
+@dataclass
+class MessagePlan:
+    name: str
+    frame_id: int
+    extended: bool
+    length: int
+    signals: list[SignalPlan]
+    senders: list[str] = field(default_factory=list)
+
+    @classmethod
+    def from_cantools(cls, msg) -> "MessagePlan":
+        return cls(msg.name, int(msg.frame_id), bool(msg.is_extended_frame), int(msg.length),
+                   [SignalPlan.from_cantools(s) for s in msg.signals], list(msg.senders or []))
+
+    def decode(self, data: np.ndarray, lengths: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
+        """Physical values of every signal for the given frames, NaN where absent.
+
+        Returns ``(values, short_frames)`` where ``short_frames`` counts frames too short
+        for at least one signal.
+        """
+        by_name = {s.name: s for s in self.signals}
+        raws: dict[str, np.ndarray] = {}
+        fits: dict[str, np.ndarray] = {}
+        valid: dict[str, np.ndarray] = {}
+        width = data.shape[1]
+
+        def raw_of(s: SignalPlan) -> np.ndarray:
+            if s.name not in raws:
+                if s.need_bytes > width:
+                    padded = np.zeros((data.shape[0], s.need_bytes), np.uint8)
+                    padded[:, :width] = data
+                    raws[s.name] = s.raw(padded)
+                else:
+                    raws[s.name] = s.raw(data)
+                fits[s.name] = lengths >= s.need_bytes
+            return raws[s.name]
+
+        def valid_of(s: SignalPlan) -> np.ndarray:
+            if s.name in valid:
+                return valid[s.name]
+            raw_of(s)
+            ok = fits[s.name]
+            if s.mux_signal is not None:
+                mux = by_name.get(s.mux_signal)
+                if mux is None or not mux.is_multiplexer:
+                    # cantools' codec drops signals whose multiplexer is not flagged as one
+                    ok = np.zeros_like(ok)
+                else:
+                    ok = ok & valid_of(mux) & np.isin(raw_of(mux), np.asarray(s.mux_ids, np.uint64))
+            valid[s.name] = ok
+            return ok
+
+        values = {}
+        short = np.zeros(data.shape[0], bool)
+        for s in self.signals:
+            ok = valid_of(s)
+            short |= ~fits[s.name]
+            v = s.physical(raws[s.name])
+            values[s.name] = np.where(ok, v, np.nan)
+        return values, int(short.sum())
+
+
+@dataclass
+class DecodedMessage:
+    """Decoded signal streams of one message on one bus (at the frames' own times)."""
+
+    message: str
+    bus: int
+    t_ns: np.ndarray
+    values: dict[str, np.ndarray]
+    units: dict[str, str]
+    choices: dict[str, dict[int, str]]
+
+
+class DbcDecoder:
+    """Streaming decoder: ``feed`` frame batches, then ``result()`` per (message, bus)."""
+
+    def __init__(self, databases, j1939: bool = False, buses: list[int] | None = None,
+                 only: set[str] | None = None):
+        self.j1939 = j1939
+        self.buses = None if buses is None else np.asarray(sorted(buses), np.uint16)
+        self.plans: dict[tuple[int, bool], MessagePlan] = {}
+        self.by_name: dict[str, MessagePlan] = {}
+        for db in databases:
+            for msg in db.messages:
+                if only is not None and msg.name not in only:
+                    continue
+                plan = MessagePlan.from_cantools(msg)
+                fid = plan.frame_id
+                if j1939 and plan.extended:
+                    fid = int(pgn_of(fid))
+                self.plans[(fid, plan.extended)] = plan
+                self.by_name[plan.name] = plan
+        self._t: dict[tuple[str, int], list[np.ndarray]] = {}
+        self._v: dict[tuple[str, int], dict[str, list[np.ndarray]]] = {}
+        self.frames_seen = 0
+        self.frames_decoded = 0
+        self.short_frames: dict[str, int] = {}
+        self.unknown_ids: dict[tuple[int, bool, int], int] = {}
+
+    def feed(self, batch: FrameBatch) -> None:
+        if not len(batch):
+            return
+        if self.buses is not None:
+            batch = batch.take(np.isin(batch.bus, self.buses))
+        self.frames_seen += len(batch)
+        fid = batch.can_id.astype(np.uint64)
+        if self.j1939:
+            fid = np.where(batch.extended, pgn_of(batch.can_id), batch.can_id).astype(np.uint64)
+        key = fid | (batch.extended.astype(np.uint64) << np.uint64(32)) | (
+            batch.bus.astype(np.uint64) << np.uint64(33))
+        order = np.argsort(key, kind="stable")
+        skey = key[order]
+        starts = np.flatnonzero(np.r_[True, skey[1:] != skey[:-1]])
+        ends = np.r_[starts[1:], skey.size]
+        for a, e in zip(starts, ends):
+            k = int(skey[a])
+            fid_k, ext_k, bus_k = k & 0xFFFFFFFF, bool((k >> 32) & 1), k >> 33
+            plan = self.plans.get((fid_k, ext_k))
+            rows = order[a:e]
+            if plan is None:
+                uk = (int(batch.can_id[rows[0]]) if not self.j1939 else fid_k, ext_k, bus_k)
+                self.unknown_ids[uk] = self.unknown_ids.get(uk, 0) + int(e - a)
+                continue
+            values, short = plan.decode(batch.data[rows], batch.length[rows])
+            self.frames_decoded += int(e - a)
+            if short:
+                self.short_frames[plan.name] = self.short_frames.get(plan.name, 0) + short
+            slot = (plan.name, bus_k)
+            self._t.setdefault(slot, []).append(batch.t_ns[rows])
+            store = self._v.setdefault(slot, {s.name: [] for s in plan.signals})
+            for name, v in values.items():
+                store[name].append(v)
+
+    def result(self) -> dict[tuple[str, int], DecodedMessage]:
+        out = {}
+        for slot, ts in self._t.items():
+            plan = self.by_name[slot[0]]
+            out[slot] = DecodedMessage(
+                message=slot[0], bus=slot[1], t_ns=np.concatenate(ts),
+                values={n: np.concatenate(v) for n, v in self._v[slot].items()},
+                units={s.name: s.unit for s in plan.signals},
+                choices={s.name: s.choices for s in plan.signals if s.choices},
+            )
+        return out
+
+    def signal_names(self) -> list[str]:
+        return [f"{p.name}.{s.name}" for p in self.by_name.values() for s in p.signals]
+
+    def closest(self, wanted: str, n: int = 3) -> list[str]:
+        return difflib.get_close_matches(wanted, self.signal_names(), n=n, cutoff=0.4)

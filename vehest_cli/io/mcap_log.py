@@ -1,0 +1,301 @@
+"""MCAP reader through the ``mcap`` library: sensor topics to columns, CAN topics to frames.
+
+Records are read in file order with ``mcap``'s stream reader (so a truncated file still
+yields every message before the damage, where the seeking reader would need the summary
+at the end).  Decoding by message encoding:
+
+* ``json``: a channel's payloads are joined as newline-delimited JSON and parsed at once
+  by ``pyarrow.json`` (raw newlines cannot occur inside JSON strings, so replacing them
+  is safe); nested objects become dotted columns (``linear_acceleration.z``).
+  Payloads pyarrow refuses fall back to ``json.loads``.
+* ``cdr`` (ROS 2): ``mcap_ros2``'s decoder from the ``ros2msg`` schema in the file.
+* ``protobuf``: ``mcap_protobuf``'s decoder when that package is installed.
+
+Numeric fields (and fixed arrays, as ``field[i]``) become float64 columns; strings are
+dropped.  Topics whose schema is a CAN frame (``can_msgs/msg/Frame`` or a JSON object with
+``id`` and ``data``) become :class:`FrameBatch` es for the DBC decoder.  Time base: the
+record's ``log_time`` (default) or the message's header stamp (``header.stamp`` for ROS 2,
+``timestamp`` or ``header.stamp`` for JSON).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .frames import FrameBatch, ReadReport
+
+log = logging.getLogger(__name__)
+MAGIC = b"\x89MCAP0\r\n"
+RECORD_LIMIT = 256 * 1024 * 1024
+CAN_SCHEMAS = {"can_msgs/msg/Frame", "can_msgs/Frame", "vehest.CanFrame", "foxglove_can/CanFrame"}
+
+
+@dataclass
+class TopicData:
+    topic: str
+    schema: str
+    encoding: str
+    t_ns: np.ndarray
+    fields: dict[str, np.ndarray]
+    count: int
+
+
+@dataclass
+class _Pending:
+    schema: object
+    channel: object
+    log_ns: list[int] = field(default_factory=list)
+    payloads: list[bytes] = field(default_factory=list)
+
+
+def _flatten(obj, prefix: str, out: dict[str, float]) -> None:
+    """Numbers of a decoded ROS 2 / protobuf / JSON object, by dotted path."""
+    if isinstance(obj, bool):
+        out[prefix] = float(obj)
+    elif isinstance(obj, (int, float)):
+        out[prefix] = float(obj)
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            _flatten(v, f"{prefix}.{k}" if prefix else str(k), out)
+    elif isinstance(obj, (list, tuple, np.ndarray)):
+        if len(obj) <= 64:
+            for i, v in enumerate(obj):
+                _flatten(v, f"{prefix}[{i}]", out)
+    elif isinstance(obj, (str, bytes)):
+        return
+    elif hasattr(obj, "__slots__"):
+        for k in obj.__slots__:
+            _flatten(getattr(obj, k), f"{prefix}.{k}" if prefix else k, out)
+    elif hasattr(obj, "ListFields"):  # protobuf
+        for fd, v in obj.ListFields():
+            _flatten(v, f"{prefix}.{fd.name}" if prefix else fd.name, out)
+
+
+def _header_stamp(fields: dict[str, np.ndarray]) -> np.ndarray | None:
+    for sec, nsec in (("header.stamp.sec", "header.stamp.nanosec"), ("timestamp.sec", "timestamp.nsec"),
+                      ("header.stamp.sec", "header.stamp.nsec"), ("timestamp.sec", "timestamp.nanosec")):
+        if sec in fields and nsec in fields:
+            return fields[sec].astype(np.int64) * 1_000_000_000 + fields[nsec].astype(np.int64)
+    return None
+
+
+class McapLog:
+    """Read an MCAP file: ``topics`` (sensor data) and CAN ``frames``; counts in ``report``."""
+
+    format = "mcap"
+
+    def __init__(self, path: str | Path, time_base: str = "log_time", topics: set[str] | None = None):
+        self.path = Path(path)
+        self.time_base = time_base
+        self.wanted = topics
+        self.report = ReadReport(path=str(path), format="mcap")
+        self.topics: dict[str, TopicData] = {}
+        self.frames: list[FrameBatch] = []
+        self.channel_counts: dict[str, int] = {}
+        self.bytes_total = self.path.stat().st_size
+        self.bytes_done = 0
+
+    def read(self, progress=None) -> "McapLog":
+        from mcap.reader import NonSeekingReader
+        from mcap.records import Channel, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        with open(self.path, "rb") as f:
+            head = f.read(8)
+            if head != MAGIC:
+                from ..errors import LogFormatError
+
+                raise LogFormatError(f"{self.path}: not an MCAP file (bad magic bytes)")
+            f.seek(0)
+            stream = StreamReader(f, skip_magic=False, record_size_limit=RECORD_LIMIT)
+            schemas: dict[int, object] = {}
+            channels: dict[int, object] = {}
+            pending: dict[int, _Pending] = {}
+            try:
+                for rec in stream.records:
+                    if isinstance(rec, Schema):
+                        schemas[rec.id] = rec
+                    elif isinstance(rec, Channel):
+                        channels[rec.id] = rec
+                        self.channel_counts.setdefault(rec.topic, 0)
+                    elif isinstance(rec, Message):
+                        ch = channels.get(rec.channel_id)
+                        if ch is None:
+                            continue
+                        self.channel_counts[ch.topic] = self.channel_counts.get(ch.topic, 0) + 1
+                        if self.wanted is not None and ch.topic not in self.wanted:
+                            continue
+                        p = pending.get(rec.channel_id)
+                        if p is None:
+                            p = pending[rec.channel_id] = _Pending(schemas.get(ch.schema_id), ch)
+                        p.log_ns.append(rec.log_time)
+                        p.payloads.append(rec.data)
+                    if progress is not None:
+                        pos = f.tell()
+                        progress(pos - self.bytes_done)
+                        self.bytes_done = pos
+            except Exception as exc:  # mcap raises several types on damaged input
+                self.report.truncated = True
+                self.report.warnings.append(
+                    f"{self.path.name}: reading stopped near byte {f.tell()}: {type(exc).__name__}: {exc}; "
+                    "messages before it were kept")
+        _ = NonSeekingReader  # the library's reader is this stream loop plus ordering
+        for p in pending.values():
+            self._decode(p)
+        return self
+
+    # -- decoding ------------------------------------------------------------------------------
+    def _decode(self, p: _Pending) -> None:
+        ch, schema = p.channel, p.schema
+        schema_name = getattr(schema, "name", "") or ""
+        enc = ch.message_encoding
+        try:
+            if enc == "json" and _looks_like_can_json(p.payloads[0]):
+                rows_fields, raw_rows = None, [json.loads(pl) for pl in p.payloads]
+                schema_name = schema_name or "vehest.CanFrame"
+            elif enc == "json":
+                rows_fields, raw_rows = self._decode_json(p.payloads)
+            elif enc in ("cdr", "protobuf"):
+                raw_rows = self._decode_objects(enc, schema, p.payloads)
+                rows_fields = None
+            else:
+                self.report.warnings.append(f"topic {ch.topic}: message encoding '{enc}' not supported; skipped")
+                return
+        except Exception as exc:
+            self.report.warnings.append(f"topic {ch.topic}: cannot decode ({type(exc).__name__}: {exc}); skipped")
+            return
+        log_ns = np.asarray(p.log_ns, np.int64)
+        if schema_name in CAN_SCHEMAS:
+            self._can_frames(ch.topic, log_ns, raw_rows, rows_fields)
+            return
+        if rows_fields is None:
+            rows_fields = _columns([_flat(o) for o in raw_rows])
+        t_ns = log_ns
+        if self.time_base == "header":
+            stamp = _header_stamp(rows_fields)
+            if stamp is None:
+                self.report.warnings.append(f"topic {ch.topic}: no header stamp; using log_time")
+            else:
+                t_ns = stamp
+        self.topics[ch.topic] = TopicData(ch.topic, schema_name, enc, t_ns, rows_fields, len(p.payloads))
+
+    def _decode_json(self, payloads: list[bytes]):
+        import pyarrow as pa
+        import pyarrow.json as pj
+
+        blob = b"\n".join(pl.replace(b"\n", b" ").replace(b"\r", b" ") for pl in payloads)
+        try:
+            table = pj.read_json(pa.py_buffer(blob), read_options=pj.ReadOptions(block_size=1 << 24))
+            if table.num_rows != len(payloads):
+                raise ValueError("row count mismatch")
+            return _arrow_columns(table), None
+        except Exception:
+            objs = [json.loads(pl) for pl in payloads]
+            return _columns([_flat(o) for o in objs]), objs
+
+    def _decode_objects(self, enc: str, schema, payloads: list[bytes]) -> list:
+        if enc == "cdr":
+            from mcap_ros2.decoder import DecoderFactory
+        else:
+            try:
+                from mcap_protobuf.decoder import DecoderFactory
+            except ImportError:
+                raise RuntimeError("protobuf topics need 'pip install mcap-protobuf-support'") from None
+        decoder = DecoderFactory().decoder_for(enc, schema)
+        if decoder is None:
+            raise RuntimeError(f"no decoder for schema '{getattr(schema, 'name', '?')}'")
+        return [decoder(pl) for pl in payloads]
+
+    def _can_frames(self, topic: str, log_ns: np.ndarray, objs, fields) -> None:
+        n = log_ns.size
+        data = np.zeros((n, 64), np.uint8)
+        length = np.zeros(n, np.uint8)
+        can_id = np.zeros(n, np.uint32)
+        ext = np.zeros(n, bool)
+        err = np.zeros(n, bool)
+        rtr = np.zeros(n, bool)
+        bus = np.ones(n, np.uint16)
+        for i, o in enumerate(objs):
+            get = (o.get if isinstance(o, dict) else lambda k, d=None, o=o: getattr(o, k, d))
+            payload = get("data", b"")
+            if isinstance(payload, str):
+                try:
+                    payload = bytes.fromhex(payload)
+                except ValueError:
+                    payload = base64.b64decode(payload)
+            payload = bytes(bytearray(payload))
+            dlc = int(get("dlc", get("len", len(payload))) or 0)
+            k = min(len(payload), dlc if dlc else len(payload), 64)
+            data[i, :k] = np.frombuffer(payload[:k], np.uint8)
+            length[i] = k
+            can_id[i] = int(get("id", 0)) & 0x1FFFFFFF
+            ext[i] = bool(get("is_extended", get("extended", can_id[i] > 0x7FF)))
+            err[i] = bool(get("is_error", get("error", False)))
+            rtr[i] = bool(get("is_rtr", get("remote", False)))
+            bus[i] = int(get("bus", get("channel", 1)) or 1)
+        self.report.error_frames += int(err.sum())
+        self.report.remote_frames += int((rtr & ~err).sum())
+        keep = ~err & ~rtr
+        self.report.data_frames += int(keep.sum())
+        width = 64 if length.max(initial=0) > 8 else 8
+        self.frames.append(FrameBatch(log_ns[keep], can_id[keep], ext[keep], bus[keep], length[keep],
+                                      length[keep] > 8, np.ascontiguousarray(data[keep, :width])))
+
+    def __iter__(self) -> Iterator[FrameBatch]:
+        yield from self.frames
+
+
+def _looks_like_can_json(payload: bytes) -> bool:
+    try:
+        obj = json.loads(payload)
+    except ValueError:
+        return False
+    return isinstance(obj, dict) and "id" in obj and "data" in obj
+
+
+def _flat(obj) -> dict[str, float]:
+    out: dict[str, float] = {}
+    _flatten(obj, "", out)
+    return out
+
+
+def _columns(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    names: dict[str, None] = {}
+    for r in rows:
+        for k in r:
+            names.setdefault(k, None)
+    return {k: np.array([r.get(k, np.nan) for r in rows], np.float64) for k in names}
+
+
+def _arrow_columns(table) -> dict[str, np.ndarray]:
+    import pyarrow as pa
+
+    out: dict[str, np.ndarray] = {}
+
+    def walk(arr, name):
+        t = arr.type
+        if pa.types.is_struct(t):
+            for i in range(t.num_fields):
+                walk(arr.field(i), f"{name}.{t.field(i).name}" if name else t.field(i).name)
+        elif pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t):
+            out[name] = arr.to_numpy(zero_copy_only=False).astype(np.float64) if arr.null_count == 0 else \
+                arr.cast(pa.float64()).fill_null(float("nan")).to_numpy(zero_copy_only=False)
+        elif pa.types.is_list(t) or pa.types.is_large_list(t):
+            lengths = arr.value_lengths().to_numpy(zero_copy_only=False)
+            if arr.null_count == 0 and lengths.size and (lengths == lengths[0]).all() and 0 < lengths[0] <= 64:
+                flat = arr.flatten()
+                if pa.types.is_integer(flat.type) or pa.types.is_floating(flat.type):
+                    mat = flat.to_numpy(zero_copy_only=False).astype(np.float64).reshape(-1, int(lengths[0]))
+                    for i in range(mat.shape[1]):
+                        out[f"{name}[{i}]"] = mat[:, i].copy()
+
+    for name, col in zip(table.column_names, table.columns):
+        walk(col.combine_chunks(), name)
+    return out

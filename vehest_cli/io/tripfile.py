@@ -1,0 +1,90 @@
+"""TripTable: the time-aligned table every later stage reads, and its parquet file.
+
+Columns: ``t`` [s since trip start] then one float64 column per channel.  The parquet
+schema metadata key ``vehest`` holds JSON: source path and sha256, absolute start
+(``start_ns``, ``start_utc``), grid rate, units, per-channel statistics (source rate,
+samples, gaps, repairs), the reader's counts and warnings, and the config used.
+Files are written atomically (temporary file, then rename); plain ``pandas.read_parquet``
+reads the same columns.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..errors import LogFormatError
+
+SCHEMA = "vehest.trip/1"
+META_KEY = b"vehest"
+
+
+@dataclass
+class TripTable:
+    data: pd.DataFrame
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def channels(self) -> list[str]:
+        return [c for c in self.data.columns if c != "t"]
+
+
+def atomic_write_bytes(path: Path, writer) -> None:
+    """Call ``writer(tmp_path)`` then rename onto ``path``; never leaves a partial file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        writer(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_trip(trip: TripTable, path: str | Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(trip.data, preserve_index=False)
+    meta = dict(table.schema.metadata or {})
+    meta[META_KEY] = json.dumps({"schema": SCHEMA, **trip.meta}, default=_json_default).encode()
+    table = table.replace_schema_metadata(meta)
+    atomic_write_bytes(Path(path), lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+
+
+def read_trip(path: str | Path) -> TripTable:
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:
+        raise LogFormatError(f"{path}: not a readable parquet trip table: {exc}") from None
+    raw = (table.schema.metadata or {}).get(META_KEY)
+    meta = json.loads(raw) if raw else {}
+    df = table.to_pandas()
+    if "t" not in df.columns:
+        raise LogFormatError(f"{path}: parquet file has no 't' column; write it with 'vehest ingest'")
+    return TripTable(df, meta)
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
