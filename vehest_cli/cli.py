@@ -97,13 +97,13 @@ def ingest(log_file: Path, config: str | None, dbc: tuple[Path, ...], output: Pa
     write_trip(trip, output)
     rep = trip.meta["reader"]
     _warn(rep["warnings"])
-    summary = {"output": str(output), "rows": len(trip.data), "channels": trip.channels,
+    summary = {"output": str(output), "rows": len(trip), "channels": trip.channels,
                "duration_s": trip.meta["duration_s"], "rate_hz": trip.meta["rate_hz"],
                "data_frames": rep["data_frames"], "truncated": rep["truncated"], "warnings": rep["warnings"]}
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
-        click.echo(f"{output}: {len(trip.data)} rows x {len(trip.channels)} channels, "
+        click.echo(f"{output}: {len(trip)} rows x {len(trip.channels)} channels, "
                    f"{trip.meta['duration_s']:.1f} s at {trip.meta['rate_hz']:g} Hz "
                    f"({rep['data_frames']} data frames read)")
 

@@ -1,157 +1,385 @@
-"""Alignment of irregular signal streams onto one uniform time grid.
+"""Streaming alignment of irregular signal streams onto one uniform time grid.
 
-For each stream (times in int64 ns, float64 values):
+Channels that share a time base (the signals of one CAN message on one bus, or the fields
+of one MCAP topic) form a group.  Rows are pushed into a group as the reader produces them;
+every so often (and at the end) the group turns what it holds into grid values and keeps
+only the few rows later grid points still need.  Memory therefore stays bounded by the
+output table, whatever the log's length.
+
+For each channel of a group:
 
 1. invalid samples (NaN: e.g. a multiplexed signal in another page) are dropped;
-2. out-of-order samples are sorted (counted as a repair); equal timestamps are resolved by
+2. out-of-order rows are sorted (counted as a repair); equal timestamps are resolved by
    the ``duplicates`` policy (``keep_last``, ``mean``, or ``error``);
-3. continuous channels sampled faster than the grid are anti-alias filtered first: the
-   stream is interpolated onto a uniform grid at its own rate and low-passed with a
-   zero-phase 4th-order Butterworth at 0.4 x the target rate (``sosfiltfilt``), each
-   contiguous run separately so a filter never crosses a gap;
-4. continuous channels are then linearly interpolated at the grid times; discrete ones
-   (gear, brake, clutch, value-table signals) hold the last value;
-5. grid points farther than ``max_gap_s`` from data on either side, or outside the
-   stream's time span, are NaN: gaps are never bridged silently.
+3. continuous channels sampled faster than 1.25 x the grid rate are anti-alias filtered:
+   the samples are interpolated onto a fine uniform grid ``M = ceil(fs / f_grid)`` times
+   the output grid (and aligned with it), then a symmetric (zero-phase) Kaiser-windowed
+   sinc FIR, ``h[k] = w[k] * 2 fc/fs_fine * sinc(2 fc/fs_fine k)``, cut-off ``fc = 0.4 x``
+   the grid rate, ``20 M + 1`` taps, Kaiser beta 8 (stop band about -80 dB), is evaluated
+   at the fine samples that coincide with output grid points.  Each contiguous run is
+   filtered separately, so a filter never crosses a gap.  Pure numpy: importing
+   ``scipy.signal`` alone costs 0.75 s here, more than decoding a million frames;
+4. continuous channels are linearly interpolated at the grid times; discrete ones (gear,
+   brake, clutch, value-table signals) hold the last value;
+5. grid points whose surrounding samples are more than ``max_gap_s`` apart, or outside the
+   channel's time span, are NaN: gaps are never bridged silently.
 
-Per-stream statistics (source rate, sample count, gaps) go into the TripTable metadata.
+Per-channel statistics (source rate, samples, gaps, repairs) go into the TripTable metadata.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal as sps
 
 from ..errors import TimestampError
+
+PROCESS_ROWS = 262_144  # rows a group collects before it emits grid values
+
+
+def lowpass_fir(fs_hz: float, cutoff_hz: float, ratio: float) -> np.ndarray:
+    """Kaiser-windowed sinc low-pass taps (odd length ``2*ceil(10*ratio)+1``, unit DC gain)."""
+    half = int(np.ceil(10 * ratio))
+    k = np.arange(-half, half + 1)
+    wc = 2 * cutoff_hz / fs_hz
+    h = wc * np.sinc(wc * k) * np.kaiser(k.size, 8.0)
+    return h / h.sum()
+
+
+@dataclass
+class Grid:
+    """Output grid: ``T_k = t0_ns + round(k * 1e9 / rate_hz)``, k >= 0."""
+
+    t0_ns: int
+    rate_hz: float
+
+    @property
+    def step_ns(self) -> float:
+        return 1e9 / self.rate_hz
+
+    def times(self, k0: int, k1: int) -> np.ndarray:
+        return self.t0_ns + np.round(np.arange(k0, k1) * self.step_ns).astype(np.int64)
+
+    def ceil_index(self, t_ns: int) -> int:
+        return max(0, math.ceil((t_ns - self.t0_ns) / self.step_ns - 1e-9))
+
+    def floor_index(self, t_ns: int) -> int:
+        return math.floor((t_ns - self.t0_ns) / self.step_ns + 1e-9)
+
+
+@dataclass
+class ChannelSpec:
+    name: str
+    kind: str = "continuous"  # or "discrete"
+    unit: str = ""
+    source: str = ""
+
+
+@dataclass
+class _ChannelState:
+    spec: ChannelSpec
+    chunks: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    k_done: int | None = None
+    rate_hz: float = 0.0
+    last_t: int | None = None
+    samples: int = 0
+    gaps: int = 0
+    gap_s: float = 0.0
+    longest_gap_s: float = 0.0
+    nan_dropped: int = 0
+    sorted: int = 0
+    duplicates: int = 0
+    before_start: int = 0
+
+    def stats(self) -> dict:
+        return {"samples": self.samples, "rate_hz": round(self.rate_hz, 6), "gaps": self.gaps,
+                "gap_s": round(self.gap_s, 6), "longest_gap_s": round(self.longest_gap_s, 6),
+                "nan_dropped": self.nan_dropped, "sorted": self.sorted, "duplicates": self.duplicates,
+                "before_start": self.before_start, "source": self.spec.source, "unit": self.spec.unit,
+                "kind": self.spec.kind}
+
+
+def resolve_duplicates(t: np.ndarray, v: np.ndarray, policy: str, name: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """Equal timestamps (``t`` sorted): keep the last, average, or raise ``TimestampError``."""
+    if t.size < 2:
+        return t, v, 0
+    dup = np.r_[t[1:] == t[:-1], False]
+    n_dup = int(dup.sum())
+    if not n_dup:
+        return t, v, 0
+    if policy == "error":
+        at = int(t[np.flatnonzero(dup)[0]])
+        raise TimestampError(f"{name}: {n_dup} duplicated timestamps (first at {at} ns); set "
+                             "resample.duplicates to keep_last or mean to repair")
+    starts = np.flatnonzero(np.r_[True, ~dup[:-1]])
+    if policy == "mean":
+        v = np.add.reduceat(v, starts) / np.diff(np.r_[starts, v.size])
+    else:
+        v = v[np.r_[starts[1:], t.size] - 1]
+    return t[starts], v, n_dup
+
+
+class TimePlan:
+    """Where grid points ``k0..k1-1`` fall among sorted sample times ``t``: computed once and
+    shared by every channel of a group with the same valid samples."""
+
+    def __init__(self, t: np.ndarray, grid: Grid, k0: int, k1: int, gap_ns: int):
+        self.t, self.grid, self.k0, self.k1, self.gap_ns = t, grid, k0, k1, gap_ns
+        g = grid.times(k0, k1)
+        self.g = g
+        inside = (g >= t[0]) & (g <= t[-1])
+        j = np.clip(np.searchsorted(t, g, side="right") - 1, 0, t.size - 1)
+        nxt = np.minimum(j + 1, t.size - 1)
+        span = t[nxt] - t[j]
+        self.ok = inside & ((span <= gap_ns) | (g == t[j]))
+        self.j, self.nxt = j, nxt
+        self.frac = np.where(span > 0, (g - t[j]) / np.maximum(span, 1), 0.0)
+        self._fine: dict[int, list] = {}
+
+    def linear(self, v: np.ndarray) -> np.ndarray:
+        """Linear interpolation at the grid points (NaN where not ``ok``)."""
+        vj = v[self.j]
+        out = vj + self.frac * (v[self.nxt] - vj)
+        out[~self.ok] = np.nan
+        return out
+
+    def hold(self, v: np.ndarray) -> np.ndarray:
+        out = v[self.j].astype(np.float64)
+        out[~self.ok] = np.nan
+        return out
+
+    def fine_runs(self, m: int, taps: int) -> list:
+        """Per contiguous run: where its grid points start, fine-sample interpolation
+        weights (the run's ends held over the FIR's half width), first FIR window, count."""
+        if m in self._fine:
+            return self._fine[m]
+        t, grid = self.t, self.grid
+        fine = grid.step_ns / m
+        half = taps // 2
+        runs = []
+        breaks = np.flatnonzero(np.diff(t) > self.gap_ns) + 1
+        for a, b in zip(np.r_[0, breaks], np.r_[breaks, t.size]):
+            ta, tb = int(t[a]), int(t[b - 1])
+            ka, kb = max(self.k0, grid.ceil_index(ta)), min(self.k1, grid.floor_index(tb) + 1)
+            f0 = math.ceil((ta - grid.t0_ns) / fine - 1e-9)
+            f1 = math.floor((tb - grid.t0_ns) / fine + 1e-9)
+            if kb <= ka or f1 - f0 + 1 < taps:
+                continue  # too short to filter: left to plain interpolation
+            ft = grid.t0_ns + np.arange(f0 - half, f1 + half + 1) * fine  # fine times (float ns)
+            tt = t[a:b]
+            i = np.clip(np.searchsorted(tt, ft, side="right") - 1, 0, tt.size - 1)
+            i1 = np.minimum(i + 1, tt.size - 1)
+            span = (tt[i1] - tt[i]).astype(np.float64)
+            w = np.clip(np.where(span > 0, (ft - tt[i]) / np.where(span > 0, span, 1.0), 0.0), 0.0, 1.0)
+            runs.append((ka - self.k0, a + i, a + i1, w, ka * m - f0, kb - ka))
+        self._fine[m] = runs
+        return runs
+
+    def antialiased(self, v: np.ndarray, src_hz: float) -> np.ndarray:
+        """Step 3: FIR-filtered values at the grid points (NaN where a run is too short)."""
+        m = int(math.ceil(src_hz / self.grid.rate_hz))
+        h = lowpass_fir(self.grid.rate_hz * m, 0.4 * self.grid.rate_hz, m)
+        out = np.full(self.g.size, np.nan)
+        for lo, i0, i1, w, first, count in self.fine_runs(m, h.size):
+            vi = v[i0]
+            u = vi + w * (v[i1] - vi)
+            windows = np.lib.stride_tricks.sliding_window_view(u, h.size)[first::m][:count]
+            out[lo:lo + count] = windows @ h  # only the windows centred on output grid points
+        return out
+
+    def values(self, v: np.ndarray, kind: str, src_hz: float) -> np.ndarray:
+        """Steps 3-5 for one channel's values at this plan's sample times."""
+        if kind != "continuous":
+            return self.hold(v)
+        out = self.linear(v)
+        if src_hz > 1.25 * self.grid.rate_hz:
+            filtered = self.antialiased(v, src_hz)
+            use = self.ok & ~np.isnan(filtered)
+            out[use] = filtered[use]
+        return out
+
+
+def resample_chunk(t: np.ndarray, v: np.ndarray, grid: Grid, k0: int, k1: int, kind: str, src_hz: float,
+                   gap_ns: int) -> np.ndarray:
+    """Values at grid points ``k0..k1-1`` from sorted, de-duplicated samples ``t, v``."""
+    if t.size == 0:
+        return np.full(k1 - k0, np.nan)
+    return TimePlan(t, grid, k0, k1, gap_ns).values(v, kind, src_hz)
+
+
+class GroupAligner:
+    """Channels sharing one time base; rows are pushed, grid values come out in chunks.
+
+    ``decode(rows) -> {channel: float64 values}`` turns buffered rows (a dict of arrays,
+    e.g. CAN payloads and lengths) into channel values; it runs when the group processes,
+    so raw payloads, not decoded floats, are what the buffer holds.
+    """
+
+    def __init__(self, grid: Grid, specs: list[ChannelSpec], decode: Callable[[dict], dict[str, np.ndarray]],
+                 max_gap_s: float, duplicates: str = "keep_last", process_rows: int = PROCESS_ROWS):
+        self.grid = grid
+        self.channels = {s.name: _ChannelState(s) for s in specs}
+        self.decode = decode
+        self.gap_ns = int(max_gap_s * 1e9)
+        self.duplicates = duplicates
+        self.process_rows = process_rows
+        self._t: list[np.ndarray] = []
+        self._rows: list[dict] = []
+        self._n = 0
+        self._ctx_t = np.empty(0, np.int64)
+        self._ctx_rows: dict | None = None
+
+    def push(self, t_ns: np.ndarray, rows: dict) -> None:
+        self._t.append(t_ns)
+        self._rows.append(rows)
+        self._n += t_ns.size
+        if self._n >= self.process_rows:
+            self.process(final=False)
+
+    def _collect(self) -> tuple[np.ndarray, dict, int]:
+        parts_t = [self._ctx_t] + self._t
+        parts_rows = ([self._ctx_rows] if self._ctx_rows is not None else []) + self._rows
+        t = np.concatenate(parts_t)
+        rows = {}
+        for key in parts_rows[0]:
+            arrays = [r[key] for r in parts_rows]
+            if arrays[0].ndim == 2:
+                width = max(a.shape[1] for a in arrays)
+                arrays = [a if a.shape[1] == width else np.pad(a, ((0, 0), (0, width - a.shape[1])))
+                          for a in arrays]
+            rows[key] = np.concatenate(arrays)
+        n_ctx = self._ctx_t.size
+        self._t, self._rows, self._n = [], [], 0
+        return t, rows, n_ctx
+
+    def process(self, final: bool) -> None:
+        if self._n == 0 and not final:
+            return
+        if self._n == 0 and self._ctx_rows is None:
+            return
+        t, rows, n_ctx = self._collect()
+        if t.size == 0:
+            return
+        new_unsorted = t[n_ctx:]
+        new_idx = slice(n_ctx, None)  # where this round's new rows are, in sorted order
+        if t.size > 1 and np.any(t[1:] < t[:-1]):
+            order = np.argsort(t, kind="stable")
+            t = t[order]
+            rows = {k: a[order] for k, a in rows.items()}
+            new_idx = np.argsort(order)[n_ctx:]
+        values = self.decode(rows)
+        keep_from = None
+        plans: dict[tuple, TimePlan] = {}
+        for name, st in self.channels.items():
+            v = values[name]
+            valid = ~np.isnan(v)
+            # statistics over the rows that are new this round
+            new_valid = ~np.isnan(v[new_idx])
+            st.nan_dropped += int((~new_valid).sum())
+            nt = new_unsorted[new_valid]
+            if nt.size:
+                st.samples += int(nt.size)
+                chain = nt if st.last_t is None else np.r_[st.last_t, nt]
+                d = np.diff(chain)
+                st.sorted += int((d < 0).sum())
+                big = d > self.gap_ns
+                st.gaps += int(big.sum())
+                st.gap_s += float(d[big].sum()) / 1e9
+                if d.size:
+                    st.longest_gap_s = max(st.longest_gap_s, float(d.max()) / 1e9)
+                st.last_t = int(max(nt.max(), st.last_t if st.last_t is not None else nt.max()))
+            tc, vc = t[valid], v[valid]
+            tc, vc, n_dup = resolve_duplicates(tc, vc, self.duplicates, name)
+            st.duplicates += n_dup
+            if tc.size == 0:
+                continue
+            if st.rate_hz == 0.0 and (tc.size >= 16 or final) and tc.size >= 2:
+                dt = float(np.median(np.diff(tc)))
+                st.rate_hz = 1e9 / dt if dt > 0 else 0.0
+            raw_period = 1e9 / st.rate_hz if st.rate_hz else float(self.gap_ns)
+            aa = st.spec.kind == "continuous" and st.rate_hz > 1.25 * self.grid.rate_hz
+            margin = 2 * raw_period
+            if aa:
+                m = math.ceil(st.rate_hz / self.grid.rate_hz)
+                margin += (10 * m + 2) * self.grid.step_ns / m
+            k_from = self.grid.ceil_index(int(tc[0])) if st.k_done is None else st.k_done
+            if st.k_done is None:
+                st.before_start += int((tc < self.grid.t0_ns).sum())
+            k_to = self.grid.floor_index(int(tc[-1])) + 1 if final else self.grid.floor_index(int(tc[-1] - margin)) + 1
+            if k_to > k_from:
+                shared = tc.size == t.size and n_dup == 0  # every row valid: the group's own times
+                key = ("all", k_from, k_to) if shared else (name,)
+                plan = plans.get(key)
+                if plan is None:
+                    plan = TimePlan(tc, self.grid, k_from, k_to, self.gap_ns)
+                    if shared:
+                        plans[key] = plan
+                st.chunks.append((k_from, plan.values(vc, st.spec.kind, st.rate_hz)))
+                st.k_done = k_to
+            if st.k_done is not None:
+                back = min(margin, self.gap_ns + raw_period)
+                need = int(self.grid.t0_ns + st.k_done * self.grid.step_ns - back)
+                i = max(0, int(np.searchsorted(tc, need)) - 1)
+                need = int(tc[i])
+            else:
+                need = int(tc[0])
+            keep_from = need if keep_from is None else min(keep_from, need)
+        if final:
+            self._ctx_t, self._ctx_rows = np.empty(0, np.int64), None
+            return
+        start = int(np.searchsorted(t, keep_from)) if keep_from is not None else 0
+        self._ctx_t = t[start:]
+        self._ctx_rows = {k: a[start:] for k, a in rows.items()}
+
+
+def assemble(groups: list[GroupAligner]) -> tuple[int, dict[str, np.ndarray], dict[str, dict]]:
+    """Finish every group; return ``(n_rows, columns, stats)`` on the shared grid."""
+    for g in groups:
+        g.process(final=True)
+    n = 0
+    for g in groups:
+        for st in g.channels.values():
+            for k0, vals in st.chunks:
+                n = max(n, k0 + vals.size)
+    columns, stats = {}, {}
+    for g in groups:
+        for name, st in g.channels.items():
+            col = np.full(n, np.nan)
+            for k0, vals in st.chunks:
+                col[k0:k0 + vals.size] = vals
+            st.chunks = []
+            columns[name] = col
+            stats[name] = st.stats()
+    return n, columns, stats
 
 
 @dataclass
 class Stream:
+    """A whole stream at once (tests, MCAP topics): name, int64 ns times, float64 values."""
+
     name: str
     t_ns: np.ndarray
     values: np.ndarray
-    kind: str = "continuous"  # or "discrete"
+    kind: str = "continuous"
     source: str = ""
     unit: str = ""
 
 
-def clean_stream(s: Stream, duplicates: str = "keep_last") -> tuple[np.ndarray, np.ndarray, dict]:
-    """Steps 1-2: drop NaN, sort, resolve duplicated timestamps.  Returns ``(t_ns, v, repairs)``."""
-    ok = ~np.isnan(s.values)
-    t, v = s.t_ns[ok], s.values[ok]
-    repairs = {"nan_dropped": int((~ok).sum()), "sorted": 0, "duplicates": 0}
-    if t.size > 1 and np.any(np.diff(t) < 0):
-        order = np.argsort(t, kind="stable")
-        repairs["sorted"] = int(np.sum(np.diff(t) < 0))
-        t, v = t[order], v[order]
-    if t.size > 1:
-        dup = np.r_[np.diff(t) == 0, False]
-        n_dup = int(dup.sum())
-        if n_dup:
-            repairs["duplicates"] = n_dup
-            if duplicates == "error":
-                at = int(t[np.flatnonzero(dup)[0]])
-                raise TimestampError(
-                    f"{s.name}: {n_dup} duplicated timestamps (first at {at} ns); set "
-                    "resample.duplicates to keep_last or mean to repair")
-            starts = np.flatnonzero(np.r_[True, ~dup[:-1]])
-            if duplicates == "mean":
-                sums = np.add.reduceat(v, starts)
-                counts = np.diff(np.r_[starts, v.size])
-                v = sums / counts
-            else:
-                ends = np.r_[starts[1:], t.size] - 1
-                v = v[ends]
-            t = t[starts]
-    return t, v, repairs
-
-
-def source_rate_hz(t_ns: np.ndarray) -> float:
-    if t_ns.size < 2:
-        return 0.0
-    dt = np.median(np.diff(t_ns))
-    return float(1e9 / dt) if dt > 0 else 0.0
-
-
-def _antialias(t: np.ndarray, v: np.ndarray, src_hz: float, target_hz: float, gap_ns: int):
-    """Low-pass each contiguous run on a uniform grid at its own rate; return (t, v) samples."""
-    step = int(round(1e9 / src_hz))
-    sos = sps.butter(4, 0.4 * target_hz, fs=src_hz, output="sos")
-    breaks = np.flatnonzero(np.diff(t) > gap_ns) + 1
-    out_t, out_v = [], []
-    for a, b in zip(np.r_[0, breaks], np.r_[breaks, t.size]):
-        tt, vv = t[a:b], v[a:b]
-        n = int((tt[-1] - tt[0]) // step) + 1
-        if n < 27:  # too short to filter (sosfiltfilt pad length); keep as is
-            out_t.append(tt)
-            out_v.append(vv)
-            continue
-        grid = tt[0] + step * np.arange(n, dtype=np.int64)
-        u = np.interp((grid - tt[0]).astype(np.float64), (tt - tt[0]).astype(np.float64), vv)
-        out_t.append(grid)
-        out_v.append(sps.sosfiltfilt(sos, u))
-    return np.concatenate(out_t), np.concatenate(out_v)
-
-
-def resample_stream(t: np.ndarray, v: np.ndarray, grid_ns: np.ndarray, kind: str, target_hz: float,
-                    max_gap_s: float) -> tuple[np.ndarray, dict]:
-    """Steps 3-5 for one cleaned stream: values at ``grid_ns`` and gap statistics."""
-    out = np.full(grid_ns.size, np.nan)
-    gap_ns = int(max_gap_s * 1e9)
-    stats = {"samples": int(t.size), "rate_hz": source_rate_hz(t), "gaps": 0, "gap_s": 0.0, "longest_gap_s": 0.0}
-    if t.size == 0:
-        return out, stats
-    dts = np.diff(t)
-    big = dts > gap_ns
-    stats["gaps"] = int(big.sum())
-    stats["gap_s"] = float(dts[big].sum() / 1e9) if big.any() else 0.0
-    stats["longest_gap_s"] = float(dts.max() / 1e9) if dts.size else 0.0
-    src = stats["rate_hz"]
-    tf, vf = t, v
-    if kind == "continuous" and src > 1.25 * target_hz:
-        tf, vf = _antialias(t, v, src, target_hz, gap_ns)
-    inside = (grid_ns >= t[0]) & (grid_ns <= t[-1])
-    g = grid_ns[inside]
-    # gap test on the original samples: the interval holding each grid point
-    j = np.clip(np.searchsorted(t, g, side="right") - 1, 0, t.size - 1)
-    nxt = np.minimum(j + 1, t.size - 1)
-    ok = (t[nxt] - t[j] <= gap_ns) | (g == t[j])
-    if kind == "continuous":
-        base = tf[0]
-        vals = np.interp((g - base).astype(np.float64), (tf - base).astype(np.float64), vf)
-    else:
-        vals = v[j]
-    vals = np.where(ok, vals, np.nan)
-    out[inside] = vals
-    return out, stats
-
-
-def make_grid(starts_ns: list[int], ends_ns: list[int], rate_hz: float) -> tuple[int, np.ndarray]:
-    """Uniform grid (int64 ns) covering all streams; returns ``(t0_ns, grid_ns)``."""
-    step = 1e9 / rate_hz
-    t0 = min(starts_ns)
-    t1 = max(ends_ns)
-    n = int(np.floor((t1 - t0) / step)) + 1
-    return t0, t0 + np.round(np.arange(n) * step).astype(np.int64)
-
-
-def align(streams: list[Stream], rate_hz: float, max_gap_s: float, duplicates: str = "keep_last"):
-    """Align ``streams`` onto one grid. Returns ``(t0_ns, grid_ns, columns, stats)``."""
-    cleaned = []
-    for s in streams:
-        t, v, repairs = clean_stream(s, duplicates)
-        cleaned.append((s, t, v, repairs))
-    spans = [(t[0], t[-1]) for _, t, _, _ in cleaned if t.size]
-    if not spans:
+def align(streams: list[Stream], rate_hz: float, max_gap_s: float, duplicates: str = "keep_last",
+          t0_ns: int | None = None):
+    """Align whole streams. Returns ``(t0_ns, grid_ns, columns, stats)``."""
+    firsts = [int(s.t_ns[~np.isnan(s.values)].min()) for s in streams if np.isfinite(s.values).any()]
+    if not firsts:
         raise TimestampError("no samples to align: every mapped channel is empty")
-    t0, grid = make_grid([a for a, _ in spans], [b for _, b in spans], rate_hz)
-    columns, stats = {}, {}
-    for s, t, v, repairs in cleaned:
-        col, st = resample_stream(t, v, grid, s.kind, rate_hz, max_gap_s)
-        st.update(repairs)
-        st.update({"source": s.source, "unit": s.unit, "kind": s.kind})
-        columns[s.name] = col
-        stats[s.name] = st
-    return t0, grid, columns, stats
+    grid = Grid(min(firsts) if t0_ns is None else t0_ns, rate_hz)
+    groups = []
+    for s in streams:
+        spec = ChannelSpec(s.name, s.kind, s.unit, s.source)
+        g = GroupAligner(grid, [spec], lambda rows, n=s.name: {n: rows["v"]}, max_gap_s, duplicates)
+        g.push(s.t_ns, {"v": s.values})
+        groups.append(g)
+    n, columns, stats = assemble(groups)
+    return grid.t0_ns, grid.times(0, n), columns, stats

@@ -66,12 +66,6 @@ def systemtime_to_ns(st: tuple[int, ...]) -> int | None:
     return int(dt.timestamp()) * 1_000_000_000 + st[7] * 1_000_000
 
 
-def _u(b: np.ndarray, offsets: np.ndarray, nbytes: int, dtype: str) -> np.ndarray:
-    """Little-endian unsigned integers of ``nbytes`` gathered at each offset of ``b``."""
-    idx = offsets[:, None] + np.arange(nbytes)
-    return np.ascontiguousarray(b[idx]).view(dtype).ravel()
-
-
 def find_objects(b: np.ndarray) -> tuple[np.ndarray, int]:
     """Positions of the complete inner objects of buffer ``b`` and where its unparsed tail starts.
 
@@ -90,7 +84,7 @@ def find_objects(b: np.ndarray) -> tuple[np.ndarray, int]:
         raise BlfDamage(0)
     whole = cand[cand + 16 <= n]
     if whole.size:
-        sizes = _u(b, whole + 8, 4, "<u4").astype(np.int64)
+        sizes = _Buf(b).u(whole + 8, 4).astype(np.int64)
         ends = whole + sizes
         gaps = whole[1:] - ends[:-1]
         if np.all((gaps >= 0) & (gaps < 8)) and np.all((sizes >= 16) & (sizes <= MAX_OBJECT_BYTES)):
@@ -231,54 +225,92 @@ class BlfReader:
                     pos, cut = _walk_until(b, int(exc.args[0]))
                     self._stop(f"inconsistent object stream (about {len(buf) - int(exc.args[0])} bytes "
                                f"before byte {self.bytes_done})")
-                    batch = self._frames(b, pos, start)
-                    if len(batch):
-                        yield batch
+                    yield from self._frames(b, pos, start)
                     return
                 tail = buf[cut:]
-                batch = self._frames(b, pos, start)
-                if len(batch):
-                    yield batch
+                yield from self._frames(b, pos, start)
             if len(tail) >= 16 and not self.report.truncated:
                 self._stop("file ends inside an object (last container incomplete)")
 
-    def _frames(self, b: np.ndarray, pos: np.ndarray, start_ns: int) -> FrameBatch:
+    def _frames(self, b: np.ndarray, pos: np.ndarray, start_ns: int) -> list[FrameBatch]:
+        """Frames of the objects at ``pos``: one batch per object kind, time order within each."""
         rep = self.report
         if pos.size == 0:
-            return FrameBatch.empty()
-        otype = _u(b, pos + 12, 4, "<u4")
-        hver = _u(b, pos + 6, 2, "<u2")
-        is_err = np.isin(otype, ERROR_TYPES)
+            return []
+        buf = _Buf(b)
+        otype = buf.u(pos + 12, 4)
+        hver = buf.u(pos + 6, 2)
+        is_err = (otype == CAN_ERROR) | (otype == CAN_ERROR_EXT)
         rep.error_frames += int(is_err.sum())
-        known = np.isin(otype, (CAN_MESSAGE, CAN_MESSAGE2, CAN_FD_MESSAGE, CAN_FD_MESSAGE_64))
+        known = ((otype == CAN_MESSAGE) | (otype == CAN_MESSAGE2) | (otype == CAN_FD_MESSAGE)
+                 | (otype == CAN_FD_MESSAGE_64))
         rep.other_objects += int((~known & ~is_err).sum())
         keep = known & ((hver == 1) | (hver == 2))
         if (known & ~keep).any():
             rep.warnings.append(f"{int((known & ~keep).sum())} objects with unknown header version skipped")
-        parts = []
+        out = []
         for kinds, fn in (((CAN_MESSAGE, CAN_MESSAGE2), _classic), ((CAN_FD_MESSAGE,), _fd),
                           ((CAN_FD_MESSAGE_64,), _fd64)):
-            sel = keep & np.isin(otype, kinds)
+            sel = keep & ((otype == kinds[0]) | (otype == kinds[-1]))
             if not sel.any():
                 continue
             p = pos[sel]
-            order = np.flatnonzero(sel)
-            flags = _u(b, p + 16, 4, "<u4")
-            ts = _u(b, p + 24, 8, "<u8").astype(np.int64)
+            flags = buf.u(p + 16, 4)
+            ts = buf.u(p + 24, 8).view(np.int64)
             t_ns = start_ns + np.where(flags == 1, ts * 10_000, ts)
             payload = p + np.where(hver[sel] == 1, 32, 40)
-            cols = fn(b, p, payload)
+            cols = fn(buf, p, payload)
             remote = cols.pop("remote")
-            rep.remote_frames += int(remote.sum())
-            ok = ~remote
-            parts.append((order[ok], FrameBatch(t_ns=t_ns[ok], **{k: v[ok] for k, v in cols.items()})))
-        if not parts:
-            return FrameBatch.empty()
-        order = np.concatenate([o for o, _ in parts])
-        batch = FrameBatch.concat([fb for _, fb in parts])
-        batch = batch.take(np.argsort(order, kind="stable"))
-        rep.data_frames += len(batch)
-        return batch
+            n_remote = int(remote.sum())
+            rep.remote_frames += n_remote
+            if n_remote:
+                ok = ~remote
+                batch = FrameBatch(t_ns=t_ns[ok], **{k: v[ok] for k, v in cols.items()})
+            else:
+                batch = FrameBatch(t_ns=t_ns, **cols)
+            rep.data_frames += len(batch)
+            out.append(batch)
+        return out
+
+
+class _Buf:
+    """A working buffer with little-endian integer views at each byte alignment.
+
+    Gathering ``u4`` values at arbitrary offsets through a view of the right alignment is
+    one fancy index, several times cheaper than gathering bytes and reassembling them.
+    """
+
+    def __init__(self, b: np.ndarray):
+        self.b = b
+        self._views: dict[tuple[int, int], np.ndarray] = {}
+
+    def _view(self, nbytes: int, k: int) -> np.ndarray:
+        v = self._views.get((nbytes, k))
+        if v is None:
+            count = (self.b.size - k) // nbytes
+            v = self._views[(nbytes, k)] = np.frombuffer(self.b.data, f"<u{nbytes}", count=count, offset=k)
+        return v
+
+    def u(self, offsets: np.ndarray, nbytes: int) -> np.ndarray:
+        if offsets.size == 0:
+            return np.empty(0, f"<u{nbytes}")
+        r = offsets % nbytes
+        r0 = int(r[0])
+        if np.all(r == r0):
+            return self._view(nbytes, r0)[(offsets - r0) // nbytes]
+        out = np.empty(offsets.size, f"<u{nbytes}")
+        for k in range(nbytes):
+            m = r == k
+            if m.any():
+                out[m] = self._view(nbytes, k)[(offsets[m] - k) // nbytes]
+        return out
+
+    def rows(self, offsets: np.ndarray, width: int) -> np.ndarray:
+        """``width`` bytes (a multiple of 8) at each offset, as an (n, width) uint8 array."""
+        words = np.empty((offsets.size, width // 8), np.uint64)
+        for i in range(width // 8):
+            words[:, i] = self.u(offsets + 8 * i, 8)
+        return words.view(np.uint8).reshape(offsets.size, width)
 
 
 def _walk_until(b: np.ndarray, damage_at: int) -> tuple[np.ndarray, int]:
@@ -297,52 +329,69 @@ def _walk_until(b: np.ndarray, damage_at: int) -> tuple[np.ndarray, int]:
     return pos, cut
 
 
-def _classic(b: np.ndarray, p: np.ndarray, q: np.ndarray) -> dict:
+def _classic(buf: _Buf, p: np.ndarray, q: np.ndarray) -> dict:
     """CAN_MESSAGE / CAN_MESSAGE2: channel u16, flags u8, dlc u8, id u32, data[8]."""
-    raw_id = _u(b, q + 4, 4, "<u4")
-    dlc = b[q + 3]
+    head = buf.u(q, 4)  # channel | flags << 16 | dlc << 24
+    raw_id = buf.u(q + 4, 4)
+    dlc = (head >> 24).astype(np.uint8)
+    length = np.minimum(dlc, 8)
     return dict(
         can_id=raw_id & 0x1FFFFFFF, extended=(raw_id & 0x80000000) != 0,
-        bus=_u(b, q, 2, "<u2"), length=np.minimum(dlc, 8).astype(np.uint8),
-        fd=np.zeros(p.size, bool), data=_mask_bytes(b[q[:, None] + 8 + np.arange(8)], np.minimum(dlc, 8)),
-        remote=(b[q + 2] & 0x80) != 0,
+        bus=(head & 0xFFFF).astype(np.uint16), length=length, fd=np.zeros(p.size, bool),
+        data=_mask_bytes(buf.rows(q + 8, 8), length), remote=(head & 0x800000) != 0,
     )
 
 
-def _fd(b: np.ndarray, p: np.ndarray, q: np.ndarray) -> dict:
+def _fd(buf: _Buf, p: np.ndarray, q: np.ndarray) -> dict:
     """CAN_FD_MESSAGE: channel u16, flags u8, dlc u8, id u32, frame_len u32, bits u8,
     fd_flags u8, valid_bytes u8, 5 pad, data[64]."""
-    raw_id = _u(b, q + 4, 4, "<u4")
-    valid = np.minimum(b[q + 14], 64)
+    head = buf.u(q, 4)
+    raw_id = buf.u(q + 4, 4)
+    word = buf.u(q + 12, 4)  # bit_count | fd_flags << 8 | valid_bytes << 16
+    valid = np.minimum((word >> 16) & 0xFF, 64).astype(np.uint8)
     return dict(
         can_id=raw_id & 0x1FFFFFFF, extended=(raw_id & 0x80000000) != 0,
-        bus=_u(b, q, 2, "<u2"), length=valid.astype(np.uint8), fd=(b[q + 13] & 0x1) != 0,
-        data=_mask_bytes(b[q[:, None] + 20 + np.arange(64)], valid), remote=(b[q + 2] & 0x80) != 0,
+        bus=(head & 0xFFFF).astype(np.uint16), length=valid, fd=((word >> 8) & 0x1) != 0,
+        data=_mask_bytes(buf.rows(q + 20, _width(valid)), valid), remote=(head & 0x800000) != 0,
     )
 
 
-def _fd64(b: np.ndarray, p: np.ndarray, q: np.ndarray) -> dict:
+def _fd64(buf: _Buf, p: np.ndarray, q: np.ndarray) -> dict:
     """CAN_FD_MESSAGE_64 (struct ``<BBBBLLLLLLLHBBL``, 40 bytes, then the data).
 
     As python-can (its issue 1905): the data field may hold fewer than ``valid_bytes``
     bytes; the missing ones read as zero, as in CANoe.
     """
-    raw_id = _u(b, q + 4, 4, "<u4")
-    flags = _u(b, q + 12, 4, "<u4")
-    valid = b[q + 2].astype(np.int64)
-    obj_size = _u(b, p + 8, 4, "<u4").astype(np.int64)
-    header_size = _u(b, p + 4, 2, "<u2").astype(np.int64)
+    b = buf.b
+    head = buf.u(q, 4)  # channel | dlc << 8 | valid << 16 | tx_count << 24
+    raw_id = buf.u(q + 4, 4)
+    flags = buf.u(q + 12, 4)
+    valid = ((head >> 16) & 0xFF).astype(np.int64)
+    obj_size = buf.u(p + 8, 4).astype(np.int64)
+    header_size = buf.u(p + 4, 2).astype(np.int64)
     ext_off = b[q + 35].astype(np.int64)
     room = np.where(ext_off != 0, ext_off, obj_size) - header_size - 40
     present = np.clip(np.minimum(valid, room), 0, 64)
-    idx = np.minimum(q[:, None] + 40 + np.arange(64), b.shape[0] - 1)
+    idx = np.minimum(q[:, None] + 40 + np.arange(_width(valid)), b.shape[0] - 1)
     return dict(
         can_id=raw_id & 0x1FFFFFFF, extended=(raw_id & 0x80000000) != 0,
-        bus=b[q].astype(np.uint16), length=np.minimum(valid, 64).astype(np.uint8),
+        bus=(head & 0xFF).astype(np.uint16), length=np.minimum(valid, 64).astype(np.uint8),
         fd=(flags & 0x1000) != 0, data=_mask_bytes(b[idx], present), remote=(flags & 0x0010) != 0,
     )
 
 
+def _width(valid: np.ndarray) -> int:
+    """Batch payload width: the longest valid length, rounded up to 8 bytes."""
+    longest = int(valid.max(initial=0))
+    return max(8, min(64, (longest + 7) // 8 * 8))
+
+
+_BYTE_MASKS = (np.arange(64)[None, :] < np.arange(65)[:, None]).astype(np.uint8) * np.uint8(0xFF)
+
+
 def _mask_bytes(data: np.ndarray, n_valid: np.ndarray) -> np.ndarray:
-    """Zero every byte at or beyond each row's valid length."""
-    return np.where(np.arange(data.shape[1]) < np.asarray(n_valid)[:, None], data, 0).astype(np.uint8)
+    """Zero every byte at or beyond each row's valid length (untouched when all are full)."""
+    n_valid = np.asarray(n_valid)
+    if n_valid.size == 0 or int(n_valid.min()) >= data.shape[1]:
+        return data
+    return data & _BYTE_MASKS[np.minimum(n_valid, 64)][:, : data.shape[1]]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import difflib
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -115,36 +116,39 @@ class SignalPlan:
             unit=sig.unit or "", choices=choices, is_multiplexer=bool(sig.is_multiplexer),
         )
 
-    def raw(self, data: np.ndarray) -> np.ndarray:
-        """Raw integer field (uint64) of every row of ``data`` (rows long enough)."""
-        cols = data[:, self.byte0:self.byte0 + self.nbytes].astype(np.uint64)
-        mask = np.uint64((1 << self.length) - 1)
-        if self.nbytes <= 8:
-            acc = np.zeros(data.shape[0], np.uint64)
-            for j in range(self.nbytes):
-                k = (self.nbytes - 1 - j) if self.big_endian else j
-                acc |= cols[:, j] << np.uint64(8 * k)
-            return (acc >> np.uint64(self.shift)) & mask
-        # 9-byte span (long unaligned signal): Python integers, rare.
-        out = np.empty(data.shape[0], np.uint64)
-        order = "big" if self.big_endian else "little"
-        m = (1 << self.length) - 1
-        for i, row in enumerate(data[:, self.byte0:self.byte0 + self.nbytes]):
-            out[i] = (int.from_bytes(row.tobytes(), order) >> self.shift) & m
-        return out
+    def raw(self, le: np.ndarray, be: np.ndarray) -> np.ndarray:
+        """Raw field (uint64) of every row, from the payload seen as 64-bit words.
+
+        ``le[:, w]``: bytes ``8w..8w+7`` as a little-endian integer; ``be[:, w]``: the same
+        bytes big-endian.  A field inside one word is one shift and mask; a field
+        straddling two words joins the two parts.
+        """
+        n = self.length
+        mask = np.uint64((1 << n) - 1)
+        if not self.big_endian:
+            start = self.byte0 * 8 + self.shift  # LSB position, Intel numbering
+            w, s = divmod(start, 64)
+            if s + n <= 64:
+                return (le[:, w] >> np.uint64(s)) & mask
+            return ((le[:, w] >> np.uint64(s)) | (le[:, w + 1] << np.uint64(64 - s))) & mask
+        m0 = self.byte0 * 8 + (8 * self.nbytes - self.shift - n)  # MSB, network (msb-first) numbering
+        w, r = divmod(m0, 64)
+        if r + n <= 64:
+            return (be[:, w] >> np.uint64(64 - r - n)) & mask
+        nh = 64 - r
+        nl = n - nh
+        return (((be[:, w] & np.uint64((1 << nh) - 1)) << np.uint64(nl)) | (be[:, w + 1] >> np.uint64(64 - nl))) & mask
 
     def physical(self, raw: np.ndarray) -> np.ndarray:
+        """Signed / float interpretation, then ``raw * scale + offset`` in float64."""
         if self.is_float:
             if self.length == 32:
                 value = raw.astype(np.uint32).view(np.float32).astype(np.float64)
             else:
                 value = raw.view(np.float64).copy()
         elif self.signed:
-            value = raw.view(np.int64).copy()
-            if self.length < 64:
-                neg = (raw >> np.uint64(self.length - 1)) & np.uint64(1) == 1
-                value = np.where(neg, value - (1 << self.length), value)
-            value = value.astype(np.float64)
+            k = np.uint64(64 - self.length)  # sign-extend: shift up, arithmetic shift down
+            value = ((raw << k).view(np.int64) >> np.int64(k)).astype(np.float64)
         else:
             value = raw.astype(np.float64)
         if self.scale != 1.0 or self.offset != 0.0:
@@ -161,13 +165,19 @@ class MessagePlan:
     signals: list[SignalPlan]
     senders: list[str] = field(default_factory=list)
 
+    @property
+    def need_bytes(self) -> int:
+        """Bytes a frame must carry for every signal to decode."""
+        return max((s.need_bytes for s in self.signals), default=0)
+
     @classmethod
     def from_cantools(cls, msg) -> "MessagePlan":
         return cls(msg.name, int(msg.frame_id), bool(msg.is_extended_frame), int(msg.length),
                    [SignalPlan.from_cantools(s) for s in msg.signals], list(msg.senders or []))
 
-    def decode(self, data: np.ndarray, lengths: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
-        """Physical values of every signal for the given frames, NaN where absent.
+    def decode(self, data: np.ndarray, lengths: np.ndarray,
+               names: set[str] | None = None) -> tuple[dict[str, np.ndarray], int]:
+        """Physical values of the signals (all, or ``names``) for the given frames, NaN where absent.
 
         Returns ``(values, short_frames)`` where ``short_frames`` counts frames too short
         for at least one signal.
@@ -176,16 +186,17 @@ class MessagePlan:
         raws: dict[str, np.ndarray] = {}
         fits: dict[str, np.ndarray] = {}
         valid: dict[str, np.ndarray] = {}
-        width = data.shape[1]
+        words = max(1, -(-max(data.shape[1], self.need_bytes) // 8))
+        if data.shape[1] != words * 8 or not data.flags.c_contiguous:
+            padded = np.zeros((data.shape[0], words * 8), np.uint8)
+            padded[:, :data.shape[1]] = data
+            data = padded
+        le = data.view("<u8")
+        be = le.byteswap()
 
         def raw_of(s: SignalPlan) -> np.ndarray:
             if s.name not in raws:
-                if s.need_bytes > width:
-                    padded = np.zeros((data.shape[0], s.need_bytes), np.uint8)
-                    padded[:, :width] = data
-                    raws[s.name] = s.raw(padded)
-                else:
-                    raws[s.name] = s.raw(data)
+                raws[s.name] = s.raw(le, be)
                 fits[s.name] = lengths >= s.need_bytes
             return raws[s.name]
 
@@ -207,6 +218,8 @@ class MessagePlan:
         values = {}
         short = np.zeros(data.shape[0], bool)
         for s in self.signals:
+            if names is not None and s.name not in names:
+                continue
             ok = valid_of(s)
             short |= ~fits[s.name]
             v = s.physical(raws[s.name])
@@ -226,11 +239,18 @@ class DecodedMessage:
     choices: dict[str, dict[int, str]]
 
 
+Sink = Callable[["MessagePlan", int, np.ndarray, np.ndarray, np.ndarray], None]
+
+
 class DbcDecoder:
-    """Streaming decoder: ``feed`` frame batches, then ``result()`` per (message, bus)."""
+    """Streaming frame router: ``feed`` frame batches; the frames of each DBC message go to
+    ``sink(plan, bus, t_ns, data, lengths)`` (still encoded: the aligner decodes them when it
+    processes), or, with ``keep=True``, are decoded and kept for ``result()``.  Without
+    either it only counts (``vehest info``).
+    """
 
     def __init__(self, databases, j1939: bool = False, buses: list[int] | None = None,
-                 only: set[str] | None = None):
+                 only: set[str] | None = None, sink: Sink | None = None, keep: bool = False):
         self.j1939 = j1939
         self.buses = None if buses is None else np.asarray(sorted(buses), np.uint16)
         self.plans: dict[tuple[int, bool], MessagePlan] = {}
@@ -245,6 +265,9 @@ class DbcDecoder:
                     fid = int(pgn_of(fid))
                 self.plans[(fid, plan.extended)] = plan
                 self.by_name[plan.name] = plan
+        self.sink = sink
+        self.keep = keep
+        self.seen_slots: dict[tuple[str, int], int] = {}
         self._t: dict[tuple[str, int], list[np.ndarray]] = {}
         self._v: dict[tuple[str, int], dict[str, list[np.ndarray]]] = {}
         self.frames_seen = 0
@@ -276,11 +299,18 @@ class DbcDecoder:
                 uk = (int(batch.can_id[rows[0]]) if not self.j1939 else fid_k, ext_k, bus_k)
                 self.unknown_ids[uk] = self.unknown_ids.get(uk, 0) + int(e - a)
                 continue
-            values, short = plan.decode(batch.data[rows], batch.length[rows])
             self.frames_decoded += int(e - a)
+            slot = (plan.name, bus_k)
+            self.seen_slots[slot] = self.seen_slots.get(slot, 0) + int(e - a)
+            lengths = batch.length[rows]
+            short = int((lengths < plan.need_bytes).sum())
             if short:
                 self.short_frames[plan.name] = self.short_frames.get(plan.name, 0) + short
-            slot = (plan.name, bus_k)
+            if self.sink is not None:
+                self.sink(plan, bus_k, batch.t_ns[rows], batch.data[rows], lengths)
+            if not self.keep:
+                continue
+            values, _ = plan.decode(batch.data[rows], lengths)
             self._t.setdefault(slot, []).append(batch.t_ns[rows])
             store = self._v.setdefault(slot, {s.name: [] for s in plan.signals})
             for name, v in values.items():

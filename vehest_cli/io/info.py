@@ -8,7 +8,7 @@ import numpy as np
 
 from ..config import Config
 from .frames import FrameBatch
-from .ingest import read_log
+from .read import read_log
 
 
 class IdCounter:
@@ -69,11 +69,13 @@ def log_info(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
         topics.append({"topic": topic, "count": count, "rate_hz": round(rate, 3),
                        "schema": td.schema if td else None, "encoding": td.encoding if td else None,
                        "fields": len(td.fields) if td else 0})
-    span = content.time_span_ns()
-    if counter.stats:
-        firsts = [v[1] for v in counter.stats.values()]
-        lasts = [v[2] for v in counter.stats.values()]
-        span = (min(firsts + ([span[0]] if span else [])), max(lasts + ([span[1]] if span else [])))
+    firsts = [v[1] for v in counter.stats.values()]
+    lasts = [v[2] for v in counter.stats.values()]
+    for td in content.topics.values():
+        if td.t_ns.size:
+            firsts.append(int(td.t_ns.min()))
+            lasts.append(int(td.t_ns.max()))
+    span = (min(firsts), max(lasts)) if firsts else None
     out = {
         "file": str(path), "format": rep.format,
         "duration_s": round((span[1] - span[0]) / 1e9, 6) if span else 0.0,

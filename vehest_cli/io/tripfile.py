@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from ..errors import LogFormatError
 
@@ -27,12 +26,26 @@ META_KEY = b"vehest"
 
 @dataclass
 class TripTable:
-    data: pd.DataFrame
+    """Columns (``t`` first, float64 numpy arrays) and metadata; ``data`` is the pandas view."""
+
+    columns: dict[str, np.ndarray]
     meta: dict = field(default_factory=dict)
 
     @property
     def channels(self) -> list[str]:
-        return [c for c in self.data.columns if c != "t"]
+        return [c for c in self.columns if c != "t"]
+
+    def __len__(self) -> int:
+        return int(self.columns["t"].size) if "t" in self.columns else 0
+
+    @property
+    def data(self):
+        """The table as a pandas DataFrame (built on first use)."""
+        if getattr(self, "_df", None) is None:
+            import pandas as pd
+
+            self._df = pd.DataFrame(self.columns, copy=False)
+        return self._df
 
 
 def atomic_write_bytes(path: Path, writer) -> None:
@@ -56,11 +69,10 @@ def write_trip(trip: TripTable, path: str | Path) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.Table.from_pandas(trip.data, preserve_index=False)
-    meta = dict(table.schema.metadata or {})
-    meta[META_KEY] = json.dumps({"schema": SCHEMA, **trip.meta}, default=_json_default).encode()
+    table = pa.table(trip.columns)
+    meta = {META_KEY: json.dumps({"schema": SCHEMA, **trip.meta}, default=_json_default).encode()}
     table = table.replace_schema_metadata(meta)
-    atomic_write_bytes(Path(path), lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+    atomic_write_bytes(Path(path), lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=False))
 
 
 def read_trip(path: str | Path) -> TripTable:
@@ -72,10 +84,10 @@ def read_trip(path: str | Path) -> TripTable:
         raise LogFormatError(f"{path}: not a readable parquet trip table: {exc}") from None
     raw = (table.schema.metadata or {}).get(META_KEY)
     meta = json.loads(raw) if raw else {}
-    df = table.to_pandas()
-    if "t" not in df.columns:
+    if "t" not in table.column_names:
         raise LogFormatError(f"{path}: parquet file has no 't' column; write it with 'vehest ingest'")
-    return TripTable(df, meta)
+    columns = {name: table.column(name).to_numpy() for name in table.column_names}
+    return TripTable(columns, meta)
 
 
 def _json_default(o):

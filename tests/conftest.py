@@ -1,0 +1,41 @@
+"""Shared fixtures: third-party files from ../shared/realdata and demo logs made once per run."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+REALDATA = Path(os.environ.get("VEHEST_REALDATA", REPO.parent / "shared" / "realdata"))
+DEMO_DBC = REPO / "configs" / "vehest_demo.dbc"
+DEFAULT_CONFIG = REPO / "configs" / "default.yaml"
+
+
+def realdata(*parts: str) -> Path:
+    p = REALDATA.joinpath(*parts)
+    if not p.exists():
+        pytest.skip(f"third-party test files not found at {p} (set VEHEST_REALDATA to ../shared/realdata)")
+    return p
+
+
+@pytest.fixture(scope="session")
+def demo_frames():
+    from vehest_cli.sim.demo_bus import demo_frames as make
+
+    return make(duration_s=20.0, seed=5)
+
+
+@pytest.fixture(scope="session")
+def demo_logs(tmp_path_factory, demo_frames):
+    """The same 20 s demo drive as BLF, ASC and MCAP."""
+    from vehest_cli.sim.demo_bus import WRITERS
+
+    d = tmp_path_factory.mktemp("demo")
+    out = {}
+    for suffix, write in WRITERS.items():
+        p = d / f"drive{suffix}"
+        write(demo_frames, p)
+        out[suffix.lstrip(".")] = p
+    return out

@@ -1,0 +1,99 @@
+"""Reading a log: CAN frames streamed through the DBC decoder, MCAP topics decoded."""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from pathlib import Path
+
+from ..config import Config
+from ..errors import MissingChannelError
+from .dbc import DbcDecoder, load_databases
+from .formats import open_reader
+
+Progress = Callable[[int, int], None]  # (bytes_done, bytes_total)
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class LogContent:
+    """What reading one log left behind: the decoder's counts, MCAP topics, reader counts."""
+
+    def __init__(self, path: Path, reader, decoder: DbcDecoder | None, t0_ns: int | None):
+        self.path = path
+        self.reader = reader
+        self.decoder = decoder
+        self.topics = getattr(reader, "topics", {})
+        self.report = reader.report
+        self.t0_ns = t0_ns
+
+
+def check_mapping_against_dbc(config: Config, decoder: DbcDecoder) -> None:
+    """Before any reading: every ``signal:`` mapping must name a signal the DBC defines."""
+    for name, m in config.channels.items():
+        if m.signal is None:
+            continue
+        msg, sig = m.signal.split(".")
+        plan = decoder.by_name.get(msg)
+        if plan is None or sig not in {s.name for s in plan.signals}:
+            close = decoder.closest(m.signal)
+            hint = f"; closest in the DBC: {', '.join(close)}" if close else ""
+            raise MissingChannelError(f"channels.{name}: signal '{m.signal}' is not in the DBC files{hint}")
+
+
+def read_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), progress: Progress | None = None,
+             frame_hook: Callable | None = None, sink=None, on_start: Callable[[int], None] | None = None,
+             keep: bool = False) -> LogContent:
+    """Read a log, streaming CAN frames through the DBC decoder into ``sink``.
+
+    ``on_start(t0_ns)`` is called once, before the first frame reaches the sink, with the
+    earliest time of the first batch (CAN logs) or of the whole file (MCAP, read at once).
+    """
+    path = Path(path)
+    dbc_paths = list(config.sources.dbc) + [Path(p) for p in extra_dbc]
+    decoder = None
+    if dbc_paths:
+        decoder = DbcDecoder(load_databases(dbc_paths), j1939=config.sources.j1939, buses=config.sources.buses,
+                             sink=sink, keep=keep)
+        check_mapping_against_dbc(config, decoder)
+    reader = open_reader(path, time_base=config.sources.mcap_time)
+    total = getattr(reader, "bytes_total", 0)
+    t0 = None
+    if hasattr(reader, "read"):  # MCAP: whole-file read, then frames
+        reader.read(progress=(lambda d: progress(reader.bytes_done, total)) if progress else None)
+        firsts = [int(b.t_ns.min()) for b in reader.frames if len(b)]
+        firsts += [int(td.t_ns.min()) for td in reader.topics.values() if td.t_ns.size]
+        if firsts:
+            t0 = min(firsts)
+            if on_start:
+                on_start(t0)
+    for batch in reader:
+        if t0 is None and len(batch):
+            t0 = int(batch.t_ns.min())
+            if on_start:
+                on_start(t0)
+        if frame_hook is not None:
+            frame_hook(batch)
+        if decoder is not None:
+            decoder.feed(batch)
+        if progress is not None:
+            progress(reader.bytes_done, total)
+    if progress is not None:
+        progress(total, total)
+    return LogContent(path, reader, decoder, t0)
+
+
+def decoder_stats(decoder: DbcDecoder | None) -> dict:
+    if decoder is None:
+        return {}
+    return {
+        "frames_seen": decoder.frames_seen, "frames_decoded": decoder.frames_decoded,
+        "short_frames": dict(decoder.short_frames),
+        "unknown_ids": {f"0x{k[0]:X}{'x' if k[1] else ''}@bus{k[2]}": v for k, v in sorted(decoder.unknown_ids.items())},
+    }
