@@ -320,8 +320,7 @@ class GroupAligner:
                 st.chunks.append((k_from, plan.values(vc, st.spec.kind, st.rate_hz)))
                 st.k_done = k_to
             if st.k_done is not None:
-                back = min(margin, self.gap_ns + raw_period)
-                need = int(self.grid.t0_ns + st.k_done * self.grid.step_ns - back)
+                need = int(self.grid.t0_ns + st.k_done * self.grid.step_ns - margin)
                 i = max(0, int(np.searchsorted(tc, need)) - 1)
                 need = int(tc[i])
             else:

@@ -3,7 +3,8 @@
 ASC is text, rarely the bulk of a fleet's data, and its dialects (locales, CANoe versions,
 missing ``Begin Triggerblock``) are what python-can's parser already handles, so it is
 used as is.  ``.asc.gz`` is read through ``gzip``.  Timestamps: python-can gives float
-seconds; they are rounded to int64 ns here (ASC itself stores microseconds or nanoseconds).
+seconds relative to the ``date`` line; vehest adds that absolute start (milliseconds in the
+header) as int64 ns, so long logs keep their microseconds.
 """
 
 from __future__ import annotations
@@ -32,6 +33,17 @@ class _CountingText(io.TextIOWrapper):
         return line
 
 
+def _start_ns(reader) -> int:
+    """Absolute start from the ASC ``date`` line (millisecond resolution), 0 when absent."""
+    date = getattr(reader, "date", None)
+    if not date:
+        return 0
+    try:
+        return int(round(reader._datetime_to_timestamp(date) * 1000)) * 1_000_000
+    except Exception:  # python-can raises on dates it cannot parse
+        return 0
+
+
 class AscReader:
     format = "asc"
 
@@ -51,7 +63,7 @@ class AscReader:
         logging.getLogger("can.io.asc").setLevel(logging.ERROR)
         text = self._open()
         try:
-            reader = can.ASCReader(text)
+            reader = can.ASCReader(text)  # relative seconds: small floats keep microseconds exactly
             rows: list = []
             it = iter(reader)
             while True:
@@ -64,6 +76,8 @@ class AscReader:
                     self.report.warnings.append(
                         f"{self.path.name}: reading stopped at line {text.lineno}: {exc}; frames before it were kept")
                     break
+                if self.report.start_ns is None:
+                    self.report.start_ns = _start_ns(reader)
                 if msg.is_error_frame:
                     self.report.error_frames += 1
                     continue
@@ -91,7 +105,8 @@ class AscReader:
         chan = [m.channel for m in msgs]
         bus = np.array([(c + 1) if isinstance(c, int) else 1 for c in chan], np.uint16)
         batch = FrameBatch(
-            t_ns=np.round(np.array([m.timestamp for m in msgs], np.float64) * 1e9).astype(np.int64),
+            t_ns=(self.report.start_ns or 0)
+            + np.round(np.array([m.timestamp for m in msgs], np.float64) * 1e9).astype(np.int64),
             can_id=np.array([m.arbitration_id for m in msgs], np.uint32),
             extended=np.array([m.is_extended_id for m in msgs], bool), bus=bus,
             length=np.array([len(m.data) for m in msgs], np.uint8),

@@ -162,6 +162,8 @@ class McapLog:
                 schema_name = schema_name or "vehest.CanFrame"
             elif enc == "json":
                 rows_fields, raw_rows = self._decode_json(p.payloads)
+            elif enc == "cdr" and schema_name not in CAN_SCHEMAS:
+                rows_fields, raw_rows = self._decode_cdr(schema, p.payloads), None
             elif enc in ("cdr", "protobuf"):
                 raw_rows = self._decode_objects(enc, schema, p.payloads)
                 rows_fields = None
@@ -200,7 +202,26 @@ class McapLog:
             objs = [json.loads(pl) for pl in payloads]
             return _columns([_flat(o) for o in objs]), objs
 
-    def _decode_objects(self, enc: str, schema, payloads: list[bytes]) -> list:
+    def _decode_cdr(self, schema, payloads: list[bytes]) -> dict[str, np.ndarray]:
+        """ROS 2 CDR: columnar where the layout repeats (see ``cdr_columns``), else per message."""
+        from .cdr_columns import decode_columns
+
+        decoder = self._decoder("cdr", schema)
+        text = schema.data.decode("utf-8", "replace")
+        columns, handled = decode_columns(text, payloads, reference=lambda pl: _flat(decoder(pl)))
+        rest = np.flatnonzero(~handled)
+        if rest.size:
+            slow = _columns([_flat(decoder(payloads[i])) for i in rest])
+            for k, v in slow.items():
+                if k not in columns:
+                    columns[k] = np.full(len(payloads), np.nan)
+                columns[k][rest] = v
+        return columns
+
+    def _decoder(self, enc: str, schema):
+        import contextlib
+        import io
+
         if enc == "cdr":
             from mcap_ros2.decoder import DecoderFactory
         else:
@@ -208,9 +229,14 @@ class McapLog:
                 from mcap_protobuf.decoder import DecoderFactory
             except ImportError:
                 raise RuntimeError("protobuf topics need 'pip install mcap-protobuf-support'") from None
-        decoder = DecoderFactory().decoder_for(enc, schema)
+        with contextlib.redirect_stdout(io.StringIO()):  # mcap_ros2 prints schema errors
+            decoder = DecoderFactory().decoder_for(enc, schema)
         if decoder is None:
             raise RuntimeError(f"no decoder for schema '{getattr(schema, 'name', '?')}'")
+        return decoder
+
+    def _decode_objects(self, enc: str, schema, payloads: list[bytes]) -> list:
+        decoder = self._decoder(enc, schema)
         return [decoder(pl) for pl in payloads]
 
     def _can_frames(self, topic: str, log_ns: np.ndarray, objs, fields) -> None:

@@ -218,3 +218,47 @@ def main(argv: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def write_mcap_ros2(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S, imu_hz: float = 100.0) -> None:
+    """ROS 2 (CDR) recording: ``/imu`` as ``sensor_msgs/msg/Imu``, classic CAN frames on ``/can/rx``
+    as ``can_msgs/msg/Frame`` (CAN FD frames do not fit that message and are left out)."""
+    from mcap_ros2.writer import Writer
+
+    from .ros2_msgs import CAN_FRAME, IMU
+
+    start_ns = int(start_s * 1e9)
+    with open(path, "wb") as f:
+        w = Writer(f)
+        imu = w.register_msgdef("sensor_msgs/msg/Imu", IMU)
+        can_schema = w.register_msgdef("can_msgs/msg/Frame", CAN_FRAME)
+        dur = frames.truth["duration_s"]
+        rng = np.random.default_rng(frames.truth["seed"] + 11)
+        events = []
+        for k in range(int(dur * imu_hz)):
+            events.append((int(k * 1e9 / imu_hz), 0, k))
+        for i, t in enumerate(frames.t_ns.tolist()):
+            if not frames.fd[i]:
+                events.append((t, 1, i))
+        events.sort()
+        zero9 = [0.0] * 9
+        for t, kind, i in events:
+            stamp = start_ns + t
+            header = {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}, "frame_id": "base_link"}
+            if kind == 0:
+                msg = {"header": header, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                       "orientation_covariance": zero9,
+                       "angular_velocity": {"x": float(rng.normal(0, 0.01)), "y": float(rng.normal(0, 0.01)),
+                                            "z": float(np.sin(i / 300))},
+                       "angular_velocity_covariance": zero9,
+                       "linear_acceleration": {"x": float(np.cos(i / 500)), "y": float(rng.normal(0, 0.1)),
+                                               "z": G0 + float(rng.normal(0, 0.3))},
+                       "linear_acceleration_covariance": zero9}
+                w.write_message("/imu", imu, msg, log_time=stamp + 1_000_000, publish_time=stamp)
+            else:
+                d = frames.data[i]
+                msg = {"header": header, "id": int(frames.can_id[i]), "is_rtr": False,
+                       "is_extended": bool(frames.extended[i]), "is_error": False, "dlc": len(d),
+                       "data": list(d.ljust(8, b"\0"))}
+                w.write_message("/can/rx", can_schema, msg, log_time=stamp, publish_time=stamp)
+        w.finish()

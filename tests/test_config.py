@@ -1,0 +1,57 @@
+"""Config loading: validation messages name the key path; units convert correctly."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from vehest_cli.channels import G0, unit_conversion
+from vehest_cli.config import load_config
+from vehest_cli.errors import ConfigError
+
+from .conftest import DEFAULT_CONFIG
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "c.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_default_config_loads_and_resolves_dbc_relative_to_file():
+    cfg = load_config(DEFAULT_CONFIG)
+    assert cfg.sources.dbc[0].is_file()
+    assert cfg.channels["speed"].signal == "VEHICLE_CCVS.VehSpeed"
+
+
+@pytest.mark.parametrize("text,fragment", [
+    ("resample:\n  rate_hz: 0\n", "resample.rate_hz"),
+    ("resampel:\n  rate_hz: 100\n", "resampel"),
+    ("channels:\n  speeed: {signal: A.B}\n", "did you mean speed"),
+    ("channels:\n  speed: {signal: AB}\n", "MESSAGE.SIGNAL"),
+    ("channels:\n  speed: {signal: A.B, unit: furlongs}\n", "unknown unit"),
+    ("channels:\n  speed: {signal: A.B, unit: deg}\n", "converts to rad"),
+    ("channels:\n  speed: {topic: /imu}\n", "field"),
+    ("sources:\n  dbc: [missing.dbc]\n", "file not found"),
+    ("sources:\n  mcap_time: header_stamp\n", "sources.mcap_time"),
+    ("channels: [1, 2\n", "not valid YAML"),
+])
+def test_bad_configs_name_the_key(tmp_path, text, fragment):
+    with pytest.raises(ConfigError) as exc:
+        load_config(_write(tmp_path, text))
+    assert fragment in str(exc.value)
+
+
+def test_missing_config_file():
+    with pytest.raises(ConfigError, match="not found"):
+        load_config("/nonexistent/vehest.yaml")
+
+
+@pytest.mark.parametrize("unit,value,si", [
+    ("km/h", 36.0, 10.0), ("mph", 1.0, 0.44704), ("g", 1.0, G0), ("deg", 180.0, math.pi),
+    ("deg/s", 90.0, math.pi / 2), ("rpm", 60.0, 2 * math.pi), ("%", 50.0, 0.5), ("degC", 0.0, 273.15),
+])
+def test_unit_conversions(unit, value, si):
+    factor, offset = unit_conversion(unit)
+    assert value * factor + offset == pytest.approx(si)
