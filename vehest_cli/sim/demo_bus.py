@@ -206,18 +206,22 @@ WRITERS = {".blf": write_blf, ".asc": write_asc, ".mcap": write_mcap}
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("out", type=Path, nargs="+")
+    ap.add_argument("out", type=Path, nargs="+", help="output files: .blf, .asc, .mcap")
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--ros2", action="store_true", help="MCAP as ROS 2 (CDR) instead of JSON")
+    ap.add_argument("--truncate", type=float, help="keep only this fraction of the file (a damaged log)")
     a = ap.parse_args(argv)
     frames = demo_frames(a.seconds, a.seed)
     for out in a.out:
-        WRITERS[out.suffix.lower()](frames, out)
+        writer = write_mcap_ros2 if (a.ros2 and out.suffix.lower() == ".mcap") else WRITERS[out.suffix.lower()]
+        writer(frames, out)
+        if a.truncate:
+            data = out.read_bytes()
+            out.write_bytes(data[: int(len(data) * a.truncate)])
         print(f"{out}: {len(frames.t_ns)} frames, {a.seconds:g} s")
 
 
-if __name__ == "__main__":
-    main()
 
 
 def write_mcap_ros2(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S, imu_hz: float = 100.0) -> None:
@@ -262,3 +266,7 @@ def write_mcap_ros2(frames: DemoFrames, path: Path, start_s: float = START_UNIX_
                        "data": list(d.ljust(8, b"\0"))}
                 w.write_message("/can/rx", can_schema, msg, log_time=stamp, publish_time=stamp)
         w.finish()
+
+
+if __name__ == "__main__":
+    main()
