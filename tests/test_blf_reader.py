@@ -8,10 +8,18 @@ import can
 import numpy as np
 import pytest
 
-from vehest_cli.io.blf import BlfReader, _walk, find_objects
+from vehest_cli.io.blf import ACCELERATED, BlfReader, _walk, find_objects
 from vehest_cli.io.frames import FrameBatch
 
 from .conftest import realdata
+
+
+@pytest.fixture(params=["c", "numpy"])
+def scanner(request):
+    """Both object scanners must give python-can's frames."""
+    if request.param == "c" and not ACCELERATED:
+        pytest.skip("the C scanner was not built (no compiler at install time)")
+    return request.param == "c"
 
 
 def _reference(path):
@@ -41,9 +49,9 @@ BLF_FILES = ["issue_1905.blf", "old_logfile_e12db336.blf", "test_CanErrorFrameEx
 
 
 @pytest.mark.parametrize("name", BLF_FILES)
-def test_third_party_blf_matches_python_can(name):
+def test_third_party_blf_matches_python_can(name, scanner):
     path = realdata("python-can", name)
-    reader = BlfReader(path)
+    reader = BlfReader(path, accelerated=scanner)
     batch = FrameBatch.concat(list(reader))
     ref, n_err, n_rtr = _reference(path)
     assert_same_frames(batch, ref)
@@ -52,8 +60,8 @@ def test_third_party_blf_matches_python_can(name):
     assert not reader.report.truncated
 
 
-def test_demo_blf_matches_python_can(demo_logs):
-    reader = BlfReader(demo_logs["blf"])
+def test_demo_blf_matches_python_can(demo_logs, scanner):
+    reader = BlfReader(demo_logs["blf"], accelerated=scanner)
     batch = FrameBatch.concat(list(reader))
     ref, _, _ = _reference(demo_logs["blf"])
     assert len(batch) > 10000
@@ -86,11 +94,11 @@ def test_fast_object_scan_agrees_with_walk_when_payload_contains_signature(demo_
 
 
 @pytest.mark.parametrize("cut_fraction", [0.3, 0.6, 0.95])
-def test_truncated_blf_keeps_intact_frames(tmp_path, demo_logs, cut_fraction):
+def test_truncated_blf_keeps_intact_frames(tmp_path, demo_logs, cut_fraction, scanner):
     src = demo_logs["blf"].read_bytes()
     damaged = tmp_path / "cut.blf"
     damaged.write_bytes(src[: int(len(src) * cut_fraction)])
-    reader = BlfReader(damaged)
+    reader = BlfReader(damaged, accelerated=scanner)
     batch = FrameBatch.concat(list(reader))
     ref, _, _ = _reference(demo_logs["blf"])
     assert reader.report.truncated
@@ -99,14 +107,14 @@ def test_truncated_blf_keeps_intact_frames(tmp_path, demo_logs, cut_fraction):
     assert_same_frames(batch, ref[: len(batch)])  # a prefix of the true frames, nothing invented
 
 
-def test_flipped_bytes_in_container_keep_frames_before_damage(tmp_path, demo_logs):
+def test_flipped_bytes_in_container_keep_frames_before_damage(tmp_path, demo_logs, scanner):
     src = bytearray(demo_logs["blf"].read_bytes())
     at = len(src) // 2
     for k in range(64):
         src[at + k] ^= 0xA5
     damaged = tmp_path / "flipped.blf"
     damaged.write_bytes(bytes(src))
-    reader = BlfReader(damaged)
+    reader = BlfReader(damaged, accelerated=scanner)
     batch = FrameBatch.concat(list(reader))
     ref, _, _ = _reference(demo_logs["blf"])
     assert reader.report.truncated
@@ -114,7 +122,7 @@ def test_flipped_bytes_in_container_keep_frames_before_damage(tmp_path, demo_log
     assert_same_frames(batch, ref[: len(batch)])
 
 
-def test_corrupt_header_is_a_format_error(tmp_path, demo_logs):
+def test_corrupt_header_is_a_format_error(tmp_path, demo_logs, scanner):
     from vehest_cli.errors import LogFormatError
 
     p = tmp_path / "bad.blf"
@@ -123,4 +131,20 @@ def test_corrupt_header_is_a_format_error(tmp_path, demo_logs):
     data[:4] = b"XXXX"
     p.write_bytes(bytes(data))
     with pytest.raises(LogFormatError, match="not a BLF"):
-        list(BlfReader(p))
+        list(BlfReader(p, accelerated=scanner))
+
+
+def test_signature_bytes_inside_payloads(tmp_path, scanner):
+    """Frames whose data spell 'LOBJ' (and objects straddling containers) read like python-can."""
+    path = tmp_path / "lobj.blf"
+    with can.BLFWriter(str(path), max_container_size=1000) as w:  # tiny containers: many straddles
+        for i in range(3000):
+            data = b"LOBJ" + bytes([i % 256, 7, 0x4C, 0x4F]) if i % 3 == 0 else bytes([i % 256] * (i % 9))
+            fd = i % 5 == 0
+            w.on_message_received(can.Message(timestamp=1.7e9 + i * 1e-3, arbitration_id=0x100 + i % 7,
+                                              is_extended_id=i % 4 == 0, is_fd=fd,
+                                              data=(data * 8)[:24] if fd else data, channel=i % 3))
+    reader = BlfReader(path, accelerated=scanner)
+    batch = FrameBatch.concat(list(reader))
+    ref, _, _ = _reference(path)
+    assert_same_frames(batch, ref)

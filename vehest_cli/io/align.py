@@ -194,12 +194,14 @@ class TimePlan:
         """Steps 3-5 for one channel's values at this plan's sample times."""
         if kind != "continuous":
             return self.hold(v)
-        out = self.linear(v)
         if src_hz > 1.25 * self.grid.rate_hz:
             filtered = self.antialiased(v, src_hz)
-            use = self.ok & ~np.isnan(filtered)
-            out[use] = filtered[use]
-        return out
+            filtered[~self.ok] = np.nan
+            short = self.ok & np.isnan(filtered)  # runs too short to filter: interpolate
+            if short.any():
+                filtered[short] = self.linear(v)[short]
+            return filtered
+        return self.linear(v)
 
 
 def resample_chunk(t: np.ndarray, v: np.ndarray, grid: Grid, k0: int, k1: int, kind: str, src_hz: float,
@@ -208,6 +210,18 @@ def resample_chunk(t: np.ndarray, v: np.ndarray, grid: Grid, k0: int, k1: int, k
     if t.size == 0:
         return np.full(k1 - k0, np.nan)
     return TimePlan(t, grid, k0, k1, gap_ns).values(v, kind, src_hz)
+
+
+def _arrivals(nt: np.ndarray, last_t: int | None, gap_ns: int):
+    """Arrival statistics of new sample times ``nt`` (arrival order) after ``last_t``:
+    (out of order, gaps, gap seconds, longest gap seconds, latest time)."""
+    if nt.size == 0:
+        return 0, 0, 0.0, 0.0, None
+    chain = nt if last_t is None else np.r_[last_t, nt]
+    d = np.diff(chain)
+    big = d > gap_ns
+    longest = float(d.max()) / 1e9 if d.size else 0.0
+    return int((d < 0).sum()), int(big.sum()), float(d[big].sum()) / 1e9, longest, int(nt.max())
 
 
 class GroupAligner:
@@ -273,26 +287,38 @@ class GroupAligner:
         values = self.decode(rows)
         keep_from = None
         plans: dict[tuple, TimePlan] = {}
+        shared: dict[str, object] = {}  # work done once for channels valid on every row
         for name, st in self.channels.items():
             v = values[name]
             valid = ~np.isnan(v)
+            all_valid = bool(valid.all())
             # statistics over the rows that are new this round
-            new_valid = ~np.isnan(v[new_idx])
-            st.nan_dropped += int((~new_valid).sum())
-            nt = new_unsorted[new_valid]
-            if nt.size:
+            if all_valid:
+                st.samples += int(new_unsorted.size)
+                if st.last_t is None or "arrivals" not in shared:
+                    shared["arrivals"] = _arrivals(new_unsorted, st.last_t, self.gap_ns)
+                n_sorted, n_gaps, gap_s, longest, last = shared["arrivals"]
+            else:
+                new_valid = ~np.isnan(v[new_idx])
+                st.nan_dropped += int((~new_valid).sum())
+                nt = new_unsorted[new_valid]
                 st.samples += int(nt.size)
-                chain = nt if st.last_t is None else np.r_[st.last_t, nt]
-                d = np.diff(chain)
-                st.sorted += int((d < 0).sum())
-                big = d > self.gap_ns
-                st.gaps += int(big.sum())
-                st.gap_s += float(d[big].sum()) / 1e9
-                if d.size:
-                    st.longest_gap_s = max(st.longest_gap_s, float(d.max()) / 1e9)
-                st.last_t = int(max(nt.max(), st.last_t if st.last_t is not None else nt.max()))
-            tc, vc = t[valid], v[valid]
-            tc, vc, n_dup = resolve_duplicates(tc, vc, self.duplicates, name)
+                n_sorted, n_gaps, gap_s, longest, last = _arrivals(nt, st.last_t, self.gap_ns)
+            st.sorted += n_sorted
+            st.gaps += n_gaps
+            st.gap_s += gap_s
+            st.longest_gap_s = max(st.longest_gap_s, longest)
+            if last is not None:
+                st.last_t = last if st.last_t is None else max(st.last_t, last)
+            if all_valid:
+                if "dedup" not in shared:
+                    shared["dedup"] = bool(t.size > 1 and np.any(t[1:] == t[:-1]))
+                if shared["dedup"]:
+                    tc, vc, n_dup = resolve_duplicates(t, v, self.duplicates, name)
+                else:
+                    tc, vc, n_dup = t, v, 0
+            else:
+                tc, vc, n_dup = resolve_duplicates(t[valid], v[valid], self.duplicates, name)
             st.duplicates += n_dup
             if tc.size == 0:
                 continue
@@ -310,12 +336,12 @@ class GroupAligner:
                 st.before_start += int((tc < self.grid.t0_ns).sum())
             k_to = self.grid.floor_index(int(tc[-1])) + 1 if final else self.grid.floor_index(int(tc[-1] - margin)) + 1
             if k_to > k_from:
-                shared = tc.size == t.size and n_dup == 0  # every row valid: the group's own times
-                key = ("all", k_from, k_to) if shared else (name,)
+                same_times = tc is t  # every row valid, no duplicates: the group's own times
+                key = ("all", k_from, k_to) if same_times else (name,)
                 plan = plans.get(key)
                 if plan is None:
                     plan = TimePlan(tc, self.grid, k_from, k_to, self.gap_ns)
-                    if shared:
+                    if same_times:
                         plans[key] = plan
                 st.chunks.append((k_from, plan.values(vc, st.spec.kind, st.rate_hz)))
                 st.k_done = k_to

@@ -52,6 +52,12 @@ MAX_OBJECT_BYTES = 64 * 1024 * 1024
 WORK_BUFFER_BYTES = 4 * 1024 * 1024
 _SIG = np.frombuffer(b"LOBJ", np.uint8)
 
+try:  # the C object scanner (setup.py builds it; optional)
+    from . import _blfscan
+except ImportError:  # no compiler at install time: the numpy scanner gives the same frames
+    _blfscan = None
+ACCELERATED = _blfscan is not None
+
 
 class BlfDamage(Exception):
     """Internal: the inner object stream is inconsistent at ``offset`` of the working buffer."""
@@ -66,6 +72,32 @@ def systemtime_to_ns(st: tuple[int, ...]) -> int | None:
     return int(dt.timestamp()) * 1_000_000_000 + st[7] * 1_000_000
 
 
+_SIG_U32 = int.from_bytes(b"LOBJ", "little")
+
+
+def signatures(b: np.ndarray) -> np.ndarray:
+    """Every offset of ``b`` where the bytes ``LOBJ`` start, ascending.
+
+    Compared as 32-bit words at each of the four alignments: four passes over a quarter of
+    the elements each, exact matches straight away.
+    """
+    n = b.shape[0]
+    found = []
+    for k in range(4):
+        count = (n - k) // 4
+        if count <= 0:
+            continue
+        words = np.frombuffer(b.data, "<u4", count=count, offset=k)
+        hits = np.flatnonzero(words == _SIG_U32)
+        if hits.size:
+            found.append(hits * 4 + k)
+    if not found:
+        return np.empty(0, np.int64)
+    out = np.concatenate(found)
+    out.sort()
+    return out
+
+
 def find_objects(b: np.ndarray) -> tuple[np.ndarray, int]:
     """Positions of the complete inner objects of buffer ``b`` and where its unparsed tail starts.
 
@@ -77,9 +109,7 @@ def find_objects(b: np.ndarray) -> tuple[np.ndarray, int]:
     n = b.shape[0]
     if n < 16:
         return np.empty(0, np.int64), 0
-    cand = np.flatnonzero(b[: n - 3] == _SIG[0])
-    for k in (1, 2, 3):
-        cand = cand[b[cand + k] == _SIG[k]]
+    cand = signatures(b)
     if cand.size == 0 or cand[0] > 7:
         raise BlfDamage(0)
     whole = cand[cand + 16 <= n]
@@ -134,8 +164,9 @@ class BlfReader:
 
     format = "blf"
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, accelerated: bool | None = None):
         self.path = Path(path)
+        self.use_c = ACCELERATED if accelerated is None else (accelerated and ACCELERATED)
         self.report = ReadReport(path=str(path), format="blf")
         self.bytes_total = self.path.stat().st_size
         self.bytes_done = 0
@@ -218,6 +249,15 @@ class BlfReader:
                 pending, pending_bytes = [], 0
                 if not buf:
                     continue
+                if self.use_c:
+                    batches, cut, damage = self._scan_c(buf, start)
+                    yield from batches
+                    if damage >= 0:
+                        self._stop(f"inconsistent object stream (about {len(buf) - damage} bytes "
+                                   f"before byte {self.bytes_done})")
+                        return
+                    tail = buf[cut:]
+                    continue
                 b = np.frombuffer(buf, np.uint8)
                 try:
                     pos, cut = find_objects(b)
@@ -232,14 +272,51 @@ class BlfReader:
             if len(tail) >= 16 and not self.report.truncated:
                 self._stop("file ends inside an object (last container incomplete)")
 
+    def _scan_c(self, buf: bytes, start_ns: int) -> tuple[list[FrameBatch], int, int]:
+        """The C scanner over one working buffer: (batches, tail start, damage offset or -1)."""
+        cap = len(buf) // 16 + 1
+        t = np.empty(cap, np.int64)
+        ids = np.empty(cap, np.uint32)
+        bus = np.empty(cap, np.uint16)
+        length = np.empty(cap, np.uint8)
+        kind = np.empty(cap, np.uint8)
+        data = np.empty((cap, 64), np.uint8)
+        k, cut, damage, n_err, n_rtr, n_other, n_badver = _blfscan.scan(buf, start_ns, t, ids, bus, length, kind,
+                                                                         data)
+        rep = self.report
+        rep.error_frames += n_err
+        rep.remote_frames += n_rtr
+        rep.other_objects += n_other
+        rep.data_frames += k
+        if n_badver:
+            rep.warnings.append(f"{n_badver} objects with unknown header version skipped")
+        if k == 0:
+            return [], cut, damage
+        t, ids, bus, length, kind, data = t[:k], ids[:k], bus[:k], length[:k], kind[:k], data[:k]
+        wide = (length > 8) | ((kind & 2) != 0)
+        out = []
+        for sel, width in ((~wide, 8), (wide, _width(length[wide]) if wide.any() else 8)):
+            if not sel.any():
+                continue
+            idx = np.flatnonzero(sel) if not sel.all() else slice(None)
+            out.append(FrameBatch(t[idx], ids[idx], (kind[idx] & 1) != 0, bus[idx], length[idx],
+                                  (kind[idx] & 2) != 0, np.ascontiguousarray(data[idx, :width])))
+        return out, cut, damage
+
     def _frames(self, b: np.ndarray, pos: np.ndarray, start_ns: int) -> list[FrameBatch]:
-        """Frames of the objects at ``pos``: one batch per object kind, time order within each."""
+        """Frames of the objects at ``pos``: one batch per object kind, time order within each.
+
+        Object header words (``<4sHHLL`` then ``<LHHQ``/``<LBxHQ8x``) are gathered as four
+        64-bit words per object and split with shifts: header version, size, type, flags,
+        timestamp.
+        """
         rep = self.report
         if pos.size == 0:
             return []
         buf = _Buf(b)
-        otype = buf.u(pos + 12, 4)
-        hver = buf.u(pos + 6, 2)
+        head = buf.words(pos, 4)
+        hver = (head[:, 0] >> np.uint64(48)).astype(np.int64)
+        otype = (head[:, 1] >> np.uint64(32)).astype(np.int64)
         is_err = (otype == CAN_ERROR) | (otype == CAN_ERROR_EXT)
         rep.error_frames += int(is_err.sum())
         known = ((otype == CAN_MESSAGE) | (otype == CAN_MESSAGE2) | (otype == CAN_FD_MESSAGE)
@@ -255,8 +332,9 @@ class BlfReader:
             if not sel.any():
                 continue
             p = pos[sel]
-            flags = buf.u(p + 16, 4)
-            ts = buf.u(p + 24, 8).view(np.int64)
+            h = head[sel]
+            flags = h[:, 2] & np.uint64(0xFFFFFFFF)
+            ts = h[:, 3].view(np.int64)
             t_ns = start_ns + np.where(flags == 1, ts * 10_000, ts)
             payload = p + np.where(hver[sel] == 1, 32, 40)
             cols = fn(buf, p, payload)
@@ -305,20 +383,32 @@ class _Buf:
                 out[m] = self._view(nbytes, k)[(offsets[m] - k) // nbytes]
         return out
 
+    def words(self, offsets: np.ndarray, count: int) -> np.ndarray:
+        """``count`` consecutive little-endian 64-bit words at each offset: (n, count) uint64."""
+        out = np.empty((offsets.size, count), np.uint64)
+        if offsets.size == 0:
+            return out
+        r = offsets & 7
+        classes = np.flatnonzero(np.bincount(r, minlength=8))
+        for k in classes:
+            # rows of `count` words starting at every word: taking whole rows copies
+            # contiguous bytes, much cheaper than a 2-D fancy index
+            rows = np.lib.stride_tricks.sliding_window_view(self._view(8, int(k)), count)
+            if classes.size == 1:
+                out[:] = rows[(offsets - k) >> 3]
+            else:
+                m = r == k
+                out[m] = rows[(offsets[m] - k) >> 3]
+        return out
+
     def rows(self, offsets: np.ndarray, width: int) -> np.ndarray:
         """``width`` bytes (a multiple of 8) at each offset, as an (n, width) uint8 array."""
-        words = np.empty((offsets.size, width // 8), np.uint64)
-        for i in range(width // 8):
-            words[:, i] = self.u(offsets + 8 * i, 8)
-        return words.view(np.uint8).reshape(offsets.size, width)
+        return self.words(offsets, width // 8).view(np.uint8).reshape(offsets.size, width)
 
 
 def _walk_until(b: np.ndarray, damage_at: int) -> tuple[np.ndarray, int]:
     """Objects of a damaged buffer that lie wholly before the damage."""
-    n = b.shape[0]
-    cand = np.flatnonzero(b[: max(n - 3, 0)] == _SIG[0])
-    for k in (1, 2, 3):
-        cand = cand[b[cand + k] == _SIG[k]]
+    cand = signatures(b)
     cand = cand[cand < damage_at]
     if cand.size == 0:
         return np.empty(0, np.int64), 0
@@ -331,14 +421,15 @@ def _walk_until(b: np.ndarray, damage_at: int) -> tuple[np.ndarray, int]:
 
 def _classic(buf: _Buf, p: np.ndarray, q: np.ndarray) -> dict:
     """CAN_MESSAGE / CAN_MESSAGE2: channel u16, flags u8, dlc u8, id u32, data[8]."""
-    head = buf.u(q, 4)  # channel | flags << 16 | dlc << 24
-    raw_id = buf.u(q + 4, 4)
-    dlc = (head >> 24).astype(np.uint8)
-    length = np.minimum(dlc, 8)
+    w = buf.words(q, 2)
+    head = w[:, 0]  # channel | flags << 16 | dlc << 24 | id << 32
+    raw_id = (head >> np.uint64(32)).astype(np.uint32)
+    length = np.minimum((head >> np.uint64(24)) & np.uint64(0xFF), 8).astype(np.uint8)
+    data = w[:, 1:].view(np.uint8).reshape(q.size, 8)
     return dict(
-        can_id=raw_id & 0x1FFFFFFF, extended=(raw_id & 0x80000000) != 0,
-        bus=(head & 0xFFFF).astype(np.uint16), length=length, fd=np.zeros(p.size, bool),
-        data=_mask_bytes(buf.rows(q + 8, 8), length), remote=(head & 0x800000) != 0,
+        can_id=raw_id & np.uint32(0x1FFFFFFF), extended=(raw_id & np.uint32(0x80000000)) != 0,
+        bus=(head & np.uint64(0xFFFF)).astype(np.uint16), length=length, fd=np.zeros(p.size, bool),
+        data=_mask_bytes(data, length), remote=(head & np.uint64(0x800000)) != 0,
     )
 
 

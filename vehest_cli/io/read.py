@@ -10,6 +10,7 @@ from ..config import Config
 from ..errors import MissingChannelError
 from .dbc import DbcDecoder, load_databases
 from .formats import open_reader
+from .prefetch import prefetch
 
 Progress = Callable[[int, int], None]  # (bytes_done, bytes_total)
 
@@ -73,7 +74,7 @@ def read_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
             t0 = min(firsts)
             if on_start:
                 on_start(t0)
-    for batch in reader:
+    for batch in prefetch(reader):
         if t0 is None and len(batch):
             t0 = int(batch.t_ns.min())
             if on_start:

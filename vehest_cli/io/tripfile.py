@@ -69,7 +69,10 @@ def write_trip(trip: TripTable, path: str | Path) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table(trip.columns)
+    # from_buffers: zero-copy, and (unlike pa.table) never imports pandas (0.2 s)
+    arrays = [pa.Array.from_buffers(pa.float64(), v.size, [None, pa.py_buffer(np.ascontiguousarray(v, np.float64))])
+              for v in trip.columns.values()]
+    table = pa.Table.from_arrays(arrays, names=list(trip.columns))
     meta = {META_KEY: json.dumps({"schema": SCHEMA, **trip.meta}, default=_json_default).encode()}
     table = table.replace_schema_metadata(meta)
     atomic_write_bytes(Path(path), lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=False))
