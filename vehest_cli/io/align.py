@@ -81,7 +81,8 @@ class ChannelSpec:
 @dataclass
 class _ChannelState:
     spec: ChannelSpec
-    chunks: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    column: np.ndarray = field(default_factory=lambda: np.empty(0))  # grid values, grown in place
+    filled: int = 0  # grid points 0..filled-1 written (NaN where no data)
     k_done: int | None = None
     rate_hz: float = 0.0
     last_t: int | None = None
@@ -93,6 +94,27 @@ class _ChannelState:
     sorted: int = 0
     duplicates: int = 0
     before_start: int = 0
+
+    def put(self, k0: int, values: np.ndarray) -> None:
+        """Write grid values ``k0..``; grows the column by 1.25x so memory stays near the output."""
+        end = k0 + values.size
+        if end > self.column.size:
+            grown = np.empty(max(end, int(self.column.size * 1.25) + 4096))
+            grown[: self.filled] = self.column[: self.filled]
+            self.column = grown
+        if k0 > self.filled:
+            self.column[self.filled:k0] = np.nan
+        self.column[k0:end] = values
+        self.filled = max(self.filled, end)
+
+    def finish(self, n: int) -> np.ndarray:
+        """The column on ``n`` grid points (NaN past the last value)."""
+        if n > self.column.size:
+            self.put(n, np.empty(0))
+        self.column[self.filled:n] = np.nan
+        col = self.column[:n]
+        self.column, self.filled = np.empty(0), 0
+        return col
 
     def stats(self) -> dict:
         return {"samples": self.samples, "rate_hz": round(self.rate_hz, 6), "gaps": self.gaps,
@@ -343,7 +365,7 @@ class GroupAligner:
                     plan = TimePlan(tc, self.grid, k_from, k_to, self.gap_ns)
                     if same_times:
                         plans[key] = plan
-                st.chunks.append((k_from, plan.values(vc, st.spec.kind, st.rate_hz)))
+                st.put(k_from, plan.values(vc, st.spec.kind, st.rate_hz))
                 st.k_done = k_to
             if st.k_done is not None:
                 need = int(self.grid.t0_ns + st.k_done * self.grid.step_ns - margin)
@@ -364,19 +386,11 @@ def assemble(groups: list[GroupAligner]) -> tuple[int, dict[str, np.ndarray], di
     """Finish every group; return ``(n_rows, columns, stats)`` on the shared grid."""
     for g in groups:
         g.process(final=True)
-    n = 0
-    for g in groups:
-        for st in g.channels.values():
-            for k0, vals in st.chunks:
-                n = max(n, k0 + vals.size)
+    n = max((st.filled for g in groups for st in g.channels.values()), default=0)
     columns, stats = {}, {}
     for g in groups:
         for name, st in g.channels.items():
-            col = np.full(n, np.nan)
-            for k0, vals in st.chunks:
-                col[k0:k0 + vals.size] = vals
-            st.chunks = []
-            columns[name] = col
+            columns[name] = st.finish(n)
             stats[name] = st.stats()
     return n, columns, stats
 

@@ -182,10 +182,6 @@ class MessagePlan:
         Returns ``(values, short_frames)`` where ``short_frames`` counts frames too short
         for at least one signal.
         """
-        by_name = {s.name: s for s in self.signals}
-        raws: dict[str, np.ndarray] = {}
-        fits: dict[str, np.ndarray] = {}
-        valid: dict[str, np.ndarray] = {}
         words = max(1, -(-max(data.shape[1], self.need_bytes) // 8))
         if data.shape[1] != words * 8 or not data.flags.c_contiguous:
             padded = np.zeros((data.shape[0], words * 8), np.uint8)
@@ -193,38 +189,40 @@ class MessagePlan:
             data = padded
         le = data.view("<u8")
         be = le.byteswap()
-
-        def raw_of(s: SignalPlan) -> np.ndarray:
-            if s.name not in raws:
-                raws[s.name] = s.raw(le, be)
-                fits[s.name] = lengths >= s.need_bytes
-            return raws[s.name]
-
-        def valid_of(s: SignalPlan) -> np.ndarray:
-            if s.name in valid:
-                return valid[s.name]
-            raw_of(s)
-            ok = fits[s.name]
-            if s.mux_signal is not None:
-                mux = by_name.get(s.mux_signal)
-                if mux is None or not mux.is_multiplexer:
-                    # cantools' codec drops signals whose multiplexer is not flagged as one
-                    ok = np.zeros_like(ok)
-                else:
-                    ok = ok & valid_of(mux) & np.isin(raw_of(mux), np.asarray(s.mux_ids, np.uint64))
-            valid[s.name] = ok
-            return ok
-
-        values = {}
+        raws: dict[str, np.ndarray] = {}
+        valid: dict[str, np.ndarray] = {}
+        values: dict[str, np.ndarray] = {}
         short = np.zeros(data.shape[0], bool)
         for s in self.signals:
             if names is not None and s.name not in names:
                 continue
-            ok = valid_of(s)
-            short |= ~fits[s.name]
-            v = s.physical(raws[s.name])
-            values[s.name] = np.where(ok, v, np.nan)
+            ok = self._valid(s, le, be, lengths, raws, valid)
+            short |= lengths < s.need_bytes
+            values[s.name] = np.where(ok, s.physical(raws[s.name]), np.nan)
         return values, int(short.sum())
+
+    def _valid(self, s: SignalPlan, le, be, lengths, raws: dict, valid: dict) -> np.ndarray:
+        """Frames in which ``s`` is present: long enough, and (multiplexed signals) their
+        multiplexer, itself present, selects one of their pages.  Fills ``raws``."""
+        if s.name in valid:
+            return valid[s.name]
+        if s.name not in raws:
+            raws[s.name] = s.raw(le, be)
+        ok = lengths >= s.need_bytes
+        if s.mux_signal is not None:
+            mux = self._by_name().get(s.mux_signal)
+            if mux is None or not mux.is_multiplexer:
+                ok = np.zeros_like(ok)  # cantools' codec drops signals whose multiplexer is not one
+            else:
+                mux_ok = self._valid(mux, le, be, lengths, raws, valid)
+                ok = ok & mux_ok & np.isin(raws[mux.name], np.asarray(s.mux_ids, np.uint64))
+        valid[s.name] = ok
+        return ok
+
+    def _by_name(self) -> dict[str, SignalPlan]:
+        if not hasattr(self, "_names"):
+            self._names = {s.name: s for s in self.signals}
+        return self._names
 
 
 @dataclass

@@ -75,7 +75,8 @@ def write_trip(trip: TripTable, path: str | Path) -> None:
     table = pa.Table.from_arrays(arrays, names=list(trip.columns))
     meta = {META_KEY: json.dumps({"schema": SCHEMA, **trip.meta}, default=_json_default).encode()}
     table = table.replace_schema_metadata(meta)
-    atomic_write_bytes(Path(path), lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=False))
+    atomic_write_bytes(Path(path), lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=False,
+                                                                       row_group_size=131072))
 
 
 def read_trip(path: str | Path) -> TripTable:
