@@ -57,12 +57,33 @@ def test_rosbag2_files_match_the_mcap_library(rel):
         assert set(td.fields) == set().union(*decoded) if decoded else True
 
 
-def test_truncated_mcap_keeps_messages_before_the_damage(tmp_path):
-    src = realdata("rosbag2-mcap", "rosbag2_py", "test", "resources", "mcap", "talker", "talker.mcap").read_bytes()
+def test_truncated_mcap_keeps_messages_before_the_damage(tmp_path, demo_frames):
+    from vehest_cli.sim.demo_bus import write_mcap_ros2
+
+    full_path = tmp_path / "full.mcap"
+    write_mcap_ros2(demo_frames, full_path)
+    full = McapLog(full_path).read().topics["/imu"]
+    src = full_path.read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(src[: len(src) * 2 // 3])
+    cut.write_bytes(src[: len(src) // 2])
     log = McapLog(cut).read()
     assert log.report.truncated and "reading stopped" in log.report.warnings[0]
+    part = log.topics["/imu"]
+    assert 0 < part.count < full.count
+    np.testing.assert_array_equal(part.t_ns, full.t_ns[: part.count])
+    np.testing.assert_array_equal(part.fields["linear_acceleration.z"], full.fields["linear_acceleration.z"][: part.count])
+
+
+def test_cut_in_the_summary_section_loses_nothing(tmp_path):
+    src = realdata("rosbag2-mcap", "rosbag2_py", "test", "resources", "mcap", "talker", "talker.mcap").read_bytes()
+    whole = McapLog(realdata("rosbag2-mcap", "rosbag2_py", "test", "resources", "mcap", "talker", "talker.mcap")).read()
+    head = tmp_path / "head.mcap"
+    head.write_bytes(src[: int(len(src) * 0.2)])  # inside the first chunk
+    assert McapLog(head).read().report.truncated
+    tail_cut = tmp_path / "tail.mcap"
+    tail_cut.write_bytes(src[: int(len(src) * 0.8)])  # data section intact, summary cut
+    log = McapLog(tail_cut).read()
+    assert {k: v.count for k, v in log.topics.items()} == {k: v.count for k, v in whole.topics.items()}
 
 
 def test_flipped_bytes_in_mcap_do_not_crash(tmp_path):

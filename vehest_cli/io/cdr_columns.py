@@ -123,41 +123,59 @@ def layout(schema_text: str, payload: bytes) -> tuple[list[tuple[str, int, str]]
     return w.fields, w.prefixes
 
 
-def decode_columns(schema_text: str, payloads: list[bytes], reference=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Columns for all messages that share a verified layout, and a mask of those handled.
+def decode_blocks(schema_text: str, blocks: list[tuple[np.ndarray, np.ndarray]], n: int,
+                  reference=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Columns (length ``n``) for the messages whose layout verifies, and a mask of them.
 
-    ``reference(payload) -> dict`` (flattened values of one message, from the library
-    decoder) checks each layout group's first message.
+    ``blocks``: (row indices, 2-D payload array of one width).  ``reference(payload) ->
+    dict`` (one message flattened by the library decoder) checks each layout's first message.
     """
-    n = len(payloads)
-    lengths = np.fromiter((len(p) for p in payloads), np.int64, n)
     handled = np.zeros(n, bool)
     columns: dict[str, np.ndarray] = {}
-    for L in np.unique(lengths):
-        idx = np.flatnonzero(lengths == L)
-        first = payloads[idx[0]]
-        try:
-            fields, prefixes = layout(schema_text, first)
-        except (LayoutError, KeyError, ValueError):
+    layouts: dict[int, tuple | None] = {}
+    for idx, block in blocks:
+        width = block.shape[1]
+        if width not in layouts:
+            layouts[width] = _verified_layout(schema_text, block[0].tobytes(), reference)
+        found = layouts[width]
+        if found is None:
             continue
-        block = np.frombuffer(b"".join(payloads[i] for i in idx), np.uint8).reshape(idx.size, int(L))
-        if not (block[:, :4] == block[0, :4]).all():
+        fields, prefixes, head = found
+        if not (block[:, :4] == head[:4]).all():
             continue
-        same = all((block[:, o:o + 4] == block[0, o:o + 4]).all() for o in prefixes)
-        if not same:
+        if not all((block[:, o:o + 4] == head[o:o + 4]).all() for o in prefixes):
             continue
-        group = {}
         for path, off, dt in fields:
             size = np.dtype(dt).itemsize
-            group[path] = np.ascontiguousarray(block[:, off:off + size]).view(dt).ravel().astype(np.float64)
-        if reference is not None:
-            ref = reference(first)
-            if set(ref) != set(group) or any(
-                    not (ref[k] == group[k][0] or (np.isnan(ref[k]) and np.isnan(group[k][0]))) for k in ref):
-                continue
-        for path, col in group.items():
-            if path not in columns:
-                columns[path] = np.full(n, np.nan)
-            columns[path][idx] = col
+            col = columns.get(path)
+            if col is None:
+                col = columns[path] = np.full(n, np.nan)
+            col[idx] = np.ascontiguousarray(block[:, off:off + size]).view(dt).ravel()
         handled[idx] = True
     return columns, handled
+
+
+def _verified_layout(schema_text: str, first: bytes, reference):
+    """(fields, length-prefix offsets, first payload) for one payload width, or None."""
+    try:
+        fields, prefixes = layout(schema_text, first)
+    except (LayoutError, KeyError, ValueError):
+        return None
+    head = np.frombuffer(first, np.uint8)
+    if reference is not None:
+        ref = reference(first)
+        mine = {path: float(np.frombuffer(first, dt, count=1, offset=off)[0]) for path, off, dt in fields}
+        if set(ref) != set(mine) or any(not (ref[k] == mine[k] or (np.isnan(ref[k]) and np.isnan(mine[k])))
+                                        for k in ref):
+            return None
+    return fields, prefixes, head
+
+
+def decode_columns(schema_text: str, payloads: list[bytes], reference=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """:func:`decode_blocks` for a list of payloads (grouped by length here)."""
+    lengths = np.fromiter((len(p) for p in payloads), np.int64, len(payloads))
+    blocks = []
+    for width in np.unique(lengths):
+        idx = np.flatnonzero(lengths == width)
+        blocks.append((idx, np.frombuffer(b"".join(payloads[i] for i in idx), np.uint8).reshape(idx.size, int(width))))
+    return decode_blocks(schema_text, blocks, len(payloads), reference)

@@ -33,7 +33,8 @@ from .frames import FrameBatch, ReadReport
 
 log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"
-RECORD_LIMIT = 256 * 1024 * 1024
+RECORD_LIMIT = 256 * 1024 * 1024  # bound on a record's claimed size (crafted files)
+CHUNK_LIMIT = 1024 * 1024 * 1024  # bound on a chunk's claimed uncompressed size
 CAN_SCHEMAS = {"can_msgs/msg/Frame", "can_msgs/Frame", "vehest.CanFrame", "foxglove_can/CanFrame"}
 
 
@@ -49,10 +50,54 @@ class TopicData:
 
 @dataclass
 class _Pending:
+    """One channel's messages as read: parts of (log times, payloads), payloads being a
+    2-D uint8 array (a run of equal-length messages) or a list of bytes."""
+
     schema: object
     channel: object
-    log_ns: list[int] = field(default_factory=list)
-    payloads: list[bytes] = field(default_factory=list)
+    parts: list = field(default_factory=list)
+
+    def add(self, log_ns: np.ndarray, payloads) -> None:
+        self.parts.append((log_ns, payloads))
+
+    @property
+    def count(self) -> int:
+        return sum(t.size for t, _ in self.parts)
+
+    def log_ns(self) -> np.ndarray:
+        return np.concatenate([t for t, _ in self.parts]) if self.parts else np.empty(0, np.int64)
+
+    def payloads(self) -> list[bytes]:
+        out: list[bytes] = []
+        for _, pl in self.parts:
+            out.extend(pl if isinstance(pl, list) else [row.tobytes() for row in pl])
+        return out
+
+    def blocks(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(row indices, 2-D payload block) covering every message; each block one width."""
+        out, start = [], 0
+        for t, pl in self.parts:
+            if isinstance(pl, np.ndarray):
+                out.append((np.arange(start, start + t.size), pl))
+            else:
+                lengths = np.fromiter((len(x) for x in pl), np.int64, len(pl))
+                for width in np.unique(lengths):
+                    idx = np.flatnonzero(lengths == width)
+                    rows = np.frombuffer(b"".join(pl[i] for i in idx), np.uint8).reshape(idx.size, int(width))
+                    out.append((start + idx, rows))
+            start += t.size
+        return out
+
+    def json_lines(self) -> bytes:
+        """All payloads as newline-delimited JSON (raw newlines cannot occur inside strings)."""
+        pieces = []
+        for _, pl in self.parts:
+            if isinstance(pl, np.ndarray):
+                block = np.where((pl == 10) | (pl == 13), np.uint8(32), pl)
+                pieces.append(np.hstack([block, np.full((block.shape[0], 1), 10, np.uint8)]).tobytes())
+            else:
+                pieces.append(b"".join(x.replace(b"\n", b" ").replace(b"\r", b" ") + b"\n" for x in pl))
+        return b"".join(pieces)
 
 
 def _flatten(obj, prefix: str, out: dict[str, float]) -> None:
@@ -103,9 +148,9 @@ class McapLog:
         self.bytes_done = 0
 
     def read(self, progress=None) -> "McapLog":
-        from mcap.reader import NonSeekingReader
-        from mcap.records import Channel, Message, Schema
-        from mcap.stream_reader import StreamReader
+        from mcap.records import Schema
+
+        from .mcap_chunks import decompress, split_records, top_records
 
         with open(self.path, "rb") as f:
             head = f.read(8)
@@ -113,30 +158,51 @@ class McapLog:
                 from ..errors import LogFormatError
 
                 raise LogFormatError(f"{self.path}: not an MCAP file (bad magic bytes)")
-            f.seek(0)
-            stream = StreamReader(f, skip_magic=False, record_size_limit=RECORD_LIMIT)
             schemas: dict[int, object] = {}
             channels: dict[int, object] = {}
             pending: dict[int, _Pending] = {}
+
+            def take(ch_ids: np.ndarray, log_ns: np.ndarray, payloads) -> None:
+                for cid in np.unique(ch_ids).tolist() if ch_ids.size > 1 else ch_ids.tolist():
+                    ch = channels.get(cid)
+                    if ch is None:
+                        continue
+                    sel = ch_ids == cid
+                    count = int(sel.sum())
+                    self.channel_counts[ch.topic] = self.channel_counts.get(ch.topic, 0) + count
+                    if self.wanted is not None and ch.topic not in self.wanted:
+                        continue
+                    p = pending.get(cid)
+                    if p is None:
+                        p = pending[cid] = _Pending(schemas.get(ch.schema_id), ch)
+                    if count == ch_ids.size:
+                        p.add(log_ns, payloads)
+                    elif isinstance(payloads, np.ndarray):
+                        p.add(log_ns[sel], payloads[sel])
+                    else:
+                        p.add(log_ns[sel], [payloads[i] for i in np.flatnonzero(sel)])
+
+            def meta(rec) -> None:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                else:
+                    channels[rec.id] = rec
+                    self.channel_counts.setdefault(rec.topic, 0)
+
             try:
-                for rec in stream.records:
-                    if isinstance(rec, Schema):
-                        schemas[rec.id] = rec
-                    elif isinstance(rec, Channel):
-                        channels[rec.id] = rec
-                        self.channel_counts.setdefault(rec.topic, 0)
-                    elif isinstance(rec, Message):
-                        ch = channels.get(rec.channel_id)
-                        if ch is None:
-                            continue
-                        self.channel_counts[ch.topic] = self.channel_counts.get(ch.topic, 0) + 1
-                        if self.wanted is not None and ch.topic not in self.wanted:
-                            continue
-                        p = pending.get(rec.channel_id)
-                        if p is None:
-                            p = pending[rec.channel_id] = _Pending(schemas.get(ch.schema_id), ch)
-                        p.log_ns.append(rec.log_time)
-                        p.payloads.append(rec.data)
+                f.seek(8)
+                for item in top_records(f, self.bytes_total, RECORD_LIMIT):
+                    kind = item[0]
+                    if kind == "chunk":
+                        for inner in split_records(decompress(item[1], CHUNK_LIMIT)):
+                            if inner[0] == "messages":
+                                take(*inner[1:])
+                            else:
+                                meta(inner[1])
+                    elif kind == "messages":
+                        take(*item[1:])
+                    else:
+                        meta(item[1])
                     if progress is not None:
                         pos = f.tell()
                         progress(pos - self.bytes_done)
@@ -146,7 +212,6 @@ class McapLog:
                 self.report.warnings.append(
                     f"{self.path.name}: reading stopped near byte {f.tell()}: {type(exc).__name__}: {exc}; "
                     "messages before it were kept")
-        _ = NonSeekingReader  # the library's reader is this stream loop plus ordering
         for p in pending.values():
             self._decode(p)
         return self
@@ -157,15 +222,17 @@ class McapLog:
         schema_name = getattr(schema, "name", "") or ""
         enc = ch.message_encoding
         try:
-            if enc == "json" and _looks_like_can_json(p.payloads[0]):
-                rows_fields, raw_rows = None, [json.loads(pl) for pl in p.payloads]
+            first = p.parts[0][1][0]
+            first = first.tobytes() if isinstance(first, np.ndarray) else first
+            if enc == "json" and _looks_like_can_json(first):
+                rows_fields, raw_rows = None, [json.loads(pl) for pl in p.payloads()]
                 schema_name = schema_name or "vehest.CanFrame"
             elif enc == "json":
-                rows_fields, raw_rows = self._decode_json(p.payloads)
+                rows_fields, raw_rows = self._decode_json(p)
             elif enc == "cdr" and schema_name not in CAN_SCHEMAS:
-                rows_fields, raw_rows = self._decode_cdr(schema, p.payloads), None
+                rows_fields, raw_rows = self._decode_cdr(schema, p), None
             elif enc in ("cdr", "protobuf"):
-                raw_rows = self._decode_objects(enc, schema, p.payloads)
+                raw_rows = self._decode_objects(enc, schema, p.payloads())
                 rows_fields = None
             else:
                 self.report.warnings.append(f"topic {ch.topic}: message encoding '{enc}' not supported; skipped")
@@ -173,7 +240,7 @@ class McapLog:
         except Exception as exc:
             self.report.warnings.append(f"topic {ch.topic}: cannot decode ({type(exc).__name__}: {exc}); skipped")
             return
-        log_ns = np.asarray(p.log_ns, np.int64)
+        log_ns = p.log_ns()
         if schema_name in CAN_SCHEMAS:
             self._can_frames(ch.topic, log_ns, raw_rows, rows_fields)
             return
@@ -186,35 +253,36 @@ class McapLog:
                 self.report.warnings.append(f"topic {ch.topic}: no header stamp; using log_time")
             else:
                 t_ns = stamp
-        self.topics[ch.topic] = TopicData(ch.topic, schema_name, enc, t_ns, rows_fields, len(p.payloads))
+        self.topics[ch.topic] = TopicData(ch.topic, schema_name, enc, t_ns, rows_fields, p.count)
 
-    def _decode_json(self, payloads: list[bytes]):
+    def _decode_json(self, p: _Pending):
         import pyarrow as pa
         import pyarrow.json as pj
 
-        blob = b"\n".join(pl.replace(b"\n", b" ").replace(b"\r", b" ") for pl in payloads)
         try:
-            table = pj.read_json(pa.py_buffer(blob), read_options=pj.ReadOptions(block_size=1 << 24))
-            if table.num_rows != len(payloads):
+            table = pj.read_json(pa.py_buffer(p.json_lines()), read_options=pj.ReadOptions(block_size=1 << 24))
+            if table.num_rows != p.count:
                 raise ValueError("row count mismatch")
             return _arrow_columns(table), None
         except Exception:
-            objs = [json.loads(pl) for pl in payloads]
+            objs = [json.loads(pl) for pl in p.payloads()]
             return _columns([_flat(o) for o in objs]), objs
 
-    def _decode_cdr(self, schema, payloads: list[bytes]) -> dict[str, np.ndarray]:
+    def _decode_cdr(self, schema, p: _Pending) -> dict[str, np.ndarray]:
         """ROS 2 CDR: columnar where the layout repeats (see ``cdr_columns``), else per message."""
-        from .cdr_columns import decode_columns
+        from .cdr_columns import decode_blocks
 
         decoder = self._decoder("cdr", schema)
         text = schema.data.decode("utf-8", "replace")
-        columns, handled = decode_columns(text, payloads, reference=lambda pl: _flat(decoder(pl)))
+        n = p.count
+        columns, handled = decode_blocks(text, p.blocks(), n, reference=lambda pl: _flat(decoder(pl)))
         rest = np.flatnonzero(~handled)
         if rest.size:
+            payloads = p.payloads()
             slow = _columns([_flat(decoder(payloads[i])) for i in rest])
             for k, v in slow.items():
                 if k not in columns:
-                    columns[k] = np.full(len(payloads), np.nan)
+                    columns[k] = np.full(n, np.nan)
                 columns[k][rest] = v
         return columns
 

@@ -1,0 +1,176 @@
+"""Message records inside MCAP chunks, read without one Python object per message.
+
+The ``mcap`` library's stream reader returns each message as a dataclass (about 10 us per
+message here); the chunk's records are a flat sequence ``opcode u8, length u64, body``
+(MCAP specification, "Records"), a Message body being ``channel_id u16, sequence u32,
+log_time u64, publish_time u64, data``.  Sensor topics write runs of records of one length,
+so a run is checked at once with numpy (every record of the run has opcode 0x05 and the
+same length) and sliced as a 2-D array: channel ids, log times and payload rows come out as
+columns.  Anything else (Schema and Channel records inside chunks, irregular lengths) is
+read one record at a time; Schema and Channel bodies are parsed by the library's own
+record classes.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+
+import numpy as np
+
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x03, 0x04, 0x05
+_HEAD = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")
+MIN_RUN = 16
+
+
+class ChunkError(Exception):
+    """A chunk's records do not add up (damaged data)."""
+
+
+def decompress(chunk, limit: int) -> bytes:
+    """Chunk payload, bounded by ``limit`` bytes whatever the chunk claims."""
+    size = int(chunk.uncompressed_size)
+    if size > limit:
+        raise ChunkError(f"chunk claims {size} uncompressed bytes (limit {limit})")
+    if chunk.compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=max(size, 1))
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(chunk.data)
+    if chunk.compression == "":
+        return chunk.data
+    raise ChunkError(f"unsupported chunk compression '{chunk.compression}'")
+
+
+def split_records(data: bytes):
+    """Yield ``("schema"|"channel", record)`` and ``("messages", channel_ids, log_times, payloads)``.
+
+    ``payloads`` is a 2-D uint8 array (a run of equal-length messages) or a list of bytes.
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Schema
+
+    n = len(data)
+    arr = np.frombuffer(data, np.uint8)
+    pos = 0
+    single_ch: list[int] = []
+    single_t: list[int] = []
+    single_p: list[bytes] = []
+    skip_runs_until = 0
+
+    def flush_singles():
+        if single_ch:
+            out = ("messages", np.asarray(single_ch, np.int64), np.asarray(single_t, np.int64), list(single_p))
+            single_ch.clear()
+            single_t.clear()
+            single_p.clear()
+            return out
+        return None
+
+    while pos < n:
+        if pos + 9 > n:
+            raise ChunkError(f"record header cut at chunk offset {pos}")
+        op, length = _HEAD.unpack_from(data, pos)
+        end = pos + 9 + length
+        if end > n:
+            raise ChunkError(f"record at chunk offset {pos} runs past the chunk ({length} bytes claimed)")
+        if op == OP_MESSAGE:
+            if length < 22:
+                raise ChunkError(f"message record too short at chunk offset {pos}")
+            rec = 9 + length
+            if pos >= skip_runs_until and end + 9 <= n and data[end] == OP_MESSAGE and \
+                    _HEAD.unpack_from(data, end)[1] == length:
+                count = (n - pos) // rec
+                starts = pos + rec * np.arange(count)
+                ok = arr[starts] == OP_MESSAGE
+                lens = np.ascontiguousarray(arr[starts[:, None] + 1 + np.arange(8)]).view("<u8").ravel()
+                ok &= lens == length
+                run = count if ok.all() else int(np.argmin(ok))
+                if run >= MIN_RUN:
+                    pending = flush_singles()
+                    if pending:
+                        yield pending
+                    block = np.lib.stride_tricks.as_strided(arr[pos:], shape=(run, rec), strides=(rec, 1))
+                    ch = np.ascontiguousarray(block[:, 9:11]).view("<u2").ravel().astype(np.int64)
+                    t = np.ascontiguousarray(block[:, 15:23]).view("<u8").ravel().astype(np.int64)
+                    payload = np.ascontiguousarray(block[:, 31:rec])
+                    yield ("messages", ch, t, payload)
+                    pos += run * rec
+                    continue
+                skip_runs_until = pos + 64 * rec  # irregular here: do not retry at every record
+            ch, _seq, log_time, _pub = _MSG.unpack_from(data, pos + 9)
+            single_ch.append(ch)
+            single_t.append(log_time)
+            single_p.append(data[pos + 31:end])
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            pending = flush_singles()
+            if pending:
+                yield pending
+            stream = ReadDataStream(io.BytesIO(data[pos + 9:end]))
+            yield ("schema", Schema.read(stream)) if op == OP_SCHEMA else ("channel", Channel.read(stream))
+        pos = end
+    pending = flush_singles()
+    if pending:
+        yield pending
+
+
+OP_HEADER, OP_FOOTER, OP_CHUNK, OP_DATA_END = 0x01, 0x02, 0x06, 0x0F
+_CHUNK_HEAD = struct.Struct("<QQQI")
+
+
+class TopChunk:
+    """The fields of a Chunk record this reader needs (``decompress`` takes it)."""
+
+    __slots__ = ("uncompressed_size", "compression", "data")
+
+    def __init__(self, uncompressed_size: int, compression: str, data: bytes):
+        self.uncompressed_size, self.compression, self.data = uncompressed_size, compression, data
+
+
+def top_records(f, file_size: int, record_limit: int):
+    """Data-section records of an MCAP file, from just after the magic bytes.
+
+    Yields ``("schema"|"channel", record)``, ``("chunk", TopChunk)`` and ``("messages", ...)``
+    for messages outside chunks; skips index records (the summary section duplicates what
+    the data section says) without parsing them.  Raises ``ChunkError`` on damage.
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Schema
+
+    while True:
+        at = f.tell()
+        head = f.read(9)
+        if not head:
+            return
+        if len(head) < 9:
+            raise ChunkError(f"file ends inside a record header at byte {at}")
+        op, length = _HEAD.unpack(head)
+        if length > record_limit or at + 9 + length > file_size:
+            raise ChunkError(f"record at byte {at} claims {length} bytes, past the end of the file")
+        if op in (OP_DATA_END, OP_FOOTER):
+            return
+        if op in (OP_SCHEMA, OP_CHANNEL, OP_CHUNK, OP_MESSAGE):
+            body = f.read(length)
+            if len(body) < length:
+                raise ChunkError(f"file ends inside the record at byte {at}")
+            if op == OP_CHUNK:
+                _start, _end, usize, _crc = _CHUNK_HEAD.unpack_from(body, 0)
+                clen = struct.unpack_from("<I", body, 28)[0]
+                compression = body[32:32 + clen].decode()
+                rlen = struct.unpack_from("<Q", body, 32 + clen)[0]
+                data = body[40 + clen:40 + clen + rlen]
+                if len(data) != rlen:
+                    raise ChunkError(f"chunk at byte {at} is shorter than it claims")
+                yield "chunk", TopChunk(usize, compression, data)
+            elif op == OP_MESSAGE:
+                ch, _seq, log_time, _pub = _MSG.unpack_from(body, 0)
+                yield "messages", np.array([ch]), np.array([log_time], np.int64), [body[22:]]
+            else:
+                stream = ReadDataStream(io.BytesIO(body))
+                yield ("schema", Schema.read(stream)) if op == OP_SCHEMA else ("channel", Channel.read(stream))
+        else:
+            f.seek(length, 1)
