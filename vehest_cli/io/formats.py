@@ -62,5 +62,5 @@ def open_reader(path: str | Path, **options):
     fmt = detect_format(path)
     cls = READERS[fmt]
     if fmt == "mcap":
-        return cls(path, **{k: v for k, v in options.items() if k in ("time_base", "topics")})
+        return cls(path, **{k: v for k, v in options.items() if k in ("time_base", "topics", "fields")})
     return cls(path)

@@ -200,7 +200,8 @@ def ingest_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), pro
             m.signal for m in config.channels.values()):
         raise ConfigError("channels map DBC signals but no DBC is given: add sources.dbc to the config or pass --dbc")
     builder = TripBuilder(config, all_signals)
-    content = read_log(path, config, extra_dbc, progress, sink=builder.can_sink, on_start=builder.start)
+    content = read_log(path, config, extra_dbc, progress, sink=builder.can_sink, on_start=builder.start,
+                       all_fields=all_signals)
     rep = content.report
     columns, stats, n = {}, {}, 0
     if builder.grid is not None:

@@ -46,6 +46,39 @@ def decompress(chunk, limit: int) -> bytes:
     raise ChunkError(f"unsupported chunk compression '{chunk.compression}'")
 
 
+def split_indexed(data: bytes, offsets: np.ndarray):
+    """Messages of a chunk at the offsets its MessageIndex records give: all at once.
+
+    Yields ``("messages", channel_ids, log_times, payloads)`` (payloads a 2-D block when all
+    have one length, else a list of bytes); raises ``ChunkError`` if an offset does not hold a
+    message record inside the chunk (then the caller walks the chunk instead).
+    """
+    n = len(data)
+    arr = np.frombuffer(data, np.uint8)
+    pos = np.unique(offsets.astype(np.int64))
+    if pos.size == 0:
+        return
+    if pos[0] < 0 or pos[-1] + 31 > n:
+        raise ChunkError("message index points outside the chunk")
+    if not (arr[pos] == OP_MESSAGE).all():
+        raise ChunkError("message index points at a record that is not a message")
+    head = np.lib.stride_tricks.sliding_window_view(arr, 31)[pos]
+    length = np.ascontiguousarray(head[:, 1:9]).view("<u8").ravel().astype(np.int64)
+    if ((pos + 9 + length) > n).any() or (length < 22).any():
+        raise ChunkError("message record runs past the chunk")
+    ch = np.ascontiguousarray(head[:, 9:11]).view("<u2").ravel().astype(np.int64)
+    t = np.ascontiguousarray(head[:, 15:23]).view("<u8").ravel().astype(np.int64)
+    size = length - 22
+    if (size == size[0]).all():
+        rows = np.lib.stride_tricks.sliding_window_view(arr, int(size[0]))[pos + 31] if size[0] else \
+            np.empty((pos.size, 0), np.uint8)
+        yield ("messages", ch, t, np.ascontiguousarray(rows))
+    else:
+        starts = (pos + 31).tolist()
+        ends = (pos + 31 + size).tolist()
+        yield ("messages", ch, t, [data[a:b] for a, b in zip(starts, ends)])
+
+
 def split_records(data: bytes):
     """Yield ``("schema"|"channel", record)`` and ``("messages", channel_ids, log_times, payloads)``.
 
@@ -118,25 +151,27 @@ def split_records(data: bytes):
         yield pending
 
 
-OP_HEADER, OP_FOOTER, OP_CHUNK, OP_DATA_END = 0x01, 0x02, 0x06, 0x0F
+OP_HEADER, OP_FOOTER, OP_CHUNK, OP_MESSAGE_INDEX, OP_DATA_END = 0x01, 0x02, 0x06, 0x07, 0x0F
 _CHUNK_HEAD = struct.Struct("<QQQI")
 
 
 class TopChunk:
     """The fields of a Chunk record this reader needs (``decompress`` takes it)."""
 
-    __slots__ = ("uncompressed_size", "compression", "data")
+    __slots__ = ("uncompressed_size", "compression", "data", "message_offsets", "schema_or_channel")
 
     def __init__(self, uncompressed_size: int, compression: str, data: bytes):
         self.uncompressed_size, self.compression, self.data = uncompressed_size, compression, data
+        self.message_offsets: list[np.ndarray] = []  # from the MessageIndex records after it
 
 
 def top_records(f, file_size: int, record_limit: int):
     """Data-section records of an MCAP file, from just after the magic bytes.
 
-    Yields ``("schema"|"channel", record)``, ``("chunk", TopChunk)`` and ``("messages", ...)``
-    for messages outside chunks; skips index records (the summary section duplicates what
-    the data section says) without parsing them.  Raises ``ChunkError`` on damage.
+    Yields ``("schema"|"channel", record)``, ``("chunk", TopChunk)`` (with the message offsets
+    of the MessageIndex records that follow it) and ``("messages", ...)`` for messages outside
+    chunks; other index records (the summary section) are skipped unparsed.  Raises
+    ``ChunkError`` on damage.
     """
     from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Schema
@@ -165,7 +200,25 @@ def top_records(f, file_size: int, record_limit: int):
                 data = body[40 + clen:40 + clen + rlen]
                 if len(data) != rlen:
                     raise ChunkError(f"chunk at byte {at} is shorter than it claims")
-                yield "chunk", TopChunk(usize, compression, data)
+                chunk = TopChunk(usize, compression, data)
+                # MessageIndex records follow their chunk: channel_id u16, then u32 byte
+                # length of (log_time u64, offset u64) pairs
+                while True:
+                    mark = f.tell()
+                    nxt = f.read(9)
+                    if len(nxt) < 9:
+                        f.seek(mark)
+                        break
+                    op2, len2 = _HEAD.unpack(nxt)
+                    if op2 != OP_MESSAGE_INDEX or len2 > record_limit or mark + 9 + len2 > file_size:
+                        f.seek(mark)
+                        break
+                    body2 = f.read(len2)
+                    count = struct.unpack_from("<I", body2, 2)[0] // 16 if len2 >= 6 else 0
+                    if count:
+                        pairs = np.frombuffer(body2, "<u8", count=2 * count, offset=6).reshape(count, 2)
+                        chunk.message_offsets.append(pairs[:, 1])
+                yield "chunk", chunk
             elif op == OP_MESSAGE:
                 ch, _seq, log_time, _pub = _MSG.unpack_from(body, 0)
                 yield "messages", np.array([ch]), np.array([log_time], np.int64), [body[22:]]
@@ -174,3 +227,40 @@ def top_records(f, file_size: int, record_limit: int):
                 yield ("schema", Schema.read(stream)) if op == OP_SCHEMA else ("channel", Channel.read(stream))
         else:
             f.seek(length, 1)
+
+
+def _has_meta_records(data: bytes, offsets: np.ndarray) -> bool:
+    """Whether the chunk holds records besides the indexed messages (Schema, Channel)."""
+    arr = np.frombuffer(data, np.uint8)
+    pos = np.unique(offsets.astype(np.int64))
+    first = int(pos[0]) if pos.size else len(data)
+    return first != 0 or not (arr[pos] == OP_MESSAGE).all()
+
+
+def chunk_contents(chunk: TopChunk, limit: int = 1 << 30):
+    """Records of a chunk: by its message index when it has one and holds only messages,
+    else by walking it."""
+    data = decompress(chunk, limit)
+    if chunk.message_offsets:
+        offsets = np.concatenate(chunk.message_offsets)
+        try:
+            if not _has_meta_records(data, offsets):
+                items = list(split_indexed(data, offsets))
+                # the index must account for every byte: else there are other records too
+                covered = sum(it[1].size for it in items)
+                if covered == _count_records(data):
+                    yield from items
+                    return
+        except ChunkError:
+            pass
+    yield from split_records(data)
+
+
+def _count_records(data: bytes) -> int:
+    """Number of records in a chunk, by walking the length prefixes (cheap: no payloads)."""
+    n, pos, count = len(data), 0, 0
+    unpack = _HEAD.unpack_from
+    while pos + 9 <= n:
+        pos += 9 + unpack(data, pos)[1]
+        count += 1
+    return count

@@ -136,10 +136,13 @@ class McapLog:
 
     format = "mcap"
 
-    def __init__(self, path: str | Path, time_base: str = "log_time", topics: set[str] | None = None):
+    def __init__(self, path: str | Path, time_base: str = "log_time", topics: set[str] | None = None,
+                 fields: dict[str, set[str]] | None = None):
+        """``fields``: per topic, the only field paths needed (JSON topics then parse only those)."""
         self.path = Path(path)
         self.time_base = time_base
         self.wanted = topics
+        self.fields = fields or {}
         self.report = ReadReport(path=str(path), format="mcap")
         self.topics: dict[str, TopicData] = {}
         self.frames: list[FrameBatch] = []
@@ -150,7 +153,7 @@ class McapLog:
     def read(self, progress=None) -> "McapLog":
         from mcap.records import Schema
 
-        from .mcap_chunks import decompress, split_records, top_records
+        from .mcap_chunks import chunk_contents, top_records
 
         with open(self.path, "rb") as f:
             head = f.read(8)
@@ -194,7 +197,7 @@ class McapLog:
                 for item in top_records(f, self.bytes_total, RECORD_LIMIT):
                     kind = item[0]
                     if kind == "chunk":
-                        for inner in split_records(decompress(item[1], CHUNK_LIMIT)):
+                        for inner in chunk_contents(item[1]):
                             if inner[0] == "messages":
                                 take(*inner[1:])
                             else:
@@ -228,7 +231,7 @@ class McapLog:
                 rows_fields, raw_rows = None, [json.loads(pl) for pl in p.payloads()]
                 schema_name = schema_name or "vehest.CanFrame"
             elif enc == "json":
-                rows_fields, raw_rows = self._decode_json(p)
+                rows_fields, raw_rows = self._decode_json(p, self.fields.get(ch.topic))
             elif enc == "cdr" and schema_name not in CAN_SCHEMAS:
                 rows_fields, raw_rows = self._decode_cdr(schema, p), None
             elif enc in ("cdr", "protobuf"):
@@ -255,12 +258,18 @@ class McapLog:
                 t_ns = stamp
         self.topics[ch.topic] = TopicData(ch.topic, schema_name, enc, t_ns, rows_fields, p.count)
 
-    def _decode_json(self, p: _Pending):
+    def _decode_json(self, p: _Pending, only: set[str] | None = None):
         import pyarrow as pa
         import pyarrow.json as pj
 
+        parse = pj.ParseOptions()
+        if only and not any("[" in f for f in only):
+            if self.time_base == "header":
+                only = set(only) | {"header.stamp.sec", "header.stamp.nanosec", "timestamp.sec", "timestamp.nsec"}
+            parse = pj.ParseOptions(explicit_schema=_arrow_schema(only), unexpected_field_behavior="ignore")
         try:
-            table = pj.read_json(pa.py_buffer(p.json_lines()), read_options=pj.ReadOptions(block_size=1 << 24))
+            table = pj.read_json(pa.py_buffer(p.json_lines()), read_options=pj.ReadOptions(block_size=1 << 24),
+                                 parse_options=parse)
             if table.num_rows != p.count:
                 raise ValueError("row count mismatch")
             return _arrow_columns(table), None
@@ -366,6 +375,24 @@ def _columns(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
         for k in r:
             names.setdefault(k, None)
     return {k: np.array([r.get(k, np.nan) for r in rows], np.float64) for k in names}
+
+
+def _arrow_schema(paths: set[str]):
+    """A nested pyarrow schema holding only ``paths`` (dotted), all float64."""
+    import pyarrow as pa
+
+    tree: dict = {}
+    for path in paths:
+        node = tree
+        parts = path.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node.setdefault(parts[-1], None)
+
+    def build(node: dict) -> list:
+        return [pa.field(k, pa.float64() if v is None else pa.struct(build(v))) for k, v in node.items()]
+
+    return pa.schema(build(tree))
 
 
 def _arrow_columns(table) -> dict[str, np.ndarray]:

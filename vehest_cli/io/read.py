@@ -50,10 +50,11 @@ def check_mapping_against_dbc(config: Config, decoder: DbcDecoder) -> None:
 
 def read_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), progress: Progress | None = None,
              frame_hook: Callable | None = None, sink=None, on_start: Callable[[int], None] | None = None,
-             keep: bool = False) -> LogContent:
+             keep: bool = False, all_fields: bool = True) -> LogContent:
     """Read a log, streaming CAN frames through the DBC decoder into ``sink``.
 
-    ``on_start(t0_ns)`` is called once, before the first frame reaches the sink, with the
+    ``all_fields=False``: MCAP JSON topics named by the config's ``channels:`` parse only the
+    mapped fields.  ``on_start(t0_ns)`` is called once, before the first frame reaches the sink, with the
     earliest time of the first batch (CAN logs) or of the whole file (MCAP, read at once).
     """
     path = Path(path)
@@ -63,7 +64,11 @@ def read_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
         decoder = DbcDecoder(load_databases(dbc_paths), j1939=config.sources.j1939, buses=config.sources.buses,
                              sink=sink, keep=keep)
         check_mapping_against_dbc(config, decoder)
-    reader = open_reader(path, time_base=config.sources.mcap_time)
+    fields: dict[str, set[str]] = {}
+    for m in config.channels.values():
+        if m.topic is not None:
+            fields.setdefault(m.topic, set()).add(m.field)
+    reader = open_reader(path, time_base=config.sources.mcap_time, fields=fields if not all_fields else None)
     total = getattr(reader, "bytes_total", 0)
     t0 = None
     if hasattr(reader, "read"):  # MCAP: whole-file read, then frames
