@@ -203,3 +203,38 @@ def test_debug_shows_the_traceback(tmp_path, demo_logs):
     p.write_bytes(b"")
     with pytest.raises(LogFormatError):
         main(["--debug", "info", str(p)])
+
+
+def _speed_log(tmp_path, times):
+    db = cantools.database.load_file(str(DEMO_DBC))
+    msg = db.get_message_by_name("VEHICLE_CCVS")
+    path = tmp_path / "times.blf"
+    with can.BLFWriter(str(path)) as w:
+        for k, t in enumerate(times):
+            data = msg.encode({"VehSpeed": 36.0 + k % 5, "BrakeSwitch": 0, "ClutchSwitch": 0, "ParkBrake": 0,
+                               "CruiseActive": 0})
+            w.on_message_received(can.Message(timestamp=1.7e9 + t, arbitration_id=msg.frame_id,
+                                              is_extended_id=True, data=data))
+    return path
+
+
+def test_out_of_order_and_duplicated_timestamps_are_repaired_and_counted(tmp_path, capsys):
+    times = [0.0, 0.05, 0.04, 0.1, 0.1, 0.15, 0.2, 0.25, 0.3]
+    log = _speed_log(tmp_path, times)
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(f"sources: {{dbc: [{DEMO_DBC}]}}\nchannels:\n  speed: {{signal: VEHICLE_CCVS.VehSpeed}}\n")
+    out = tmp_path / "o.parquet"
+    code, _, err = run(capsys, "ingest", log, "-c", cfg, "-o", out)
+    assert code == 0, err
+    stats = read_trip(out).meta["channels"]["speed"]
+    assert stats["sorted"] == 1 and stats["duplicates"] == 1
+
+
+def test_duplicated_timestamps_with_error_policy_exit_3(tmp_path, capsys):
+    log = _speed_log(tmp_path, [0.0, 0.1, 0.1, 0.2])
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(f"sources: {{dbc: [{DEMO_DBC}]}}\nchannels:\n  speed: {{signal: VEHICLE_CCVS.VehSpeed}}\n"
+                   "resample: {duplicates: error}\n")
+    code, _, err = run(capsys, "ingest", log, "-c", cfg, "-o", tmp_path / "o.parquet")
+    assert code == 3 and "duplicated timestamps" in err and "resample.duplicates" in err
+    _no_traceback(err)

@@ -142,3 +142,39 @@ def test_header_time_base(tmp_path, demo_frames):
     by_header = McapLog(path, time_base="header").read().topics["/imu"]
     # the writer logged each IMU message 1 ms after its header stamp
     assert np.array_equal(by_log.t_ns - by_header.t_ns, np.full(by_log.t_ns.size, 1_000_000))
+
+
+@pytest.mark.parametrize("chunking,index,compression", [
+    (True, "all", "zstd"), (True, "none", "lz4"), (False, "none", "none"), (True, "all", "none")])
+def test_chunk_reading_paths_match_the_library(tmp_path, chunking, index, compression):
+    """Indexed chunks, unindexed chunks (walked), unchunked messages; mixed lengths and channels."""
+    import json
+
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    path = tmp_path / "mixed.mcap"
+    rng = np.random.default_rng(1)
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=4096, use_chunking=chunking,
+                   index_types=IndexType.ALL if index == "all" else IndexType.NONE,
+                   compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                                "none": CompressionType.NONE}[compression])
+        w.start()
+        s = w.register_schema("x", "jsonschema", b"{}")
+        a, b = w.register_channel("/a", "json", s), w.register_channel("/b", "json", s)
+        for k in range(3000):
+            ch = a if k % 3 else b
+            payload = {"v": float(rng.normal()), "k": k, "pad": "x" * int(rng.integers(0, 3))} if ch == b else \
+                {"v": float(k), "k": k}
+            w.add_message(ch, log_time=1000 * k, publish_time=1000 * k, data=json.dumps(payload).encode())
+        w.finish()
+    log = McapLog(path).read()
+    assert not log.report.truncated
+    ref = {}
+    with open(path, "rb") as f:
+        for _s, ch, m in make_reader(f).iter_messages(log_time_order=False):
+            ref.setdefault(ch.topic, []).append((m.log_time, json.loads(m.data)))
+    for topic, msgs in ref.items():
+        td = log.topics[topic]
+        np.testing.assert_array_equal(td.t_ns, [t for t, _ in msgs])
+        np.testing.assert_array_equal(td.fields["v"], [d["v"] for _, d in msgs])

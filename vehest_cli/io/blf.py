@@ -181,7 +181,10 @@ class BlfReader:
         header = FILE_HEADER.unpack(raw)
         self.header_size = header[1]
         self.report.start_ns = systemtime_to_ns(header[14:22])
-        f.seek(max(self.header_size, FILE_HEADER.size))
+        start = max(self.header_size, FILE_HEADER.size)
+        if self.bytes_total < start + OBJ_BASE.size:
+            self._stop(f"file ends at byte {self.bytes_total}, inside or right after the {start}-byte header")
+        f.seek(start)
 
     def _inflated(self, f: BinaryIO) -> Iterator[bytes]:
         """Yield the inner object stream, container by container."""
