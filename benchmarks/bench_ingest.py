@@ -149,8 +149,6 @@ def main() -> None:
             [py, "-m", "vehest_cli.cli", "-q", "ingest", str(big), "--dbc", str(DBC), "-o", str(out)], a.runs),
         "vehest ingest -c default.yaml (22 channels)": measure(
             [py, "-m", "vehest_cli.cli", "-q", "ingest", str(big), "-c", str(CONFIG), "-o", str(out)], a.runs),
-        f"vehest ingest --dbc, {a.frames // 5:,} frames": measure(
-            [py, "-m", "vehest_cli.cli", "-q", "ingest", str(small), "--dbc", str(DBC), "-o", str(out)], a.runs),
     }
     naive, floor = rows["naive (python-can + cantools + pandas)"], rows["floor (walk + zlib inflate only)"]
     print(f"\nBLF, {a.frames:,} frames ({big.stat().st_size / 1e6:.0f} MB), median of runs\n")
@@ -159,6 +157,15 @@ def main() -> None:
     for name, r in rows.items():
         print(f"| {name} | {r['runs']} | {r['s']:.2f} | {r['mb']:.0f} | {naive['s'] / r['s']:.1f}x | "
               f"{r['s'] / floor['s']:.2f}x | {r['mb'] / naive['mb']:.2f} |")
+
+    # memory against log length: it may grow with the output table (8 bytes a value), no more
+    print("\nPeak memory against log length (vehest ingest --dbc: 51 signals + t)\n")
+    print("| frames | peak MB | output table MB | peak minus table MB |")
+    print("|---:|---:|---:|---:|")
+    for path, frames in ((small, a.frames // 5), (big, a.frames)):
+        r = measure([py, "-m", "vehest_cli.cli", "-q", "ingest", str(path), "--dbc", str(DBC), "-o", str(out)], 1)
+        table_mb = 52 * 8 * 100 * frames / FRAMES_PER_SECOND / 1e6
+        print(f"| {frames:,} | {r['mb']:.0f} | {table_mb:.0f} | {r['mb'] - table_mb:.0f} |")
 
     # -- MCAP -------------------------------------------------------------------------------
     cdr, js, cfg = make_imu_mcaps(a.imu_messages)
