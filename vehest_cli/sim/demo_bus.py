@@ -14,24 +14,18 @@ are independent of vehest's own reader) or the ``mcap`` writer.
 from __future__ import annotations
 
 import argparse
-import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .canbus import Frames, bus_frames
+from .writers import START_UNIX_S, WRITERS, write_blf, write_mcap, write_mcap_ros2  # noqa: F401 (re-exported)
 
 G0 = 9.80665
 DEMO_DBC = Path(__file__).resolve().parents[2] / "configs" / "vehest_demo.dbc"
 
 
-@dataclass
-class DemoFrames:
-    t_ns: np.ndarray
-    can_id: np.ndarray
-    extended: np.ndarray
-    fd: np.ndarray
-    data: list[bytes]
-    truth: dict
+DemoFrames = Frames
 
 
 def _lowpass_noise(rng, n, fs, fc, scale):
@@ -65,9 +59,6 @@ def drive_profile(duration_s: float, fs: float, rng) -> dict[str, np.ndarray]:
 def demo_frames(duration_s: float = 60.0, seed: int = 1, dbc: Path = DEMO_DBC) -> DemoFrames:
     """Every frame of a demo drive, time-ordered, encoded with the demo DBC."""
     import cantools
-
-    from ..io.dbc import MessagePlan
-    from ..io.dbc_encode import encode
 
     rng = np.random.default_rng(seed)
     db = cantools.database.load_file(str(dbc))
@@ -108,100 +99,18 @@ def demo_frames(duration_s: float = 60.0, seed: int = 1, dbc: Path = DEMO_DBC) -
         "WHEEL_TORQUE": {"WheelTorque": wheel_torque},
         "DIAG_MUX": {},
     }
-    counters = {"SUSP_ACCEL": "SuspCounter", "IMU_DATA": "ImuCounter", "IMU_RATES": "RatesCounter",
-                "TRANSMISSION": "TransCounter", "STEERING": "SteerCounter", "BRAKE": "BrakeCounter",
-                "WHEEL_TORQUE": "TorqueCounter"}
-    all_t, all_id, all_ext, all_fd, all_data = [], [], [], [], []
-    for msg in db.messages:
-        period = (msg.cycle_time or 100) / 1000.0
-        k = np.arange(int(duration_s / period))
-        tm = k * period + rng.uniform(0, 0.05 * period, k.size) + rng.uniform(0, period)
-        tm = tm[tm < duration_s]
-        idx = np.minimum((tm * fs).astype(int), n - 1)
-        vals = {name: arr[idx] for name, arr in physical[msg.name].items()}
-        if msg.name in counters:
-            vals[counters[msg.name]] = np.arange(tm.size) % (1 << 4 if msg.name in ("IMU_DATA", "STEERING") else 256)
-        if msg.name == "DIAG_MUX":
-            page = np.arange(tm.size) % 3
-            vals = {"DiagPage": page, "BatteryVoltage": 13.8 + 0.1 * np.sin(tm), "CoolantTemp": 88 + 0 * tm,
-                    "Odometer": 12345.6 + np.interp(tm, t, p["distance"]) / 1000, "AmbientTemp": 12.5 + 0 * tm,
-                    "FuelLevel": 60 - tm / 3600}
-        plan = MessagePlan.from_cantools(msg)
-        payload = encode(plan, vals, tm.size)
-        all_t.append(np.round(tm * 1e9).astype(np.int64))
-        all_id.append(np.full(tm.size, msg.frame_id, np.uint32))
-        all_ext.append(np.full(tm.size, msg.is_extended_frame))
-        all_fd.append(np.full(tm.size, msg.length > 8))
-        all_data.extend(bytes(r) for r in payload)
-    t_ns = np.concatenate(all_t)
-    order = np.argsort(t_ns, kind="stable")
-    data = [all_data[i] for i in order]
+
+    def diag(name, tm):
+        if name != "DIAG_MUX":
+            return None
+        return {"DiagPage": np.arange(tm.size) % 3, "BatteryVoltage": 13.8 + 0.1 * np.sin(tm),
+                "CoolantTemp": 88 + 0 * tm, "Odometer": 12345.6 + np.interp(tm, t, p["distance"]) / 1000,
+                "AmbientTemp": 12.5 + 0 * tm, "FuelLevel": 60 - tm / 3600}
+
+    del physical["DIAG_MUX"]
     truth = {"generator": "vehest_cli.sim.demo_bus", "seed": seed, "duration_s": duration_s, "mass_kg": mass,
              "note": "kinematic demo drive, not the physical trip simulator"}
-    return DemoFrames(t_ns[order], np.concatenate(all_id)[order], np.concatenate(all_ext)[order],
-                      np.concatenate(all_fd)[order], data, truth)
-
-
-START_UNIX_S = 1_767_225_600.0  # 2026-01-01T00:00:00Z: a fixed start makes files reproducible
-
-
-def to_messages(frames: DemoFrames, start_s: float = START_UNIX_S, channel: int = 0):
-    import can
-
-    for t, fid, ext, fd, d in zip(frames.t_ns.tolist(), frames.can_id.tolist(), frames.extended.tolist(),
-                                  frames.fd.tolist(), frames.data):
-        yield can.Message(timestamp=start_s + t / 1e9, arbitration_id=fid, is_extended_id=ext, is_fd=fd,
-                          bitrate_switch=fd, data=d, channel=channel, dlc=len(d))
-
-
-def write_blf(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S) -> None:
-    import can
-
-    with can.BLFWriter(str(path)) as w:
-        for m in to_messages(frames, start_s):
-            w.on_message_received(m)
-
-
-def write_asc(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S) -> None:
-    import can
-
-    with can.ASCWriter(str(path)) as w:
-        for m in to_messages(frames, start_s):
-            w.on_message_received(m)
-
-
-def write_mcap(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S, imu_hz: float = 100.0) -> None:
-    """CAN frames as JSON ``/can/frames`` plus an IMU topic ``/imu`` (JSON, ROS-like fields)."""
-    from mcap.writer import Writer
-
-    start_ns = int(start_s * 1e9)
-    with open(path, "wb") as f:
-        w = Writer(f)
-        w.start(profile="", library="vehest demo_bus")
-        can_schema = w.register_schema("vehest.CanFrame", "jsonschema", json.dumps({
-            "type": "object", "properties": {"id": {"type": "integer"}, "extended": {"type": "boolean"},
-                                             "data": {"type": "array"}, "bus": {"type": "integer"}}}).encode())
-        imu_schema = w.register_schema("vehest.Imu", "jsonschema", json.dumps({"type": "object"}).encode())
-        can_ch = w.register_channel("/can/frames", "json", can_schema)
-        imu_ch = w.register_channel("/imu", "json", imu_schema)
-        for t, fid, ext, d in zip(frames.t_ns.tolist(), frames.can_id.tolist(), frames.extended.tolist(), frames.data):
-            w.add_message(can_ch, log_time=start_ns + t, publish_time=start_ns + t, data=json.dumps(
-                {"id": fid, "extended": ext, "data": list(d), "bus": 1}).encode())
-        dur = frames.truth["duration_s"]
-        rng = np.random.default_rng(frames.truth["seed"] + 7)
-        for k in range(int(dur * imu_hz)):
-            t = int(k * 1e9 / imu_hz)
-            stamp = start_ns + t
-            msg = {"header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}, "frame_id": "imu"},
-                   "angular_velocity": {"x": float(rng.normal(0, 0.01)), "y": float(rng.normal(0, 0.01)),
-                                        "z": float(np.sin(k / 300))},
-                   "linear_acceleration": {"x": float(np.cos(k / 500)), "y": float(rng.normal(0, 0.1)),
-                                           "z": G0 + float(rng.normal(0, 0.3))}}
-            w.add_message(imu_ch, log_time=stamp + 2_000_000, publish_time=stamp, data=json.dumps(msg).encode())
-        w.finish()
-
-
-WRITERS = {".blf": write_blf, ".asc": write_asc, ".mcap": write_mcap}
+    return bus_frames(db, fs, physical, duration_s, rng, extra=diag, truth=truth)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -222,50 +131,6 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{out}: {len(frames.t_ns)} frames, {a.seconds:g} s")
 
 
-
-
-def write_mcap_ros2(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S, imu_hz: float = 100.0) -> None:
-    """ROS 2 (CDR) recording: ``/imu`` as ``sensor_msgs/msg/Imu``, classic CAN frames on ``/can/rx``
-    as ``can_msgs/msg/Frame`` (CAN FD frames do not fit that message and are left out)."""
-    from mcap_ros2.writer import Writer
-
-    from .ros2_msgs import CAN_FRAME, IMU
-
-    start_ns = int(start_s * 1e9)
-    with open(path, "wb") as f:
-        w = Writer(f)
-        imu = w.register_msgdef("sensor_msgs/msg/Imu", IMU)
-        can_schema = w.register_msgdef("can_msgs/msg/Frame", CAN_FRAME)
-        dur = frames.truth["duration_s"]
-        rng = np.random.default_rng(frames.truth["seed"] + 11)
-        events = []
-        for k in range(int(dur * imu_hz)):
-            events.append((int(k * 1e9 / imu_hz), 0, k))
-        for i, t in enumerate(frames.t_ns.tolist()):
-            if not frames.fd[i]:
-                events.append((t, 1, i))
-        events.sort()
-        zero9 = [0.0] * 9
-        for t, kind, i in events:
-            stamp = start_ns + t
-            header = {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}, "frame_id": "base_link"}
-            if kind == 0:
-                msg = {"header": header, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
-                       "orientation_covariance": zero9,
-                       "angular_velocity": {"x": float(rng.normal(0, 0.01)), "y": float(rng.normal(0, 0.01)),
-                                            "z": float(np.sin(i / 300))},
-                       "angular_velocity_covariance": zero9,
-                       "linear_acceleration": {"x": float(np.cos(i / 500)), "y": float(rng.normal(0, 0.1)),
-                                               "z": G0 + float(rng.normal(0, 0.3))},
-                       "linear_acceleration_covariance": zero9}
-                w.write_message("/imu", imu, msg, log_time=stamp + 1_000_000, publish_time=stamp)
-            else:
-                d = frames.data[i]
-                msg = {"header": header, "id": int(frames.can_id[i]), "is_rtr": False,
-                       "is_extended": bool(frames.extended[i]), "is_error": False, "dlc": len(d),
-                       "data": list(d.ljust(8, b"\0"))}
-                w.write_message("/can/rx", can_schema, msg, log_time=stamp, publish_time=stamp)
-        w.finish()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,204 @@
+"""7-DOF full-car ride model: heave, pitch and roll of the body, four unsprung masses.
+
+Coordinates (vertical positions up, deviations from static equilibrium): body heave ``z``
+at the c.g., pitch ``theta`` (front up), roll ``phi`` (left up); corner ``i`` at ``x_i``
+(+a front, -b rear) and ``y_i`` (+t/2 left, -t/2 right), so the body moves there by
+``z_b,i = z + x_i theta + y_i phi``; suspension extension ``s_i = z_b,i - z_u,i``.
+
+Forces on the body at corner i (the unsprung mass gets the opposite):
+
+* progressive spring ``F_s = W_i - k_i s_i - k3_i s_i^3`` (``W_i`` the static corner load:
+  ``F(c) = k c + k3 (c - c0)^3`` of the spring compression ``c = c0 - s``);
+* asymmetric two-slope damper ``F_d = -f(v)``, ``v = ds_i/dt``: slope ``c_reb`` when
+  extending (rebound, stiffer), ``c_comp`` when compressing, each dropping to
+  ``ratio * c`` above the knee speed (blow-off);
+* anti-roll bar per axle: ``F_L = -k_arb (s_L - s_R)``, ``F_R = +k_arb (s_L - s_R)``;
+
+tyre ``F_t = k_t (c_t0 + r_i - z_u,i) + c_t (dr_i/dt - dz_u,i/dt)`` while positive, zero when
+the wheel lifts off (``r_i``: road height under the contact patch, averaged over its length).
+
+    m_s z''     = sum F_i - m_s g + ...(static loads cancel gravity)
+    I_y theta'' = sum x_i F_i + m_s a_x h          (squat / dive)
+    I_x phi''   = sum y_i F_i - m_s a_y h          (roll in turns)
+    m_u z_u,i'' = F_t,i - F_i - m_u g
+
+Integrated with semi-implicit (symplectic) Euler at the physics rate (1 kHz by default:
+the wheel-hop mode near 11 Hz has omega dt < 0.1).  Outputs are the accelerations an
+accelerometer would see (gravity included: +g at rest), rates, deflections and tyre forces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .vehicle import G, Vehicle
+
+
+@dataclass
+class RideResult:
+    accel_body: np.ndarray  # m/s^2, specific force at the c.g. (gravity included)
+    accel_wheel: np.ndarray  # (n, 4) FL FR RL RR, gravity included
+    accel_body_corner: np.ndarray  # (n, 4) body vertical acceleration above each corner (+g)
+    pitch_rate: np.ndarray
+    roll_rate: np.ndarray
+    heave: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    extension: np.ndarray  # (n, 4) suspension extension from static
+    tyre_force: np.ndarray  # (n, 4)
+    lift_off: np.ndarray  # (n, 4) bool
+    damper_power: np.ndarray  # W dissipated in dampers and tyres
+    energy: np.ndarray  # J: kinetic + spring + tyre + gravity potential (relative to static)
+
+
+def corner_geometry(v: Vehicle):
+    a, b, t = v.cg_to_front_m, v.cg_to_rear_m, v.track_m
+    x = [a, a, -b, -b]
+    y = [t / 2, -t / 2, t / 2, -t / 2]
+    return x, y
+
+
+def static_loads(v: Vehicle) -> list[float]:
+    """Sprung-mass load on each corner spring [N] (FL FR RL RR)."""
+    L = v.wheelbase_m
+    wf = v.sprung_mass_kg * G * v.cg_to_rear_m / L / 2
+    wr = v.sprung_mass_kg * G * v.cg_to_front_m / L / 2
+    return [wf, wf, wr, wr]
+
+
+def simulate_ride(v: Vehicle, road: np.ndarray, road_rate: np.ndarray, fs_hz: float,
+                  accel_x: np.ndarray | None = None, accel_y: np.ndarray | None = None,
+                  initial: dict | None = None) -> RideResult:
+    """Integrate the full car over road heights ``road`` (n, 4) [m] and their rates.
+
+    ``accel_x``, ``accel_y``: the body's longitudinal / lateral acceleration [m/s^2] for load
+    transfer (zero if omitted).  ``initial``: optional starting deviations, e.g.
+    ``{"z": 0.05}`` for a free decay.
+    """
+    n = road.shape[0]
+    dt = 1.0 / fs_hz
+    ms = v.sprung_mass_kg
+    iy = ms * v.pitch_gyration_m ** 2
+    ix = ms * v.roll_gyration_m ** 2
+    h = v.cg_height_m
+    mu = [v.unsprung_front_kg, v.unsprung_front_kg, v.unsprung_rear_kg, v.unsprung_rear_kg]
+    k = [v.spring_front_npm, v.spring_front_npm, v.spring_rear_npm, v.spring_rear_npm]
+    k3 = [kk * v.spring_progression for kk in k]
+    c_comp = [v.damper_front_comp, v.damper_front_comp, v.damper_rear_comp, v.damper_rear_comp]
+    c_reb = [v.damper_front_reb, v.damper_front_reb, v.damper_rear_reb, v.damper_rear_reb]
+    knee, ratio = v.damper_knee_mps, v.damper_high_ratio
+    karb = [v.arb_front_npm, v.arb_rear_npm]
+    kt, ct = v.tyre_stiffness_npm, v.tyre_damping_nspm
+    x, y = corner_geometry(v)
+    W = static_loads(v)
+    ct0 = [(W[i] + mu[i] * G) / kt for i in range(4)]
+    ax = np.zeros(n) if accel_x is None else np.asarray(accel_x, float)
+    ay = np.zeros(n) if accel_y is None else np.asarray(accel_y, float)
+    init = initial or {}
+
+    z, th, ph = init.get("z", 0.0), init.get("theta", 0.0), init.get("phi", 0.0)
+    dz = dth = dph = 0.0
+    zu = list(init.get("zu", [0.0] * 4))
+    dzu = [0.0] * 4
+
+    out_ab = np.empty(n)
+    out_aw = np.empty((n, 4))
+    out_abc = np.empty((n, 4))
+    out_q = np.empty(n)
+    out_p = np.empty(n)
+    out_z = np.empty(n)
+    out_th = np.empty(n)
+    out_ph = np.empty(n)
+    out_s = np.empty((n, 4))
+    out_ft = np.empty((n, 4))
+    out_lift = np.zeros((n, 4), bool)
+    out_pw = np.empty(n)
+    out_e = np.empty(n)
+    roads = road.tolist()
+    rates = road_rate.tolist()
+    axl = ax.tolist()
+    ayl = ay.tolist()
+    fb = [0.0] * 4
+    ft = [0.0] * 4
+    s = [0.0] * 4
+    sd = [0.0] * 4
+
+    for step in range(n):
+        r = roads[step]
+        rr = rates[step]
+        power = 0.0
+        for i in range(4):
+            zb = z + x[i] * th + y[i] * ph
+            dzb = dz + x[i] * dth + y[i] * dph
+            si = zb - zu[i]
+            vi = dzb - dzu[i]
+            s[i] = si
+            sd[i] = vi
+            if vi >= 0.0:
+                c = c_reb[i]
+            else:
+                c = c_comp[i]
+            av = vi if vi >= 0.0 else -vi
+            if av <= knee:
+                fd = c * vi
+            else:
+                fd = c * (knee + ratio * (av - knee)) * (1.0 if vi >= 0.0 else -1.0)
+            fb[i] = W[i] - k[i] * si - k3[i] * si * si * si - fd
+            power += fd * vi
+            comp = ct0[i] + r[i] - zu[i]
+            if comp > 0.0:
+                f = kt * comp + ct * (rr[i] - dzu[i])
+                if f < 0.0:
+                    f = 0.0
+                power += ct * (rr[i] - dzu[i]) ** 2 if f > 0.0 else 0.0
+            else:
+                f = 0.0
+                out_lift[step, i] = True
+            ft[i] = f
+        # anti-roll bars (front: corners 0,1; rear: 2,3)
+        for axle in (0, 1):
+            li, ri = 2 * axle, 2 * axle + 1
+            farb = karb[axle] * (s[li] - s[ri])
+            fb[li] -= farb
+            fb[ri] += farb
+        fsum = fb[0] + fb[1] + fb[2] + fb[3]
+        ddz = (fsum - ms * G) / ms
+        ddth = (x[0] * fb[0] + x[1] * fb[1] + x[2] * fb[2] + x[3] * fb[3] + ms * axl[step] * h) / iy
+        ddph = (y[0] * fb[0] + y[1] * fb[1] + y[2] * fb[2] + y[3] * fb[3] - ms * ayl[step] * h) / ix
+        aw = out_aw[step]
+        abc = out_abc[step]
+        for i in range(4):
+            ddzu = (ft[i] - fb[i] - mu[i] * G) / mu[i]
+            aw[i] = ddzu + G
+            abc[i] = ddz + x[i] * ddth + y[i] * ddph + G
+            dzu[i] += ddzu * dt
+            zu[i] += dzu[i] * dt
+        out_ab[step] = ddz + G
+        out_q[step] = dth
+        out_p[step] = dph
+        out_z[step] = z
+        out_th[step] = th
+        out_ph[step] = ph
+        out_s[step] = s
+        out_ft[step] = ft
+        out_pw[step] = power
+        # mechanical energy relative to static equilibrium, all tyres in contact (the static
+        # loads' work cancels gravity exactly): kinetic + springs + tyres + anti-roll bars
+        e = 0.5 * ms * dz * dz + 0.5 * iy * dth * dth + 0.5 * ix * dph * dph
+        for i in range(4):
+            rel = r[i] - zu[i]
+            e += 0.5 * mu[i] * dzu[i] * dzu[i] + 0.5 * k[i] * s[i] * s[i] + 0.25 * k3[i] * s[i] ** 4 \
+                + 0.5 * kt * rel * rel
+        e += 0.5 * karb[0] * (s[0] - s[1]) ** 2 + 0.5 * karb[1] * (s[2] - s[3]) ** 2
+        out_e[step] = e
+        dz += ddz * dt
+        dth += ddth * dt
+        dph += ddph * dt
+        z += dz * dt
+        th += dth * dt
+        ph += dph * dt
+
+    return RideResult(out_ab, out_aw, out_abc, out_q, out_p, out_z, out_th, out_ph, out_s, out_ft, out_lift,
+                      out_pw, out_e)
