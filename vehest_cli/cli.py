@@ -129,6 +129,31 @@ def info(log_file: Path, config: str | None, dbc: tuple[Path, ...], as_json: boo
     _print_info(out)
 
 
+@cli.command()
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for the logs, truth.json (and labels.csv for a set).")
+@click.option("--seed", type=int, help="Random seed (default: the scenario's); same seed, identical files.")
+@click.option("--format", "formats", help="Comma-separated formats: blf,asc,mcap (default: the scenario's).")
+@click.option("--json", "as_json", is_flag=True, help="Print the written files as JSON.")
+def simulate(scenario: Path, out_dir: Path, seed: int | None, formats: str | None, as_json: bool) -> None:
+    """Simulate the trips of SCENARIO (YAML) into log files with their ground truth."""
+    from .sim.scenario import run_scenario
+
+    fmts = None
+    if formats:
+        fmts = [f.strip().lower() for f in formats.split(",") if f.strip()]
+        bad = [f for f in fmts if f not in ("blf", "asc", "mcap")]
+        if bad:
+            raise click.UsageError(f"--format: unknown {', '.join(bad)} (use blf, asc, mcap)")
+    written = run_scenario(scenario, out_dir, seed=seed, formats=fmts)
+    if as_json:
+        click.echo(json.dumps([str(p) for p in written], indent=2))
+    else:
+        for p in written:
+            click.echo(str(p))
+
+
 def _print_info(out: dict) -> None:
     from rich.console import Console
     from rich.table import Table
