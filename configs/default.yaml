@@ -5,29 +5,29 @@ vehicle:
 sources:
   dbc: [vehest_demo.dbc]
   mcap_time: log_time       # or: header (use the message header stamp)
-channels:
-  accel_z_body: {signal: SUSP_ACCEL.AccZ_Body}
-  accel_z_fl: {signal: SUSP_ACCEL.AccZ_FL}
-  accel_z_fr: {signal: SUSP_ACCEL.AccZ_FR}
-  accel_z_rl: {signal: SUSP_ACCEL.AccZ_RL}
-  accel_z_rr: {signal: SUSP_ACCEL.AccZ_RR}
-  accel_x: {signal: IMU_DATA.AccX}
-  accel_y: {signal: IMU_DATA.AccY}
-  yaw_rate: {signal: IMU_DATA.YawRate}          # deg/s in the DBC, converted to rad/s
-  pitch_rate: {signal: IMU_RATES.PitchRate}
-  roll_rate: {signal: IMU_RATES.RollRate}
+channels:               # required: false = a log without it just lacks the channel
+  accel_z_body: {signal: SUSP_ACCEL.AccZ_Body, required: false}
+  accel_z_fl: {signal: SUSP_ACCEL.AccZ_FL, required: false}
+  accel_z_fr: {signal: SUSP_ACCEL.AccZ_FR, required: false}
+  accel_z_rl: {signal: SUSP_ACCEL.AccZ_RL, required: false}
+  accel_z_rr: {signal: SUSP_ACCEL.AccZ_RR, required: false}
+  accel_x: {signal: IMU_DATA.AccX, required: false}
+  accel_y: {signal: IMU_DATA.AccY, required: false}
+  yaw_rate: {signal: IMU_DATA.YawRate, required: false}          # deg/s in the DBC, converted to rad/s
+  pitch_rate: {signal: IMU_RATES.PitchRate, required: false}
+  roll_rate: {signal: IMU_RATES.RollRate, required: false}
   speed: {signal: VEHICLE_CCVS.VehSpeed}         # km/h in the DBC
-  wheel_speed_fl: {signal: WHEEL_SPEEDS.WhlSpd_FL}
-  wheel_speed_fr: {signal: WHEEL_SPEEDS.WhlSpd_FR}
-  wheel_speed_rl: {signal: WHEEL_SPEEDS.WhlSpd_RL}
-  wheel_speed_rr: {signal: WHEEL_SPEEDS.WhlSpd_RR}
-  wheel_torque: {signal: WHEEL_TORQUE.WheelTorque}
-  engine_torque: {signal: ENGINE_EEC1.EngTorque}
-  engine_speed: {signal: ENGINE_EEC1.EngSpeed}   # rpm
-  gear: {signal: TRANSMISSION.Gear}
-  brake: {signal: BRAKE.BrakePedal}
-  clutch: {signal: VEHICLE_CCVS.ClutchSwitch}
-  steering_angle: {signal: STEERING.SteerAngle, unit: deg}
+  wheel_speed_fl: {signal: WHEEL_SPEEDS.WhlSpd_FL, required: false}
+  wheel_speed_fr: {signal: WHEEL_SPEEDS.WhlSpd_FR, required: false}
+  wheel_speed_rl: {signal: WHEEL_SPEEDS.WhlSpd_RL, required: false}
+  wheel_speed_rr: {signal: WHEEL_SPEEDS.WhlSpd_RR, required: false}
+  wheel_torque: {signal: WHEEL_TORQUE.WheelTorque, required: false}
+  engine_torque: {signal: ENGINE_EEC1.EngTorque, required: false}
+  engine_speed: {signal: ENGINE_EEC1.EngSpeed, required: false}   # rpm
+  gear: {signal: TRANSMISSION.Gear, required: false}
+  brake: {signal: BRAKE.BrakePedal, required: false}
+  clutch: {signal: VEHICLE_CCVS.ClutchSwitch, required: false}
+  steering_angle: {signal: STEERING.SteerAngle, unit: deg, required: false}
 resample:
   rate_hz: 100
   max_gap_s: 0.5

@@ -96,10 +96,10 @@ def ingest(log_file: Path, config: str | None, dbc: tuple[Path, ...], output: Pa
         trip = ingest_log(log_file, cfg, list(dbc), progress, all_signals=True if all_signals else None)
     write_trip(trip, output)
     rep = trip.meta["reader"]
-    _warn(rep["warnings"])
+    _warn(trip.meta["warnings"])
     summary = {"output": str(output), "rows": len(trip), "channels": trip.channels,
                "duration_s": trip.meta["duration_s"], "rate_hz": trip.meta["rate_hz"],
-               "data_frames": rep["data_frames"], "truncated": rep["truncated"], "warnings": rep["warnings"]}
+               "data_frames": rep["data_frames"], "truncated": rep["truncated"], "warnings": trip.meta["warnings"]}
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:

@@ -40,6 +40,7 @@ class ChannelMap(_Strict):
     scale: float = 1.0
     offset: float = 0.0
     invert: bool = False
+    required: bool = Field(True, description="false: a log without this source just lacks the channel (a warning)")
 
     @model_validator(mode="after")
     def _one_source(self) -> "ChannelMap":

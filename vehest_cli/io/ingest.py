@@ -63,6 +63,7 @@ class TripBuilder:
         self.grid: Grid | None = None
         self.groups: dict[tuple, GroupAligner | None] = {}
         self.by_message: dict[str, list[tuple[str, str, ChannelMap]]] = {}
+        self.warnings: list[str] = []
         for name, m in config.channels.items():
             if m.signal is not None:
                 msg, sig = m.signal.split(".")
@@ -131,6 +132,11 @@ class TripBuilder:
                 by_topic.setdefault(m.topic, []).append((name, m))
         for topic, maps in by_topic.items():
             td = topics.get(topic)
+            if td is None and not all(m.required for _, m in maps):
+                maps = [(n, m) for n, m in maps if m.required]
+                self.warnings.append(f"topic '{topic}' not in this log; its optional channels are left out")
+                if not maps:
+                    continue
             if td is None:
                 close = difflib.get_close_matches(topic, list(topics), n=3, cutoff=0.3)
                 hint = (f"; closest topics: {', '.join(close)}" if close
@@ -150,13 +156,17 @@ class TripBuilder:
 
     # -- the table -----------------------------------------------------------------------------
     def _check_mapped(self) -> None:
-        """Every mapped CAN channel has frames, from exactly one bus."""
+        """Every mapped CAN channel has frames, from exactly one bus (optional ones may lack them)."""
+        absent: dict[str, list[str]] = {}
         for name, m in self.config.channels.items():
             if m.signal is None:
                 continue
             msg = m.signal.split(".")[0]
             slots = [k for k, g in self.groups.items()
                      if k[0] == "can" and k[1] == msg and g is not None and name in g.channels]
+            if not slots and not m.required:
+                absent.setdefault(msg, []).append(name)
+                continue
             if not slots:
                 seen = sorted({f"{k[1]} (bus {k[2]})" for k in self.groups if k[0] == "can"})
                 where = f" on bus {m.bus}" if m.bus is not None else ""
@@ -166,6 +176,9 @@ class TripBuilder:
             if len(slots) > 1:
                 raise ConfigError(f"channels.{name}: message '{msg}' is on buses "
                                   f"{', '.join(str(k[2]) for k in slots)}; add 'bus: N' to the mapping")
+        if absent:
+            self.warnings.append("optional channels left out, their messages are not in this log: " + "; ".join(
+                f"{msg} ({', '.join(names)})" for msg, names in absent.items()))
 
     def finish(self) -> tuple[dict[str, np.ndarray], dict[str, dict], int]:
         if not self.all_signals:
@@ -230,6 +243,7 @@ def ingest_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), pro
         "rate_hz": config.resample.rate_hz, "max_gap_s": config.resample.max_gap_s,
         "units": {k: stats[k]["unit"] for k in columns}, "channels": {k: stats[k] for k in columns},
         "choices": choices, "reader": rep.as_dict(), "decoder": decoder_stats(content.decoder),
+        "warnings": rep.warnings + builder.warnings,
         "config": config.model_dump(mode="json", exclude={"path"}),
         "config_path": str(config.path) if config.path else None,
         "mapped": not all_signals,

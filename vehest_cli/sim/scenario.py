@@ -101,6 +101,7 @@ class Trip(_Strict):
     sensors: Sensors = Field(default_factory=Sensors)
     physics_hz: float = Field(1000.0, ge=200, le=5000)
     formats: list[Literal["blf", "asc", "mcap"]] = Field(default_factory=lambda: ["blf"])
+    messages: list[str] | None = Field(None, description="send only these DBC messages (default: all)")
     seed: int = 0
 
 
@@ -132,7 +133,8 @@ def load_scenario(path: str | Path) -> list[Trip]:
         else:
             for i, item in enumerate(items):
                 merged = {**raw, **item}
-                merged.setdefault("name", f"{raw.get('name', 'trip')}_{i:02d}")
+                if "name" not in item:
+                    merged["name"] = f"{raw.get('name', 'trip')}_{i:02d}"
                 trips.append(Trip.model_validate(merged))
     except ValidationError as exc:
         from ..config import _format_validation_error
@@ -239,10 +241,14 @@ def simulate_trip(trip: Trip, seed: int):
                 "Odometer": 54321.0 + np.interp(tm, drive.t, drive.x) / 1000, "AmbientTemp": 15 + 0 * tm,
                 "FuelLevel": 55 + 0 * tm}
 
+    extra = diag
+    if trip.messages is not None:  # a vehicle that sends fewer messages
+        physical = {k: v_ for k, v_ in physical.items() if k in trip.messages}
+        extra = diag if "DIAG_MUX" in trip.messages else None
     delay = (s.can_delay_ms[0] / 1000, s.can_delay_ms[1] / 1000)
     db = cantools.database.load_file(str(DEMO_DBC))
     frames = bus_frames(db, fs, physical, duration, rng, jitter=s.jitter,
-                        delays_s={m: delay for m in ("ENGINE_EEC1", "TRANSMISSION", "WHEEL_TORQUE")}, extra=diag)
+                        delays_s={m: delay for m in ("ENGINE_EEC1", "TRANSMISSION", "WHEEL_TORQUE")}, extra=extra)
     t_of_x = lambda xx: float(np.interp(xx, drive.x, drive.t))  # noqa: E731
     segments = [{**seg, "t_start": t_of_x(seg["x_start_m"]), "t_end": t_of_x(seg["x_end_m"])}
                 for seg in road.segments[:len(trip.route)]]
