@@ -272,7 +272,12 @@ def simulate_trip(trip: Trip, seed: int):
         "lift_off_fraction": float(ride.lift_off.any(axis=1).mean()),
         "scenario": trip.model_dump(),
     }
+    imu = physical.get("IMU_DATA"), physical.get("IMU_RATES")
     frames.truth = {"duration_s": duration, "seed": seed}
+    if imu[0] is not None and imu[1] is not None:  # the IMU topic of MCAP recordings
+        frames.truth["imu"] = {"t": t, "ax": imu[0]["AccX"], "ay": imu[0]["AccY"], "az": imu[1]["AccZ_Imu"],
+                               "wx": np.radians(imu[1]["RollRate"]), "wy": np.radians(imu[1]["PitchRate"]),
+                               "wz": np.radians(imu[0]["YawRate"])}
     signals = {"t": t, "speed": vel, "accel": acc, "ride": ride, "drive": drive, "road": road, "grade": grade}
     return frames, truth, signals
 

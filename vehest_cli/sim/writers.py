@@ -52,6 +52,23 @@ def write_asc(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S) -> 
     Path(path).write_text(text)
 
 
+def _imu_rows(frames: DemoFrames, imu_hz: float):
+    """(time s, ax, ay, az, wx, wy, wz) rows of the IMU topic: the simulated IMU when the
+    frames carry one (``truth["imu"]``), else a synthetic signal (demo bus)."""
+    imu = frames.truth.get("imu")
+    if imu is not None:
+        t = imu["t"]
+        step = max(1, int(round(1.0 / (imu_hz * (t[1] - t[0])))))
+        cols = [imu[k][::step] for k in ("ax", "ay", "az", "wx", "wy", "wz")]
+        return zip(t[::step].tolist(), *(c.tolist() for c in cols))
+    rng = np.random.default_rng(frames.truth["seed"] + 7)
+    rows = []
+    for k in range(int(frames.truth["duration_s"] * imu_hz)):
+        rows.append((k / imu_hz, float(np.cos(k / 500)), float(rng.normal(0, 0.1)), G0 + float(rng.normal(0, 0.3)),
+                     float(rng.normal(0, 0.01)), float(rng.normal(0, 0.01)), float(np.sin(k / 300))))
+    return rows
+
+
 def write_mcap(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S, imu_hz: float = 100.0) -> None:
     """CAN frames as JSON ``/can/frames`` plus an IMU topic ``/imu`` (JSON, ROS-like fields)."""
     from mcap.writer import Writer
@@ -69,16 +86,11 @@ def write_mcap(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S, im
         for t, fid, ext, d in zip(frames.t_ns.tolist(), frames.can_id.tolist(), frames.extended.tolist(), frames.data):
             w.add_message(can_ch, log_time=start_ns + t, publish_time=start_ns + t, data=json.dumps(
                 {"id": fid, "extended": ext, "data": list(d), "bus": 1}).encode())
-        dur = frames.truth["duration_s"]
-        rng = np.random.default_rng(frames.truth["seed"] + 7)
-        for k in range(int(dur * imu_hz)):
-            t = int(k * 1e9 / imu_hz)
-            stamp = start_ns + t
+        for ts, ax, ay, az, wx, wy, wz in _imu_rows(frames, imu_hz):
+            stamp = start_ns + int(round(ts * 1e9))
             msg = {"header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}, "frame_id": "imu"},
-                   "angular_velocity": {"x": float(rng.normal(0, 0.01)), "y": float(rng.normal(0, 0.01)),
-                                        "z": float(np.sin(k / 300))},
-                   "linear_acceleration": {"x": float(np.cos(k / 500)), "y": float(rng.normal(0, 0.1)),
-                                           "z": G0 + float(rng.normal(0, 0.3))}}
+                   "angular_velocity": {"x": wx, "y": wy, "z": wz},
+                   "linear_acceleration": {"x": ax, "y": ay, "z": az}}
             w.add_message(imu_ch, log_time=stamp + 2_000_000, publish_time=stamp, data=json.dumps(msg).encode())
         w.finish()
 
