@@ -153,12 +153,16 @@ class TimePlan:
         g = grid.times(k0, k1)
         self.g = g
         inside = (g >= t[0]) & (g <= t[-1])
-        j = np.clip(np.searchsorted(t, g, side="right") - 1, 0, t.size - 1)
+        # fractional sample position of each grid time: np.interp walks sorted inputs in
+        # linear time (searchsorted would bisect each); times relative to t[0] keep the ns
+        pos = np.interp((g - t[0]).astype(np.float64), (t - t[0]).astype(np.float64),
+                        np.arange(t.size, dtype=np.float64))
+        j = np.minimum(pos.astype(np.int64), t.size - 1)
         nxt = np.minimum(j + 1, t.size - 1)
         span = t[nxt] - t[j]
         self.ok = inside & ((span <= gap_ns) | (g == t[j]))
         self.j, self.nxt = j, nxt
-        self.frac = np.where(span > 0, (g - t[j]) / np.maximum(span, 1), 0.0)
+        self.frac = pos - j
         self._fine: dict[int, list] = {}
 
     def linear(self, v: np.ndarray) -> np.ndarray:
@@ -190,13 +194,13 @@ class TimePlan:
             f1 = math.floor((tb - grid.t0_ns) / fine + 1e-9)
             if kb <= ka or f1 - f0 + 1 < taps:
                 continue  # too short to filter: left to plain interpolation
-            ft = grid.t0_ns + np.arange(f0 - half, f1 + half + 1) * fine  # fine times (float ns)
             tt = t[a:b]
-            i = np.clip(np.searchsorted(tt, ft, side="right") - 1, 0, tt.size - 1)
+            # fine times relative to the run's first sample (float ns, exact enough)
+            ft = float(grid.t0_ns - tt[0]) + np.arange(f0 - half, f1 + half + 1) * fine
+            pos = np.interp(ft, (tt - tt[0]).astype(np.float64), np.arange(tt.size, dtype=np.float64))
+            i = np.minimum(pos.astype(np.int64), tt.size - 1)  # ends held (interp clamps)
             i1 = np.minimum(i + 1, tt.size - 1)
-            span = (tt[i1] - tt[i]).astype(np.float64)
-            w = np.clip(np.where(span > 0, (ft - tt[i]) / np.where(span > 0, span, 1.0), 0.0), 0.0, 1.0)
-            runs.append((ka - self.k0, a + i, a + i1, w, ka * m - f0, kb - ka))
+            runs.append((ka - self.k0, a + i, a + i1, pos - i, ka * m - f0, kb - ka))
         self._fine[m] = runs
         return runs
 

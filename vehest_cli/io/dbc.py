@@ -143,7 +143,8 @@ class SignalPlan:
         """Signed / float interpretation, then ``raw * scale + offset`` in float64."""
         if self.is_float:
             if self.length == 32:
-                value = raw.astype(np.uint32).view(np.float32).astype(np.float64)
+                with np.errstate(invalid="ignore"):  # signalling NaNs in random payloads
+                    value = raw.astype(np.uint32).view(np.float32).astype(np.float64)
             else:
                 value = raw.view(np.float64).copy()
         elif self.signed:
