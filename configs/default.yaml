@@ -31,3 +31,9 @@ channels:               # required: false = a log without it just lacks the chan
 resample:
   rate_hz: 100
   max_gap_s: 0.5
+pipeline:                   # without this section every estimator the channels allow runs
+  - prefilter: {cutoff_hz: 5, zeta: 0.7, rate_hz: 100, bias_tau_s: 20}
+  # optional: skipped (with a warning) on trips without suspension accelerometers
+  - {estimator: pc_ml, order: 2, p: 3, optional: true}
+  - {estimator: rls, w: 9.0, optional: true}
+  - {estimator: ekf, r: 0.05, optional: true}

@@ -130,6 +130,51 @@ def info(log_file: Path, config: str | None, dbc: tuple[Path, ...], as_json: boo
 
 
 @cli.command()
+@click.argument("log_file", metavar="LOG|TRIP.parquet", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (vehicle, channels, pipeline).")
+@click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path), help="Extra DBC files.")
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder (default: out/<log name>).")
+@click.option("--json", "as_json", is_flag=True, help="Print summary.json instead of the table.")
+def estimate(log_file: Path, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None, as_json: bool) -> None:
+    """Estimate mass from LOG (or a trip table): summary.json and traces.csv in OUTDIR."""
+    from .estimate import estimate_trip
+
+    cfg = _load(config)
+    out_dir = out_dir or Path("out") / log_file.name.split(".")[0]
+    with _progress(f"reading {log_file.name}", True) as progress:
+        summ, files = estimate_trip(log_file, cfg, list(dbc), out_dir, progress)
+    if as_json:
+        click.echo(json.dumps(summ, indent=2))
+        return
+    _warn(summ["warnings"])
+    _print_estimates(summ, files)
+
+
+def _print_estimates(summ: dict, files: list[Path]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console(width=None if sys.stdout.isatty() else 110)
+    tr = summ["trip"]
+    dist = f", {tr['distance_m'] / 1000:.1f} km" if tr.get("distance_m") else ""
+    con.print(f"[bold]{tr['source']}[/bold]  {tr['duration_s']:.0f} s{dist}")
+    table = Table("estimator", "quantity", "value kg", "std kg", "converged", "t 5 % s", "notes")
+    for name, e in summ["estimates"].items():
+        val = "-" if e["value_kg"] is None else f"{e['value_kg']:.0f}"
+        sd = "-" if e["std_kg"] is None else f"{e['std_kg']:.1f}"
+        ttc = "-" if e["time_to_converge_s"] is None else f"{e['time_to_converge_s']:.0f}"
+        flags = [n for n in e["notes"] if "raise p" in n or "insufficient" in n or "diverged" in n]
+        note = "insufficient excitation" if e["insufficient_excitation"] else ("; ".join(flags) or "")
+        table.add_row(name, e["quantity"], val, sd, "yes" if e["converged"] else "no", ttc, note)
+    con.print(table)
+    m = summ["mass"]
+    if m["total_kg"] is not None:
+        con.print(f"total mass {m['total_kg']:.0f} kg ({m['method']})")
+    con.print("wrote " + ", ".join(str(p) for p in files))
+
+
+@cli.command()
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for the logs, truth.json (and labels.csv for a set).")

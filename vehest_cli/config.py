@@ -120,6 +120,13 @@ def config_from_dict(raw: Any, source: str = "config", base_dir: Path | None = N
     for p in cfg.sources.dbc:
         if not p.is_file():
             raise ConfigError(f"{source}: sources.dbc: file not found: {p}")
+    if cfg.pipeline is not None:  # each step against its own schema, now (priors included)
+        from .pipeline import parse_pipeline
+
+        try:
+            parse_pipeline(cfg, [])
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
     return cfg
 
 

@@ -1,0 +1,228 @@
+"""Sprung-mass estimators: pieces against independent references, the whole on the simulator's
+full car (a richer model than any estimator's: nonlinear dampers, progressive springs, ARB,
+tyres, pitch and roll)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from vehest_cli.estimators.exact_ml import ExactMlEstimator
+from vehest_cli.estimators.kalman import F_jacobian, H_jacobian, KalmanEstimator, fx, hx
+from vehest_cli.estimators.pc_ml import PcMlEstimator, Prior, basis, discretize, galerkin, run_filter
+from vehest_cli.estimators.regressors import RegressorEstimator, regressors, rls_recursive, rls_vectorized
+from vehest_cli.models.base_excitation import RideGeometry, fourth_order, second_order
+
+GEO = RideGeometry(41_800.0, 31_700.0, 2.59 * 0.38, 2.59)
+PRIOR = Prior(1400.0, 700.0, 6000.0, 5500.0)
+FS = 100.0
+
+
+def _direct(model, m, c, u):
+    """The model at one parameter pair, by scipy's discrete simulation (independent of ours)."""
+    A, B, C, D = model(GEO, m, c)
+    sysd = signal.cont2discrete((A, B, C, D), 1 / FS, method="zoh")
+    _, y, _ = signal.dlsim(sysd, u)
+    return y[:, 0]
+
+
+@pytest.fixture(scope="module")
+def excitation():
+    rng = np.random.default_rng(0)
+    n = 6000
+    return signal.lfilter([1], [1, -0.9], rng.normal(0, 2, n))
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_pc_output_at_a_fixed_parameter_converges_to_direct_simulation(excitation, order):
+    model = second_order if order == 2 else fourth_order
+    u = excitation[:, None] if order == 2 else np.column_stack([excitation, 0.2 * np.roll(excitation, 7)])
+    xi = (0.3, -0.4)
+    m, c = PRIOR.mass_mean + PRIOR.mass_spread * xi[0], PRIOR.damping_mean + PRIOR.damping_spread * xi[1]
+    ref = _direct(model, m, c, u)
+    errs = []
+    for p in (1, 3, 11):
+        Abar, Bbar, Cbar = galerkin(model, GEO, PRIOR, p)
+        Ad, Bd = discretize(Abar, Bbar, 1 / FS)
+        y_pc = (run_filter(Ad, Bd, u) @ Cbar.T) @ basis(np.array([xi[0]]), np.array([xi[1]]), p)[0]
+        errs.append(np.sqrt(np.mean((y_pc - ref) ** 2)) / np.sqrt(np.mean(ref ** 2)))
+    # wide prior (700-2100 kg) and 1/m in the dynamics: convergence is real but slow
+    # (measured: 20 %, 12 %, 5 %, 4 % at p = 1, 3, 5, 11 for the 2nd order)
+    assert errs[0] > errs[1] > errs[2]
+    assert errs[2] < 0.05
+
+
+def test_pc_ml_and_exact_ml_recover_the_mass_of_their_own_model(excitation):
+    y = _direct(second_order, 1296.0, 4000.0, excitation[:, None]) + np.random.default_rng(1).normal(0, 0.01, 6000)
+    t = np.arange(6000) / FS
+    pc = PcMlEstimator(GEO, PRIOR, p=7).run(t, excitation[:, None], y, FS)
+    ex = ExactMlEstimator(GEO, PRIOR).run(t, excitation[:, None], y, FS)
+    assert pc.value == pytest.approx(1296.0, rel=0.01)
+    assert ex.value == pytest.approx(1296.0, rel=0.002)
+    assert ex.final_extras["damping_nspm"] == pytest.approx(4000.0, rel=0.02)
+
+
+def test_rls_vectorized_equals_recursive_and_batch_least_squares(excitation):
+    y = _direct(second_order, 1296.0, 4000.0, excitation[:, None])
+    phi, yy = regressors(y, excitation, GEO.K, FS, 9.0, 0.7)
+    phi[1000:1100] = np.nan  # a gap
+    for lam in (1.0, 0.999):
+        vec, _, _ = rls_vectorized(phi, yy, lam, np.array([1400.0, 6000.0]), 1e6)
+        rec = rls_recursive(phi, yy, lam, np.array([1400.0, 6000.0]), 1e6)
+        np.testing.assert_allclose(vec[200:], rec[200:], rtol=1e-6)
+    ok = ~np.isnan(phi).any(axis=1)
+    batch, *_ = np.linalg.lstsq(phi[ok], yy[ok], rcond=None)
+    vec, _, _ = rls_vectorized(phi, yy, 1.0, np.array([1400.0, 6000.0]), 1e12)
+    np.testing.assert_allclose(vec[-1], batch, rtol=1e-5)
+    # the model's own data: the regression holds (bilinear filters vs zero-order-hold data: ~1 %)
+    assert batch[0] == pytest.approx(1296.0, rel=0.02)
+
+
+def test_kalman_jacobians_match_finite_differences():
+    x = np.array([0.01, -0.05, 60.0, 4.0])
+    dt, h = 0.01, 1e-7
+    Fn = np.column_stack([(fx(x + h * e, dt, 0.3) - fx(x - h * e, dt, 0.3)) / (2 * h) for e in np.eye(4)])
+    Hn = np.column_stack([(hx(x + h * e) - hx(x - h * e)) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(F_jacobian(x, dt), Fn, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(H_jacobian(x), Hn, rtol=1e-6, atol=1e-9)
+
+
+def test_ekf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
+    """With the parameters known and frozen the EKF is a linear Kalman filter: filterpy's own."""
+    from filterpy.kalman import KalmanFilter
+
+    m, c = 1296.0, 4000.0
+    u = excitation[:600]
+    y = _direct(second_order, m, c, u[:, None]) + np.random.default_rng(2).normal(0, 0.05, 600)
+    dt = 1 / FS
+    p1, p2 = GEO.K / m, c / m
+    est = KalmanEstimator(GEO, "ekf", mass0=m, damping0=c, q_param=0.0, p_param=1e-9, r=0.05)
+    f, _, _ = est._filter(dt)
+    kf = KalmanFilter(dim_x=2, dim_z=1)
+    kf.F = np.array([[1, dt], [-dt * p1, 1 - dt * p2]])
+    kf.B = np.array([[0.0], [-dt]])
+    kf.H = np.array([[-p1, -p2]])
+    kf.Q, kf.R, kf.P, kf.x = f.Q[:2, :2], f.R, f.P[:2, :2].copy(), np.zeros((2, 1))
+    ours = []
+    for k in range(600):
+        F = F_jacobian(f.x, dt)
+        f.x = fx(f.x, dt, u[k])
+        f.P = F @ f.P @ F.T + f.Q
+        f.update(np.array([y[k]]), H_jacobian, hx)
+        kf.predict(u=np.array([[u[k]]]))
+        kf.update(np.array([[y[k]]]))
+        ours.append(f.x[:2].copy())
+        assert f.x[:2] == pytest.approx(kf.x[:, 0], rel=1e-3, abs=1e-7)
+
+
+# -- on the simulator's full car ---------------------------------------------------------------
+
+RIDE = """
+name: est
+vehicle: {{preset: altima, sprung_mass_kg: {mass}}}
+route:
+  - {{terrain: rough_asphalt, length_m: 700, speed_kmh: 50}}
+  - {{terrain: dirt_road, length_m: 600, speed_kmh: 40}}
+physics_hz: 1000
+seed: 5
+"""
+
+
+@pytest.fixture(scope="module")
+def sim_trip(tmp_path_factory):
+    """A 100 s full-car ride at 1296 kg, through the bus and the ingest like a real log."""
+    from vehest_cli.config import load_config
+    from vehest_cli.io.ingest import ingest_log
+    from vehest_cli.sim.scenario import run_scenario
+
+    from .conftest import DEFAULT_CONFIG
+
+    d = tmp_path_factory.mktemp("est")
+    (d / "s.yaml").write_text(RIDE.format(mass=1296.0))
+    files = run_scenario(d / "s.yaml", d)
+    trip = ingest_log(files[0], load_config(DEFAULT_CONFIG))
+    return files[0], trip, json.loads(files[1].read_text())
+
+
+def _inputs(trip):
+    from vehest_cli.models.base_excitation import unsprung_inputs
+    from vehest_cli.pipeline import PrefilterStep, condition
+
+    t, acc = condition(trip.columns, 100.0, PrefilterStep())
+    zu, thu = unsprung_inputs(GEO, acc["accel_z_fl"], acc["accel_z_fr"], acc["accel_z_rl"], acc["accel_z_rr"])
+    return t, zu, thu, acc["accel_z_body"]
+
+
+def test_estimators_on_the_full_car(sim_trip):
+    _, trip, truth = sim_trip
+    m_true = truth["masses"]["sprung_kg"]
+    t, zu, thu, y = _inputs(trip)
+    pc = PcMlEstimator(GEO, PRIOR, p=5).run(t, zu[:, None], y, FS)
+    ex = ExactMlEstimator(GEO, PRIOR).run(t, zu[:, None], y, FS)
+    rls = RegressorEstimator(GEO, "rls").run(t, zu, y, FS)
+    assert pc.value == pytest.approx(m_true, rel=0.05)
+    assert ex.value == pytest.approx(m_true, rel=0.05)
+    assert rls.value == pytest.approx(m_true, rel=0.2)
+    assert pc.std is not None and pc.std > 0
+
+
+def test_nan_gaps_are_skipped_not_propagated(sim_trip):
+    _, trip, _ = sim_trip
+    t, zu, _, y = _inputs(trip)
+    full = PcMlEstimator(GEO, PRIOR, p=3).run(t, zu[:, None], y, FS).value
+    y2 = y.copy()
+    y2[3000:3300] = np.nan
+    gapped = PcMlEstimator(GEO, PRIOR, p=3).run(t, zu[:, None], y2, FS)
+    assert gapped.value is not None and np.isfinite(gapped.value)
+    assert gapped.value == pytest.approx(full, rel=0.03)
+
+
+def test_no_excitation_gives_no_number():
+    t = np.arange(3000) / FS
+    rng = np.random.default_rng(0)
+    u = rng.normal(0, 1e-3, 3000)  # parked: sensor noise only
+    y = rng.normal(0, 1e-3, 3000)
+    for est in (PcMlEstimator(GEO, PRIOR), ExactMlEstimator(GEO, PRIOR, n_mass=11, n_damping=7)):
+        res = est.run(t, u[:, None], y, FS)
+        assert res.value is None and res.insufficient_excitation
+        assert any("insufficient excitation" in n for n in res.notes)
+    res = RegressorEstimator(GEO).run(t, u, y, FS)
+    assert res.value is None
+
+
+def test_estimate_command_writes_summary_and_traces(sim_trip, tmp_path, capsys):
+    from vehest_cli.cli import main
+
+    from .conftest import DEFAULT_CONFIG
+
+    log, _, truth = sim_trip
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(log), "-c", str(DEFAULT_CONFIG), "-o", str(tmp_path), "--json"])
+    assert exc.value.code == 0
+    summ = json.loads(capsys.readouterr().out)
+    assert summ["schema"] == "vehest.summary/1"
+    assert set(summ["estimates"]) == {"pc_ml", "rls", "ekf"}
+    for e in summ["estimates"].values():
+        assert e["quantity"] == "sprung_mass"
+    assert summ["estimates"]["pc_ml"]["value_kg"] == pytest.approx(truth["masses"]["sprung_kg"], rel=0.08)
+    import pandas as pd
+
+    traces = pd.read_csv(tmp_path / "traces.csv")
+    assert list(traces.columns) == ["t", "estimator", "quantity", "value", "std", "damping"]
+    assert set(traces["estimator"]) == {"pc_ml", "rls", "ekf"}
+    assert json.loads((tmp_path / "summary.json").read_text()) == summ
+
+
+def test_missing_channel_and_bad_prior_messages(tmp_path, capsys, sim_trip):
+    from vehest_cli.cli import main
+
+    log, _, _ = sim_trip
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("vehicle: {preset: altima}\npipeline:\n  - {estimator: pc_ml, prior: {mass_mean: 500, "
+                   "mass_spread: 600, damping_mean: 5000, damping_spread: 4000}}\n")
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(log), "-c", str(cfg), "-o", str(tmp_path)])
+    assert exc.value.code == 2 and "lower bound" in capsys.readouterr().err

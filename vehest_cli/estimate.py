@@ -1,0 +1,40 @@
+"""``vehest estimate``: a log (or trip table) in, estimates and their traces out."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .config import Config
+from .errors import VehestError
+from .io.tripfile import read_trip
+from .pipeline import parse_pipeline, run_sprung, vehicle_geometry
+from .report.outputs import summary, write_outputs
+
+
+def load_trip(path: Path, cfg: Config, extra_dbc: list[Path], progress=None):
+    if path.suffix.lower() == ".parquet":
+        return read_trip(path)
+    from .io.ingest import ingest_log
+
+    return ingest_log(path, cfg, extra_dbc, progress)
+
+
+def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None):
+    trip = load_trip(Path(path), cfg, extra_dbc, progress)
+    cols = trip.columns
+    rate = float(trip.meta.get("rate_hz") or 1.0 / (cols["t"][1] - cols["t"][0]))
+    prefilter, steps = parse_pipeline(cfg, trip.channels)
+    warnings = list(trip.meta.get("warnings", []))
+    results = {}
+    if steps:
+        results = run_sprung(cols, rate, cfg, prefilter, steps)
+    if not results:
+        warnings.append("no estimator could run: the trip lacks the suspension accelerometers "
+                        "(accel_z_body, accel_z_fl ... accel_z_rr)")
+    try:
+        _, _, unsprung = vehicle_geometry(cfg)
+    except VehestError:
+        unsprung = 0.0
+    summ = summary(cols, trip.meta, results, unsprung, warnings)
+    files = write_outputs(out_dir, summ, results)
+    return summ, files

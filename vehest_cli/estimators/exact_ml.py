@@ -1,0 +1,125 @@
+"""Exact maximum likelihood on the base-excitation model, over a parameter grid (the reference
+for PC-ML: the same likelihood without polynomial truncation; ALGORITHMS.md section 2).
+
+For every ``(m, C)`` of a grid the model (2nd or 4th order) is discretised (zero-order hold)
+and run on the measured inputs - all grid points at once, one time step at a time, so the
+estimator stays recursive - and the squared output error is accumulated:
+``J_k(m, C) = sum_{t<=k} (y_t - yhat_t(m, C))^2``.  The estimate at each report time is the
+grid argmin refined by a quadratic fit through its neighbours; a second pass on a finer grid
+around the first pass's answer gives the final value.  Standard deviation from the fitted
+curvature, ``var(m) = 2 sigma^2 / d2J/dm2`` with ``sigma^2 = J_min / (k - 2)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..models.base_excitation import MODELS, RideGeometry
+from .base import EstimateResult
+from .pc_ml import Prior, _result
+
+
+def _discretize_many(mats, dt: float):
+    from scipy.linalg import expm
+
+    A = np.stack([m[0] for m in mats])
+    B = np.stack([m[1] for m in mats])
+    n, k = A.shape[1], B.shape[2]
+    M = np.zeros((len(mats), n + k, n + k))
+    M[:, :n, :n], M[:, :n, n:] = A, B
+    E = expm(M * dt)
+    C = np.stack([m[2][0] for m in mats])
+    return E[:, :n, :n], E[:, :n, n:], C
+
+
+@dataclass
+class ExactMlEstimator:
+    geometry: RideGeometry
+    prior: Prior = Prior()
+    order: int = 2
+    n_mass: int = 41
+    n_damping: int = 21
+    report_s: float = 1.0
+    settle_s: float = 2.0
+    min_excitation: float = 0.05
+    max_relative_std: float = 0.25
+
+    def _costs(self, masses, dampings, t, u, y, fs_hz, report):
+        model = MODELS[self.order]
+        mm, cc = [a.ravel() for a in np.meshgrid(masses, dampings, indexing="ij")]
+        Ad, Bd, C = _discretize_many([model(self.geometry, m, c) for m, c in zip(mm, cc)], 1.0 / fs_hz)
+        G, ns = Ad.shape[0], Ad.shape[1]
+        valid = ~np.isnan(y) & ~np.isnan(u).any(axis=1)
+        settle = int(self.settle_s * fs_hz)
+        J = np.zeros(G)
+        n_used = 0
+        x = np.zeros((G, ns))
+        run_len = 0
+        block = max(1, int(round(self.report_s * fs_hz)))
+        out_t, out_J, out_n = [], [], []
+        AdT = np.transpose(Ad, (0, 2, 1))
+        for k in range(len(t)):
+            if not valid[k]:
+                x[:] = 0.0
+                run_len = 0
+            else:
+                yhat = np.einsum("gi,gi->g", C, x)
+                if run_len >= settle:
+                    e = y[k] - yhat
+                    J += e * e
+                    n_used += 1
+                x = np.einsum("gi,gij->gj", x, AdT) + Bd @ u[k]
+                run_len += 1
+            if report and (k + 1) % block == 0 and n_used >= 50:
+                out_t.append(t[k])
+                out_J.append(J.copy())
+                out_n.append(n_used)
+        return J, n_used, out_t, out_J, out_n
+
+    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float) -> EstimateResult:
+        name = "exact_ml" if self.order == 2 else "exact_ml_pitch"
+        p = self.prior
+        u = np.asarray(u, float).reshape(len(t), -1)
+        masses = np.linspace(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread, self.n_mass)
+        damps = np.linspace(p.damping_mean - p.damping_spread, p.damping_mean + p.damping_spread, self.n_damping)
+        _, n_used, tr_t, tr_J, tr_n = self._costs(masses, damps, t, u, y, fs_hz, report=True)
+        tr_m, tr_c, tr_sd = [], [], []
+        for J, n in zip(tr_J, tr_n):
+            m, c, sd = _refine(J.reshape(self.n_mass, self.n_damping), masses, damps, n)
+            tr_m.append(m)
+            tr_c.append(c)
+            tr_sd.append(sd)
+        notes = [f"grid {self.n_mass} x {self.n_damping}, model order {self.order}"]
+        if tr_m:  # second pass: a finer grid around the answer
+            dm, dc = masses[1] - masses[0], damps[1] - damps[0]
+            fm = np.linspace(tr_m[-1] - 2 * dm, tr_m[-1] + 2 * dm, 21)
+            fc = np.linspace(max(tr_c[-1] - 2 * dc, 1.0), tr_c[-1] + 2 * dc, 11)
+            J, n_used, _, _, _ = self._costs(fm, fc, t, u, y, fs_hz, report=False)
+            m, c, sd = _refine(J.reshape(fm.size, fc.size), fm, fc, n_used)
+            tr_m[-1], tr_c[-1], tr_sd[-1] = m, c, sd
+            notes.append("refined on a 21 x 11 grid")
+        valid = ~np.isnan(u).any(axis=1)
+        excitation = float(np.sqrt(np.nanmean(u[valid, 0] ** 2))) if valid.any() else 0.0
+        return _result(name, np.array(tr_t), np.array(tr_m), np.array(tr_sd), np.array(tr_c), excitation,
+                       self.min_excitation, self.max_relative_std, notes)
+
+
+def _refine(J: np.ndarray, masses: np.ndarray, damps: np.ndarray, n: int) -> tuple[float, float, float]:
+    i, j = np.unravel_index(int(np.argmin(J)), J.shape)
+    m, c = float(masses[i]), float(damps[j])
+    sd = float("nan")
+    if 0 < i < masses.size - 1:
+        y0, y1, y2 = J[i - 1, j], J[i, j], J[i + 1, j]
+        h = masses[1] - masses[0]
+        curv = (y0 - 2 * y1 + y2) / h ** 2
+        if curv > 0:
+            m = float(masses[i] + 0.5 * h * (y0 - y2) / (y0 - 2 * y1 + y2))
+            sigma2 = max(J[i, j], 0.0) / max(n - 2, 1)
+            sd = float(np.sqrt(2 * sigma2 / curv))
+    if 0 < j < damps.size - 1:
+        y0, y1, y2 = J[i, j - 1], J[i, j], J[i, j + 1]
+        if y0 - 2 * y1 + y2 > 0:
+            c = float(damps[j] + 0.5 * (damps[1] - damps[0]) * (y0 - y2) / (y0 - 2 * y1 + y2))
+    return m, c, sd

@@ -1,0 +1,117 @@
+"""EKF and UKF on the augmented state, with filterpy (Pence et al., sections 5 and 9;
+ALGORITHMS.md section 4).
+
+State ``[x1, x2, p1, p2]`` with ``p1 = K/m`` and ``p2 = C/m`` (bilinear dynamics, which
+converge better than ``m``, ``C`` themselves), the parameters as random walks; the 2nd-order
+base-excitation model discretised by forward Euler at the estimation rate::
+
+    x1+ = x1 + dt x2
+    x2+ = x2 + dt (-p1 x1 - p2 x2 - u)
+    y   = -p1 x1 - p2 x2
+
+so ``m = K / p1`` and ``C = p2 m``.  Tuning: process noise on the states and parameters,
+measurement noise ``r``, initial covariance and state (the paper counts at least 25 scalars;
+here the defaults are exposed and the rest derived).  EKF: filterpy's
+``ExtendedKalmanFilter`` with the Jacobians below; UKF: ``UnscentedKalmanFilter`` with
+Merwe scaled sigma points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..models.base_excitation import RideGeometry
+from .base import EstimateResult, converged_flag, time_to_stay_within
+
+
+def fx(x, dt, u=0.0):
+    x1, x2, p1, p2 = x
+    return np.array([x1 + dt * x2, x2 + dt * (-p1 * x1 - p2 * x2 - u), p1, p2])
+
+
+def hx(x):
+    return np.array([-x[2] * x[0] - x[3] * x[1]])
+
+
+def F_jacobian(x, dt):
+    x1, x2, p1, p2 = x
+    return np.array([[1.0, dt, 0.0, 0.0],
+                     [-dt * p1, 1.0 - dt * p2, -dt * x1, -dt * x2],
+                     [0.0, 0.0, 1.0, 0.0],
+                     [0.0, 0.0, 0.0, 1.0]])
+
+
+def H_jacobian(x):
+    return np.array([[-x[2], -x[3], -x[0], -x[1]]])
+
+
+@dataclass
+class KalmanEstimator:
+    geometry: RideGeometry
+    kind: str = "ekf"  # or "ukf"
+    mass0: float = 1400.0
+    damping0: float = 6000.0
+    r: float = 0.05  # measurement noise variance [(m/s^2)^2]
+    q_state: float = 1e-6
+    q_param: float = 1e-4  # relative random-walk variance per step
+    p_param: float = 0.25  # initial relative variance of the parameters
+    report_s: float = 1.0
+    min_excitation: float = 0.05
+
+    def _filter(self, dt: float):
+        from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+        K = self.geometry.K
+        x0 = np.array([0.0, 0.0, K / self.mass0, self.damping0 / self.mass0])
+        P0 = np.diag([1e-4, 1e-2, (self.p_param * x0[2]) ** 2, (self.p_param * x0[3]) ** 2])
+        Q = np.diag([self.q_state, self.q_state, self.q_param * x0[2] ** 2 * dt, self.q_param * x0[3] ** 2 * dt])
+        if self.kind == "ekf":
+            f = ExtendedKalmanFilter(dim_x=4, dim_z=1)
+        else:
+            pts = MerweScaledSigmaPoints(4, alpha=0.1, beta=2.0, kappa=-1.0)
+            f = UnscentedKalmanFilter(dim_x=4, dim_z=1, dt=dt, hx=hx, fx=fx, points=pts)
+        f.x = x0.copy()
+        f.P = P0
+        f.Q = Q
+        f.R = np.array([[self.r]])
+        return f, x0, P0
+
+    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float) -> EstimateResult:
+        dt = 1.0 / fs_hz
+        f, x0, P0 = self._filter(dt)
+        block = max(1, int(round(self.report_s * fs_hz)))
+        tr_t, tr_m, tr_c, tr_sd = [], [], [], []
+        K = self.geometry.K
+        n_ok = 0
+        for k in range(len(t)):
+            if np.isnan(u[k]) or np.isnan(y[k]):
+                f.x[:2] = 0.0  # a gap: restart the states, keep the parameters
+            else:
+                if self.kind == "ekf":
+                    F = F_jacobian(f.x, dt)
+                    f.x = fx(f.x, dt, u[k])
+                    f.P = F @ f.P @ F.T + f.Q
+                    f.update(np.array([y[k]]), H_jacobian, hx)
+                else:
+                    f.predict(u=u[k])
+                    f.update(np.array([y[k]]))
+                n_ok += 1
+            if (k + 1) % block == 0 and n_ok >= 50:
+                p1, p2 = f.x[2], f.x[3]
+                m = K / p1 if p1 > 0 else np.nan
+                tr_t.append(t[k])
+                tr_m.append(m)
+                tr_c.append(p2 * m)
+                tr_sd.append(abs(K / p1 ** 2) * np.sqrt(max(f.P[2, 2], 0.0)) if p1 > 0 else np.nan)
+        t_arr, m_arr, sd_arr, c_arr = map(np.array, (tr_t, tr_m, tr_sd, tr_c))
+        excitation = float(np.sqrt(np.nanmean(np.asarray(u) ** 2))) if np.isfinite(u).any() else 0.0
+        notes = [f"{self.kind.upper()} (filterpy): r = {self.r:g}, q_param = {self.q_param:g}"]
+        if m_arr.size == 0 or not np.isfinite(m_arr[-1]) or excitation < self.min_excitation:
+            return EstimateResult(self.kind, "sprung_mass", t_arr, m_arr, sd_arr, None, None, False, None,
+                                  excitation, True, notes=notes + ["insufficient excitation or diverged: no estimate"])
+        value = float(m_arr[-1])
+        return EstimateResult(self.kind, "sprung_mass", t_arr, m_arr, sd_arr, value, float(sd_arr[-1]),
+                              converged_flag(t_arr, m_arr), time_to_stay_within(t_arr, m_arr, value), excitation,
+                              extras={"damping": c_arr}, final_extras={"damping_nspm": float(c_arr[-1])}, notes=notes)

@@ -1,0 +1,243 @@
+"""Polynomial-chaos maximum-likelihood sprung-mass estimator (Pence et al., section 3;
+ALGORITHMS.md section 2).
+
+Uniform priors ``m = mu_m + v_m xi1``, ``C = mu_c + v_c xi2``, ``xi ~ U[-1, 1]^2``.  Basis
+``phi_j(xi) = P_i(xi1) P_k(xi2)`` (Legendre) with total degree ``i + k <= p``
+(``N = (p+1)(p+2)/2`` terms).  Each state is expanded ``x(t, xi) = sum_j X_j(t) phi_j(xi)``;
+Galerkin projection of ``x' = A(xi) x + B u`` gives the deterministic system
+
+    X' = Abar X + Bbar u,   Abar_ij = <phi_i A(xi) phi_j> / <phi_i^2>,
+
+the inner products under the uniform density computed by Gauss-Legendre quadrature.  The
+output expands the same way, ``y(t, xi) ~ c(t) . phi(xi)`` with ``c = Cbar X``.  With Gaussian
+measurement noise the negative log-likelihood up to time k is the integrated cost
+
+    J_k(xi) = r - 2 s . phi(xi) + phi(xi)^T S phi(xi),   r = sum y^2, s = sum y c, S = sum c c^T,
+
+updated exactly and recursively.  The estimate is the argmin of ``J_k`` over ``[-1, 1]^2``
+(coarse grid, then two finer local grids).  Its standard deviation (beyond the paper) comes
+from the curvature: ``cov(xi) = 2 sigma^2 H^-1`` with ``sigma^2 = J_min / (k - 2)``; it assumes
+white residuals, which filtered 100 Hz data are not, so it is optimistic.
+
+``Abar`` is discretised once (zero-order hold) and run as an ordinary linear filter; the
+eigenvalues of ``Abar`` are checked at construction (a lower prior bound <= 0 can make the
+expanded system unstable, and is refused).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.polynomial import legendre
+
+from ..errors import ConfigError
+from ..models.base_excitation import MODELS, RideGeometry
+from .base import EstimateResult, converged_flag, time_to_stay_within
+
+
+@dataclass(frozen=True)
+class Prior:
+    mass_mean: float = 1400.0
+    mass_spread: float = 700.0  # half-width of the uniform prior
+    damping_mean: float = 6000.0
+    damping_spread: float = 5500.0
+
+    def check(self) -> None:
+        if self.mass_mean - self.mass_spread <= 0 or self.damping_mean - self.damping_spread <= 0:
+            raise ConfigError("prior lower bounds must be > 0 (mass_mean - mass_spread and "
+                              "damping_mean - damping_spread): the expanded system may be unstable")
+        if self.mass_spread <= 0 or self.damping_spread <= 0:
+            raise ConfigError("prior spreads must be > 0")
+
+
+def multi_indices(p: int) -> list[tuple[int, int]]:
+    return [(i, d - i) for d in range(p + 1) for i in range(d, -1, -1)]
+
+
+def basis(xi1: np.ndarray, xi2: np.ndarray, p: int) -> np.ndarray:
+    """phi_j at the points: (n_points, N)."""
+    xi1, xi2 = np.atleast_1d(xi1), np.atleast_1d(xi2)
+    P1 = np.stack([legendre.legval(xi1, np.eye(p + 1)[i]) for i in range(p + 1)], axis=1)
+    P2 = np.stack([legendre.legval(xi2, np.eye(p + 1)[k]) for k in range(p + 1)], axis=1)
+    return np.stack([P1[:, i] * P2[:, k] for i, k in multi_indices(p)], axis=1)
+
+
+def norms(p: int) -> np.ndarray:
+    """<phi_j^2> under the uniform density on [-1, 1]^2."""
+    return np.array([1.0 / ((2 * i + 1) * (2 * k + 1)) for i, k in multi_indices(p)])
+
+
+def galerkin(model, geo: RideGeometry, prior: Prior, p: int, quad: int | None = None):
+    """(Abar, Bbar, Cbar) of the expanded system."""
+    q = quad or (p + 8)
+    nodes, weights = legendre.leggauss(q)
+    x1, x2 = np.meshgrid(nodes, nodes, indexing="ij")
+    w = (np.outer(weights, weights) / 4.0).ravel()  # uniform density: weights / 2 per dimension
+    x1, x2 = x1.ravel(), x2.ravel()
+    phi = basis(x1, x2, p)
+    N = phi.shape[1]
+    mats = [model(geo, prior.mass_mean + prior.mass_spread * a, prior.damping_mean + prior.damping_spread * b)
+            for a, b in zip(x1, x2)]
+    A = np.stack([m[0] for m in mats])
+    C = np.stack([m[2] for m in mats])
+    B = mats[0][1]
+    ns, ni = B.shape
+    nrm = norms(p)
+    Abar = np.einsum("q,qi,qj,qab->iajb", w, phi, phi, A) / nrm[:, None, None, None]
+    Cbar = np.einsum("q,ql,qj,qb->ljb", w, phi, phi, C[:, 0, :]) / nrm[:, None, None]
+    Bbar = np.zeros((N, ns, ni))
+    Bbar[0] = B
+    return Abar.reshape(N * ns, N * ns), Bbar.reshape(N * ns, ni), Cbar.reshape(N, N * ns)
+
+
+def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order hold: ``exp([[A, B], [0, 0]] dt)``."""
+    from scipy.linalg import expm
+
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def run_filter(Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """States of ``X_{k+1} = Ad X_k + Bd u_k`` from rest: (n, dim); X_k uses inputs before k."""
+    n = u.shape[0]
+    bu = u @ Bd.T
+    out = np.empty((n, Ad.shape[0]))
+    x = np.zeros(Ad.shape[0])
+    AdT = Ad.T.copy()
+    for k in range(n):
+        out[k] = x
+        x = x @ AdT + bu[k]
+    return out
+
+
+class CostGrid:
+    """Evaluate and minimise ``J(xi) = r - 2 s.phi + phi^T S phi`` over [-1, 1]^2."""
+
+    def __init__(self, p: int, coarse: int = 33):
+        self.p = p
+        g = np.linspace(-1, 1, coarse)
+        self.g1, self.g2 = [a.ravel() for a in np.meshgrid(g, g, indexing="ij")]
+        self.phi = basis(self.g1, self.g2, p)
+        self.step = g[1] - g[0]
+
+    def cost(self, r, s, S, phi):
+        return r - 2 * phi @ s + np.einsum("ij,jk,ik->i", phi, S, phi)
+
+    def argmin(self, r, s, S) -> tuple[float, float, float]:
+        J = self.cost(r, s, S, self.phi)
+        i = int(np.argmin(J))
+        c1, c2, step = self.g1[i], self.g2[i], self.step
+        for _ in range(2):  # two local refinements: 11 x 11 around the best point
+            loc = np.linspace(-step, step, 11)
+            a, b = [x.ravel() for x in np.meshgrid(np.clip(c1 + loc, -1, 1), np.clip(c2 + loc, -1, 1), indexing="ij")]
+            Jl = self.cost(r, s, S, basis(a, b, self.p))
+            j = int(np.argmin(Jl))
+            c1, c2 = a[j], b[j]
+            step = step / 5
+        jmin = float(self.cost(r, s, S, basis(np.array([c1]), np.array([c2]), self.p))[0])
+        return float(c1), float(c2), jmin
+
+    def hessian(self, r, s, S, x1: float, x2: float, h: float = 1e-3) -> np.ndarray:
+        pts = np.array([[x1 + h, x2], [x1 - h, x2], [x1, x2 + h], [x1, x2 - h], [x1, x2],
+                        [x1 + h, x2 + h], [x1 - h, x2 - h], [x1 + h, x2 - h], [x1 - h, x2 + h]])
+        J = self.cost(r, s, S, basis(pts[:, 0], pts[:, 1], self.p))
+        h11 = (J[0] - 2 * J[4] + J[1]) / h ** 2
+        h22 = (J[2] - 2 * J[4] + J[3]) / h ** 2
+        h12 = (J[5] + J[6] - J[7] - J[8]) / (4 * h ** 2)
+        return np.array([[h11, h12], [h12, h22]])
+
+
+@dataclass
+class PcMlEstimator:
+    """Options only; ``run`` does the work (scikit-learn style)."""
+
+    geometry: RideGeometry
+    prior: Prior = Prior()
+    order: int = 2  # model order: 2 or 4
+    p: int = 3  # polynomial chaos order
+    report_s: float = 1.0
+    settle_s: float = 2.0  # skip the filter's start-up after each gap
+    min_excitation: float = 0.05  # m/s^2 rms of the (filtered) unsprung input
+    max_relative_std: float = 0.25
+
+    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float) -> EstimateResult:
+        """``u``: inputs (n, 1) for order 2 ``[z_u'']``, (n, 2) for order 4 ``[z_u'', th_u'']``;
+        ``y``: c.g. acceleration; all gravity-free and filtered; NaN rows are gaps."""
+        self.prior.check()
+        name = "pc_ml" if self.order == 2 else "pc_ml_pitch"
+        model = MODELS[self.order]
+        Abar, Bbar, Cbar = galerkin(model, self.geometry, self.prior, self.p)
+        eig = np.linalg.eigvals(Abar)
+        if eig.real.max() >= 0:
+            raise ConfigError(f"{name}: the expanded system is unstable for this prior "
+                              f"(max Re(eig) = {eig.real.max():.3g}); narrow the prior or raise its lower bounds")
+        Ad, Bd = discretize(Abar, Bbar, 1.0 / fs_hz)
+        u = np.asarray(u, float).reshape(len(t), -1)
+        N = Cbar.shape[0]
+        valid = ~np.isnan(y) & ~np.isnan(u).any(axis=1)
+        c = np.full((len(t), N), np.nan)
+        settle = int(self.settle_s * fs_hz)
+        edges = np.flatnonzero(np.diff(np.r_[False, valid, False].astype(np.int8)))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if b - a <= settle:
+                continue
+            X = run_filter(Ad, Bd, u[a:b])
+            seg = X @ Cbar.T
+            seg[:settle] = np.nan  # transient from the unknown initial state
+            c[a:b] = seg
+        use = ~np.isnan(c).any(axis=1) & valid
+        grid = CostGrid(self.p)
+        # recursive sums, reported every report_s
+        block = max(1, int(round(self.report_s * fs_hz)))
+        r, s, S, n_used = 0.0, np.zeros(N), np.zeros((N, N)), 0
+        tr_t, tr_m, tr_c, tr_sd = [], [], [], []
+        prior = self.prior
+        for k0 in range(0, len(t), block):
+            sel = use[k0:k0 + block]
+            if sel.any():
+                cb = c[k0:k0 + block][sel]
+                yb = y[k0:k0 + block][sel]
+                r += float(yb @ yb)
+                s += cb.T @ yb
+                S += cb.T @ cb
+                n_used += int(sel.sum())
+            if n_used < 50:
+                continue
+            x1, x2, jmin = grid.argmin(r, s, S)
+            tr_t.append(t[min(k0 + block, len(t)) - 1])
+            tr_m.append(prior.mass_mean + prior.mass_spread * x1)
+            tr_c.append(prior.damping_mean + prior.damping_spread * x2)
+            tr_sd.append(self._std(grid, r, s, S, x1, x2, jmin, n_used))
+        excitation = float(np.sqrt(np.nanmean(u[use, 0] ** 2))) if use.any() else 0.0
+        return _result(name, np.array(tr_t), np.array(tr_m), np.array(tr_sd), np.array(tr_c), excitation,
+                       self.min_excitation, self.max_relative_std, [f"PC order p={self.p}, model order {self.order}"])
+
+    def _std(self, grid, r, s, S, x1, x2, jmin, n):
+        try:
+            H = grid.hessian(r, s, S, x1, x2)
+            sigma2 = max(jmin, 0.0) / max(n - 2, 1)
+            cov = 2 * sigma2 * np.linalg.inv(H)
+            return float(self.prior.mass_spread * np.sqrt(max(cov[0, 0], 0.0)))
+        except np.linalg.LinAlgError:
+            return float("nan")
+
+
+def _result(name, t, m, sd, c, excitation, min_excitation, max_rel_std, notes) -> EstimateResult:
+    if m.size == 0:
+        return EstimateResult(name, "sprung_mass", t, m, sd, None, None, False, None, excitation, True,
+                              notes=notes + ["insufficient excitation: no usable data"])
+    value, std = float(m[-1]), float(sd[-1])
+    poor = excitation < min_excitation or not np.isfinite(std) or std > max_rel_std * abs(value)
+    if poor:
+        notes = notes + [f"insufficient excitation (input rms {excitation:.3f} m/s^2, "
+                         f"relative std {std / abs(value) if value else float('inf'):.2f}): no estimate"]
+    return EstimateResult(
+        name, "sprung_mass", t, m, sd, None if poor else value, None if poor else std,
+        converged=(not poor) and converged_flag(t, m), time_to_converge_s=None if poor else time_to_stay_within(t, m, value),
+        excitation=excitation, insufficient_excitation=poor, extras={"damping": c},
+        final_extras={"damping_nspm": float(c[-1])} if c.size else {}, notes=notes)

@@ -1,0 +1,101 @@
+"""Base-excitation ride models (Pence et al., sections 2 and 6; ALGORITHMS.md section 1).
+
+The unsprung vertical accelerations are the input, so terrain, tyres and unsprung masses drop
+out.  With per-corner spring rates ``k_f``, ``k_r`` (axle totals ``K_f = 2 k_f``,
+``K_r = 2 k_r``, ``K = K_f + K_r``), the c.g. ``a`` behind the front axle and ``b`` ahead of
+the rear (``L = a + b``):
+
+    z_uf = (z_fl + z_fr)/2,  z_ur = (z_rl + z_rr)/2
+    z_u  = (b z_uf + a z_ur)/L            th_u = (z_ur - z_uf)/L   (rear up positive)
+    z = z_s - z_u,  th = theta - th_u       (body motion relative to the unsprung plane)
+
+**2nd order** (pitch neglected), state ``x = [z, z']``, input ``u = z_u''``, output the c.g.
+acceleration ``y = z_s''``::
+
+    x1' = x2
+    x2' = -(K/m) x1 - (C/m) x2 - u
+    y   = -(K/m) x1 - (C/m) x2          Y/U = (C s + K) / (m s^2 + C s + K)
+
+**4th order** (with pitch), state ``[z, z', th, th']``, inputs ``[z_u'', th_u'']``, the axle
+dampings split like the stiffnesses (``C_f = C K_f/K``, ``C_r = C K_r/K``) and the pitch
+inertia ``I_y = m r_y^2`` (configured radius of gyration), so the unknowns stay ``m`` and
+``C``.  Front deflection ``z - a th``, rear ``z + b th``::
+
+    F   = -K z - (K_r b - K_f a) th - C z' - (C_r b - C_f a) th'
+    M_y = (K_f a - K_r b) z - (K_f a^2 + K_r b^2) th + (C_f a - C_r b) z' - (C_f a^2 + C_r b^2) th'
+    z''  = F/m - z_u''        th'' = M_y/I_y - th_u''        y = F/m
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RideGeometry:
+    """What the estimator knows about the vehicle (spec-sheet values)."""
+
+    spring_front_npm: float  # per corner
+    spring_rear_npm: float
+    cg_to_front_m: float  # a
+    wheelbase_m: float
+    pitch_gyration_m: float = 1.2
+
+    @property
+    def a(self) -> float:
+        return self.cg_to_front_m
+
+    @property
+    def b(self) -> float:
+        return self.wheelbase_m - self.cg_to_front_m
+
+    @property
+    def K_f(self) -> float:
+        return 2 * self.spring_front_npm
+
+    @property
+    def K_r(self) -> float:
+        return 2 * self.spring_rear_npm
+
+    @property
+    def K(self) -> float:
+        return self.K_f + self.K_r
+
+
+def unsprung_inputs(geo: RideGeometry, fl, fr, rl, rr) -> tuple[np.ndarray, np.ndarray]:
+    """``(z_u'', th_u'')`` from the four unsprung accelerations (gravity already removed)."""
+    uf = (np.asarray(fl) + np.asarray(fr)) / 2
+    ur = (np.asarray(rl) + np.asarray(rr)) / 2
+    L = geo.wheelbase_m
+    return (geo.b * uf + geo.a * ur) / L, (ur - uf) / L
+
+
+def second_order(geo: RideGeometry, m: float, c: float):
+    """(A, B, C, D) of the 2nd-order model at mass ``m`` [kg] and damping ``c`` [N s/m]."""
+    K = geo.K
+    A = np.array([[0.0, 1.0], [-K / m, -c / m]])
+    B = np.array([[0.0], [-1.0]])
+    C = np.array([[-K / m, -c / m]])
+    return A, B, C, np.zeros((1, 1))
+
+
+def fourth_order(geo: RideGeometry, m: float, c: float):
+    """(A, B, C, D) of the 4th-order model (states z, z', th, th'; inputs z_u'', th_u'')."""
+    a, b, Kf, Kr, K = geo.a, geo.b, geo.K_f, geo.K_r, geo.K
+    Cf, Cr = c * Kf / K, c * Kr / K
+    iy = m * geo.pitch_gyration_m ** 2
+    f = np.array([-K, -c, -(Kr * b - Kf * a), -(Cr * b - Cf * a)])  # F = f . [z, z', th, th']
+    my = np.array([Kf * a - Kr * b, Cf * a - Cr * b, -(Kf * a * a + Kr * b * b), -(Cf * a * a + Cr * b * b)])
+    A = np.zeros((4, 4))
+    A[0, 1] = 1.0
+    A[1] = f / m
+    A[2, 3] = 1.0
+    A[3] = my / iy
+    B = np.array([[0.0, 0.0], [-1.0, 0.0], [0.0, 0.0], [0.0, -1.0]])
+    C = (f / m)[None, :]
+    return A, B, C, np.zeros((1, 2))
+
+
+MODELS = {2: second_order, 4: fourth_order}

@@ -1,0 +1,213 @@
+"""The estimation pipeline: config ``pipeline:`` steps over a TripTable.
+
+Steps (YAML, in order)::
+
+    pipeline:
+      - prefilter: {cutoff_hz: 5, zeta: 0.7, rate_hz: 100, bias_tau_s: 20, zero_phase: false}
+      - estimator: pc_ml          # pc_ml, exact_ml, rls, rtls, ekf, ukf
+        order: 2                  # 4: the model with pitch (keys get the suffix _pitch)
+        p: 3
+      - estimator: rls
+        w: 9.0
+
+Each step's options are checked against that step's own pydantic model, so a typo is an
+error naming the step (``pipeline[1].pp: Extra inputs are not permitted``).  Without a
+``pipeline:`` section the default pipeline runs: the prefilter and every estimator whose
+input channels the trip has (sprung mass: ``accel_z_body`` and the four ``accel_z_*``).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .config import Config, _format_validation_error
+from .errors import ConfigError, MissingChannelError
+from .estimators.base import EstimateResult
+from .models.base_excitation import RideGeometry
+
+SPRUNG_CHANNELS = ("accel_z_body", "accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr")
+
+# What the estimators know of each vehicle (spec-sheet values; the simulator keeps its own).
+VEHICLE_PRESETS = {
+    "altima": {"spring_front_npm": 41_800.0, "spring_rear_npm": 31_700.0, "wheelbase_m": 2.59,
+               "cg_to_front_m": 2.59 * 0.38, "pitch_gyration_m": 1.2, "unsprung_mass_kg": 164.0,
+               "prior": {"mass_mean": 1400.0, "mass_spread": 700.0, "damping_mean": 6000.0, "damping_spread": 5500.0}},
+    "bmw325": {"spring_front_npm": 25_000.0, "spring_rear_npm": 25_000.0, "wheelbase_m": 2.57,
+               "cg_to_front_m": 1.25, "pitch_gyration_m": 1.2, "unsprung_mass_kg": 130.0,
+               "prior": {"mass_mean": 1300.0, "mass_spread": 650.0, "damping_mean": 5000.0, "damping_spread": 4500.0}},
+    "light_truck": {"spring_front_npm": 75_000.0, "spring_rear_npm": 110_000.0, "wheelbase_m": 3.45,
+                    "cg_to_front_m": 1.6, "pitch_gyration_m": 1.5, "unsprung_mass_kg": 330.0,
+                    "prior": {"mass_mean": 2600.0, "mass_spread": 1300.0, "damping_mean": 12000.0,
+                              "damping_spread": 11000.0}},
+}
+
+
+class _Step(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    optional: bool = False  # skipped (with a warning) when the trip lacks the step's channels
+
+
+class PrefilterStep(_Step):
+    cutoff_hz: float = Field(5.0, gt=0)
+    zeta: float = Field(0.7, gt=0)
+    rate_hz: float = Field(100.0, gt=0)
+    bias_tau_s: float = Field(20.0, gt=0)
+    zero_phase: bool = False
+
+
+class PriorModel(_Step):
+    mass_mean: float
+    mass_spread: float = Field(gt=0)
+    damping_mean: float
+    damping_spread: float = Field(gt=0)
+
+    @model_validator(mode="after")
+    def _positive(self):
+        if self.mass_mean - self.mass_spread <= 0:
+            raise ValueError("mass_mean - mass_spread must be > 0 (a lower bound <= 0 makes the PC system unstable)")
+        if self.damping_mean - self.damping_spread <= 0:
+            raise ValueError("damping_mean - damping_spread must be > 0")
+        return self
+
+
+class PcMlStep(_Step):
+    estimator: Literal["pc_ml"]
+    order: Literal[2, 4] = 2
+    p: int = Field(3, ge=1, le=9)
+    prior: PriorModel | None = None
+    check_order: bool = True  # also run p + 2 and report how far the estimate moves
+
+
+class ExactMlStep(_Step):
+    estimator: Literal["exact_ml"]
+    order: Literal[2, 4] = 2
+    prior: PriorModel | None = None
+    n_mass: int = Field(41, ge=5)
+    n_damping: int = Field(21, ge=5)
+
+
+class RegressorStep(_Step):
+    estimator: Literal["rls", "rtls"]
+    w: float = Field(9.0, gt=0)
+    zeta: float = Field(0.7, gt=0)
+    forgetting: float = Field(1.0, gt=0, le=1)
+
+
+class KalmanStep(_Step):
+    estimator: Literal["ekf", "ukf"]
+    r: float = Field(0.05, gt=0)
+    q_param: float = Field(1e-4, ge=0)
+    p_param: float = Field(0.25, gt=0)
+
+
+STEP_MODELS = {"pc_ml": PcMlStep, "exact_ml": ExactMlStep, "rls": RegressorStep, "rtls": RegressorStep,
+               "ekf": KalmanStep, "ukf": KalmanStep}
+DEFAULT_ESTIMATORS = [{"estimator": "pc_ml"}, {"estimator": "pc_ml", "order": 4}, {"estimator": "exact_ml"},
+                      {"estimator": "rls"}, {"estimator": "rtls"}, {"estimator": "ekf"}, {"estimator": "ukf"}]
+
+
+def parse_pipeline(cfg: Config, channels: list[str]) -> tuple[PrefilterStep, list[_Step]]:
+    """Validated steps; without ``pipeline:``, the default one for the channels present."""
+    raw = cfg.pipeline
+    default = raw is None
+    if default:
+        raw = [{"prefilter": {}}] + (DEFAULT_ESTIMATORS if all(c in channels for c in SPRUNG_CHANNELS) else [])
+    prefilter = PrefilterStep()
+    steps: list[_Step] = []
+    for i, item in enumerate(raw):
+        where = f"pipeline[{i}]"
+        if not isinstance(item, dict):
+            raise ConfigError(f"{where}: a step is a mapping, e.g. {{estimator: pc_ml}}")
+        try:
+            if "prefilter" in item:
+                prefilter = PrefilterStep.model_validate(item["prefilter"] or {})
+            elif "estimator" in item:
+                name = item["estimator"]
+                if name not in STEP_MODELS:
+                    raise ConfigError(f"{where}.estimator: unknown '{name}' (known: {', '.join(STEP_MODELS)})")
+                steps.append(STEP_MODELS[name].model_validate(item))
+            else:
+                raise ConfigError(f"{where}: expected 'prefilter' or 'estimator'")
+        except ValidationError as exc:
+            raise ConfigError(_format_validation_error(exc, where).replace(f"{where}: ", f"{where}.", 1)) from None
+    return prefilter, steps
+
+
+def vehicle_geometry(cfg: Config) -> tuple[RideGeometry, dict, float]:
+    """(geometry, prior dict, unsprung mass) from ``vehicle:`` (a preset and overrides)."""
+    v = dict(cfg.vehicle)
+    name = v.pop("preset", None)
+    base = dict(VEHICLE_PRESETS.get(name, {})) if name else {}
+    if name and name not in VEHICLE_PRESETS:
+        raise ConfigError(f"vehicle.preset: unknown '{name}' (known: {', '.join(VEHICLE_PRESETS)})")
+    base.update(v)
+    need = ("spring_front_npm", "spring_rear_npm", "wheelbase_m", "cg_to_front_m")
+    missing = [k for k in need if k not in base]
+    if missing:
+        raise ConfigError(f"vehicle: missing {', '.join(missing)} (or set vehicle.preset: altima | bmw325 | light_truck)")
+    geo = RideGeometry(float(base["spring_front_npm"]), float(base["spring_rear_npm"]), float(base["cg_to_front_m"]),
+                       float(base["wheelbase_m"]), float(base.get("pitch_gyration_m", 1.2)))
+    return geo, dict(base.get("prior", {})), float(base.get("unsprung_mass_kg", 0.0))
+
+
+def condition(trip_cols: dict, fs_hz: float, pre: PrefilterStep) -> tuple[np.ndarray, dict]:
+    """Gravity/bias removal, low-pass and decimation of the suspension accelerometers."""
+    from .dsp.filters import decimate, lowpass, remove_bias
+
+    factor = max(1, int(round(fs_hz / pre.rate_hz)))
+    out = {}
+    for ch in SPRUNG_CHANNELS:
+        x = remove_bias(np.asarray(trip_cols[ch], float), fs_hz, pre.bias_tau_s, pre.zero_phase)
+        out[ch] = decimate(lowpass(x, fs_hz, pre.cutoff_hz, pre.zeta, pre.zero_phase), factor)
+    return decimate(np.asarray(trip_cols["t"], float), factor), out
+
+
+def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, steps: list[_Step]) -> dict[str, EstimateResult]:
+    from .estimators.exact_ml import ExactMlEstimator
+    from .estimators.kalman import KalmanEstimator
+    from .estimators.pc_ml import PcMlEstimator, Prior
+    from .estimators.regressors import RegressorEstimator
+    from .models.base_excitation import unsprung_inputs
+
+    missing = [c for c in SPRUNG_CHANNELS if c not in trip_cols]
+    if missing and steps and all(st.optional for st in steps):
+        return {}
+    if missing and steps:
+        raise MissingChannelError(
+            f"sprung-mass estimation needs {', '.join(missing)}; add to the config, e.g.\n"
+            f"  channels:\n    {missing[0]}: {{signal: MESSAGE.SIGNAL}}")
+    geo, prior_cfg, _ = vehicle_geometry(cfg)
+    t, acc = condition(trip_cols, fs_hz, pre)
+    fs = fs_hz / max(1, int(round(fs_hz / pre.rate_hz)))
+    zu, thu = unsprung_inputs(geo, acc["accel_z_fl"], acc["accel_z_fr"], acc["accel_z_rl"], acc["accel_z_rr"])
+    y = acc["accel_z_body"]
+    results: dict[str, EstimateResult] = {}
+    for st in steps:
+        prior = Prior(**((st.prior.model_dump() if getattr(st, "prior", None) else None) or prior_cfg or {}))
+        if isinstance(st, PcMlStep):
+            u = zu[:, None] if st.order == 2 else np.column_stack([zu, thu])
+            res = PcMlEstimator(geo, prior, order=st.order, p=st.p).run(t, u, y, fs)
+            if st.check_order and res.value is not None:
+                hi = PcMlEstimator(geo, prior, order=st.order, p=st.p + 2).run(t, u, y, fs)
+                if hi.value is not None:
+                    moved = (hi.value - res.value) / res.value
+                    res.notes.append(f"truncation check: p={st.p + 2} moves the estimate by {100 * moved:+.1f} %"
+                                     + (" - raise p" if abs(moved) > 0.02 else ""))
+                    res.final_extras["pc_order_check_pct"] = 100 * moved
+        elif isinstance(st, ExactMlStep):
+            u = zu[:, None] if st.order == 2 else np.column_stack([zu, thu])
+            res = ExactMlEstimator(geo, prior, order=st.order, n_mass=st.n_mass, n_damping=st.n_damping).run(t, u, y, fs)
+        elif isinstance(st, RegressorStep):
+            res = RegressorEstimator(geo, st.estimator, st.w, st.zeta, st.forgetting, prior.mass_mean,
+                                     prior.damping_mean).run(t, zu, y, fs)
+        else:
+            res = KalmanEstimator(geo, st.estimator, prior.mass_mean, prior.damping_mean, st.r,
+                                  q_param=st.q_param, p_param=st.p_param).run(t, zu, y, fs)
+        key = res.name
+        if key in results:
+            key = f"{key}_{len(results)}"
+        results[key] = res
+    return results

@@ -1,0 +1,80 @@
+"""Per-trip outputs: ``summary.json`` and ``traces.csv`` (DESIGN.md section 2), written atomically.
+
+``summary.json`` (schema ``vehest.summary/1``)::
+
+    {"schema": "vehest.summary/1",
+     "trip": {"source", "sha256", "start", "duration_s", "distance_m"},
+     "estimates": {"<estimator>": {"quantity": "sprung_mass", "value_kg", "std_kg", "converged",
+                                   "time_to_converge_s", "excitation", "insufficient_excitation",
+                                   "damping_nspm", "notes": [...]}},
+     "mass": {"total_kg", "std_kg", "method"},
+     "terrain": null,
+     "warnings": [...]}
+
+``traces.csv``: long format, one row per (time, estimator): ``t, estimator, quantity, value,
+std, damping``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..estimators.base import EstimateResult
+from ..io.tripfile import atomic_write_bytes
+
+SCHEMA = "vehest.summary/1"
+
+
+def trip_info(cols: dict, meta: dict) -> dict:
+    t = np.asarray(cols["t"])
+    dist = None
+    if "speed" in cols:
+        v = np.nan_to_num(np.asarray(cols["speed"], float))
+        dist = float(np.sum(v) * (t[1] - t[0])) if t.size > 1 else 0.0
+    return {"source": meta.get("source"), "sha256": meta.get("sha256"), "start": meta.get("start_utc"),
+            "duration_s": float(t[-1] - t[0]) if t.size else 0.0, "distance_m": dist}
+
+
+def mass_summary(results: dict[str, EstimateResult], unsprung_kg: float) -> dict:
+    """Total mass from the best-supported sprung estimate plus the configured unsprung mass
+    (the full fusion of all methods comes with the trip report)."""
+    order = ["pc_ml", "exact_ml", "pc_ml_pitch", "ekf", "ukf", "rls", "rtls"]
+    for name in order + [k for k in results if k not in order]:
+        r = results.get(name)
+        if r is not None and r.value is not None:
+            return {"total_kg": r.value + unsprung_kg, "std_kg": r.std,
+                    "method": f"{name} sprung mass + {unsprung_kg:g} kg configured unsprung mass"}
+    return {"total_kg": None, "std_kg": None, "method": "none: no estimator produced a value"}
+
+
+def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], unsprung_kg: float,
+            warnings: list[str]) -> dict:
+    return {"schema": SCHEMA, "trip": trip_info(cols, meta),
+            "estimates": {k: r.summary() for k, r in results.items()},
+            "mass": mass_summary(results, unsprung_kg), "terrain": None, "warnings": list(warnings)}
+
+
+def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult]) -> list[Path]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["t", "estimator", "quantity", "value", "std", "damping"])
+    for name, r in results.items():
+        damp = r.extras.get("damping", np.full(r.trace_t.size, np.nan))
+        for t, v, s, d in zip(r.trace_t, r.trace_value, r.trace_std, damp):
+            w.writerow([f"{t:.3f}", name, r.quantity, _num(v), _num(s), _num(d)])
+    traces = out_dir / "traces.csv"
+    atomic_write_bytes(traces, lambda tmp: Path(tmp).write_text(buf.getvalue()))
+    path = out_dir / "summary.json"
+    atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
+    return [path, traces]
+
+
+def _num(x) -> str:
+    return "" if x is None or not np.isfinite(x) else f"{float(x):.6g}"
