@@ -108,7 +108,11 @@ class KalmanEstimator:
         t_arr, m_arr, sd_arr, c_arr = map(np.array, (tr_t, tr_m, tr_sd, tr_c))
         excitation = float(np.sqrt(np.nanmean(np.asarray(u) ** 2))) if np.isfinite(u).any() else 0.0
         notes = [f"{self.kind.upper()} (filterpy): r = {self.r:g}, q_param = {self.q_param:g}"]
-        if m_arr.size == 0 or not np.isfinite(m_arr[-1]) or excitation < self.min_excitation:
+        diverged = m_arr.size > 0 and not (0.2 * self.mass0 < m_arr[-1] < 5.0 * self.mass0)
+        if diverged:
+            notes.append(f"diverged (final {m_arr[-1]:.3g} kg, outside 0.2-5 x the initial {self.mass0:g} kg): "
+                         "tune r and q_param")
+        if m_arr.size == 0 or not np.isfinite(m_arr[-1]) or excitation < self.min_excitation or diverged:
             return EstimateResult(self.kind, "sprung_mass", t_arr, m_arr, sd_arr, None, None, False, None,
                                   excitation, True, notes=notes + ["insufficient excitation or diverged: no estimate"])
         value = float(m_arr[-1])

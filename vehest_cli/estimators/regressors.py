@@ -114,7 +114,8 @@ def rtls_vectorized(phi: np.ndarray, y: np.ndarray, lam: float, scale: np.ndarra
         M[:, j, i] = W[:, c]
     _, vec = np.linalg.eigh(M + 1e-12 * np.eye(3))
     v = vec[:, :, 0] / scale  # back to unscaled coordinates
-    th = -v[:, :2] / v[:, 2:3]
+    with np.errstate(divide="ignore", invalid="ignore"):  # rows before any data
+        th = -v[:, :2] / v[:, 2:3]
     return th, np.cumsum(ok)
 
 

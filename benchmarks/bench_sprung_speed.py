@@ -1,0 +1,68 @@
+"""Sprung-mass estimator speed: real-time factor (trip seconds per compute second) on a
+one-hour trip at 100 Hz, PC-ML p=3 side by side with a filterpy UKF loop in the same run.
+
+The data are the 2nd-order model's own response to a coloured random input (speed does not
+depend on realism).  Targets (issue 4): PC-ML 2nd order at least 1000x real time; 4th order
+at most 5x the cost of the 2nd (paper: about 4x).
+
+    python benchmarks/bench_sprung_speed.py [--minutes 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy import signal
+
+from vehest_cli.estimators.exact_ml import ExactMlEstimator
+from vehest_cli.estimators.kalman import KalmanEstimator
+from vehest_cli.estimators.pc_ml import PcMlEstimator, Prior, discretize, run_filter
+from vehest_cli.estimators.regressors import RegressorEstimator
+from vehest_cli.models.base_excitation import RideGeometry, second_order
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=60.0)
+    a = ap.parse_args()
+    fs = 100.0
+    n = int(a.minutes * 60 * fs)
+    geo = RideGeometry(41_800.0, 31_700.0, 2.59 * 0.38, 2.59)
+    rng = np.random.default_rng(0)
+    u = signal.lfilter([1], [1, -0.9], rng.normal(0, 2, n))
+    A, B, C, _ = second_order(geo, 1296.0, 4000.0)
+    Ad, Bd = discretize(A, B, 1 / fs)
+    y = run_filter(Ad, Bd, u[:, None]) @ C.ravel() + rng.normal(0, 0.02, n)
+    t = np.arange(n) / fs
+    thu = 0.3 * np.roll(u, 11)
+    prior = Prior(1400.0, 700.0, 6000.0, 5500.0)
+    runs = [
+        ("pc_ml p=3 (2nd order)", lambda: PcMlEstimator(geo, prior, p=3).run(t, u[:, None], y, fs)),
+        ("pc_ml p=3 (4th order)", lambda: PcMlEstimator(geo, prior, order=4, p=3).run(t, np.column_stack([u, thu]), y, fs)),
+        ("pc_ml p=5 (2nd order)", lambda: PcMlEstimator(geo, prior, p=5).run(t, u[:, None], y, fs)),
+        ("exact_ml (2nd order, 41 x 21 grid)", lambda: ExactMlEstimator(geo, prior).run(t, u[:, None], y, fs)),
+        ("rls", lambda: RegressorEstimator(geo, "rls").run(t, u, y, fs)),
+        ("rtls", lambda: RegressorEstimator(geo, "rtls").run(t, u, y, fs)),
+        ("ekf (filterpy)", lambda: KalmanEstimator(geo, "ekf").run(t, u, y, fs)),
+        ("ukf (filterpy loop, baseline)", lambda: KalmanEstimator(geo, "ukf").run(t, u, y, fs)),
+    ]
+    print(f"{a.minutes:g} min trip at 100 Hz ({n:,} samples)\n")
+    print("| estimator | compute s | x real time | final kg |")
+    print("|---|---:|---:|---:|")
+    times = {}
+    for name, fn in runs:
+        t0 = time.perf_counter()
+        res = fn()
+        dt = time.perf_counter() - t0
+        times[name] = dt
+        val = "-" if res.value is None else f"{res.value:.0f}"
+        print(f"| {name} | {dt:.2f} | {n / fs / dt:.0f}x | {val} |")
+    r = times["pc_ml p=3 (4th order)"] / times["pc_ml p=3 (2nd order)"]
+    print(f"\n4th / 2nd order PC-ML cost: {r:.1f}x; PC-ML p=3 vs the filterpy UKF loop: "
+          f"{times['ukf (filterpy loop, baseline)'] / times['pc_ml p=3 (2nd order)']:.0f}x faster")
+
+
+if __name__ == "__main__":
+    main()
