@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.sprung_trips import accuracy_trips, pitch_trip  # noqa: E402
 from vehest_cli.config import config_from_dict  # noqa: E402
-from vehest_cli.pipeline import PrefilterStep, parse_pipeline, run_sprung  # noqa: E402
+from vehest_cli.pipeline import parse_pipeline, run_sprung  # noqa: E402
 
 ESTIMATORS = [{"estimator": "pc_ml", "p": 3, "check_order": False}, {"estimator": "pc_ml", "p": 5, "check_order": False},
               {"estimator": "pc_ml", "order": 4, "p": 3, "check_order": False}, {"estimator": "exact_ml"},
