@@ -23,11 +23,11 @@ from benchmarks.sprung_trips import accuracy_trips, pitch_trip  # noqa: E402
 from vehest_cli.config import config_from_dict  # noqa: E402
 from vehest_cli.pipeline import parse_pipeline, run_sprung  # noqa: E402
 
-ESTIMATORS = [{"estimator": "pc_ml", "p": 3, "check_order": False}, {"estimator": "pc_ml", "p": 5, "check_order": False},
-              {"estimator": "pc_ml", "order": 4, "p": 3, "check_order": False}, {"estimator": "exact_ml"},
+ESTIMATORS = [{"estimator": "pc_ml", "p": 3, "check_order": False}, {"estimator": "pc_ml", "p": "auto"},
+              {"estimator": "pc_ml", "order": 4, "p": "auto"}, {"estimator": "exact_ml"},
               {"estimator": "exact_ml", "order": 4}, {"estimator": "rls"}, {"estimator": "rtls"},
               {"estimator": "ekf"}, {"estimator": "ukf"}]
-LABELS = ["pc_ml p=3", "pc_ml p=5", "pc_ml_pitch p=3", "exact_ml", "exact_ml_pitch", "rls", "rtls", "ekf", "ukf"]
+LABELS = ["pc_ml p=3", "pc_ml p=auto", "pc_ml_pitch p=auto", "exact_ml", "exact_ml_pitch", "rls", "rtls", "ekf", "ukf"]
 
 
 def within_time(res, truth, band=0.10):

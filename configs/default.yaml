@@ -34,6 +34,6 @@ resample:
 pipeline:                   # without this section every estimator the channels allow runs
   - prefilter: {cutoff_hz: 5, zeta: 0.7, rate_hz: 100, bias_tau_s: 20}
   # optional: skipped (with a warning) on trips without suspension accelerometers
-  - {estimator: pc_ml, order: 2, p: 3, optional: true}
+  - {estimator: pc_ml, order: 2, p: auto, optional: true}   # p raised 3, 5, 7, 9 until the estimate stops moving
   - {estimator: rls, w: 9.0, optional: true}
   - {estimator: ekf, r: 0.05, optional: true}

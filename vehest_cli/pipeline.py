@@ -34,7 +34,7 @@ SPRUNG_CHANNELS = ("accel_z_body", "accel_z_fl", "accel_z_fr", "accel_z_rl", "ac
 VEHICLE_PRESETS = {
     "altima": {"spring_front_npm": 41_800.0, "spring_rear_npm": 31_700.0, "wheelbase_m": 2.59,
                "cg_to_front_m": 2.59 * 0.38, "pitch_gyration_m": 1.2, "unsprung_mass_kg": 164.0,
-               "prior": {"mass_mean": 1400.0, "mass_spread": 700.0, "damping_mean": 6000.0, "damping_spread": 5500.0}},
+               "prior": {"mass_mean": 1400.0, "mass_spread": 700.0, "damping_mean": 8000.0, "damping_spread": 7500.0}},
     "bmw325": {"spring_front_npm": 25_000.0, "spring_rear_npm": 25_000.0, "wheelbase_m": 2.57,
                "cg_to_front_m": 1.25, "pitch_gyration_m": 1.2, "unsprung_mass_kg": 130.0,
                "prior": {"mass_mean": 1300.0, "mass_spread": 650.0, "damping_mean": 5000.0, "damping_spread": 4500.0}},
@@ -76,9 +76,16 @@ class PriorModel(_Step):
 class PcMlStep(_Step):
     estimator: Literal["pc_ml"]
     order: Literal[2, 4] = 2
-    p: int = Field(3, ge=1, le=9)
+    p: int | Literal["auto"] = "auto"  # auto: 3, 5, 7, 9 until the estimate moves < tolerance
+    p_tolerance: float = Field(0.01, gt=0)
     prior: PriorModel | None = None
-    check_order: bool = True  # also run p + 2 and report how far the estimate moves
+    check_order: bool = True  # fixed p: also run p + 2 and report how far the estimate moves
+
+    @model_validator(mode="after")
+    def _p_range(self):
+        if self.p != "auto" and not 1 <= int(self.p) <= 9:
+            raise ValueError("p must be 1..9 or 'auto'")
+        return self
 
 
 class ExactMlStep(_Step):
@@ -165,6 +172,40 @@ def condition(trip_cols: dict, fs_hz: float, pre: PrefilterStep) -> tuple[np.nda
     return decimate(np.asarray(trip_cols["t"], float), factor), out
 
 
+def _pc_ml(geo, prior, st: PcMlStep, t, u, y, fs) -> EstimateResult:
+    """PC-ML at a fixed p (with a p + 2 check), or raising p until the estimate stops moving
+    (the paper's advice), reporting every step's estimate in the notes."""
+    from .estimators.pc_ml import PcMlEstimator
+
+    if st.p != "auto":
+        res = PcMlEstimator(geo, prior, order=st.order, p=int(st.p)).run(t, u, y, fs)
+        if st.check_order and res.value is not None:
+            hi = PcMlEstimator(geo, prior, order=st.order, p=int(st.p) + 2).run(t, u, y, fs)
+            if hi.value is not None:
+                moved = (hi.value - res.value) / res.value
+                res.notes.append(f"truncation check: p={int(st.p) + 2} moves the estimate by {100 * moved:+.1f} %"
+                                 + (" - raise p" if abs(moved) > 0.02 else ""))
+                res.final_extras["pc_order_check_pct"] = 100 * moved
+        return res
+    history, res = [], None
+    for p in (3, 5, 7, 9):
+        nxt = PcMlEstimator(geo, prior, order=st.order, p=p).run(t, u, y, fs)
+        if nxt.value is None:
+            return nxt if res is None else res
+        history.append((p, nxt.value))
+        done = res is not None and abs(nxt.value - res.value) <= st.p_tolerance * abs(res.value)
+        res = nxt
+        if done:
+            break
+    steps = ", ".join(f"p={p}: {v:.0f} kg" for p, v in history)
+    moved = (history[-1][1] - history[-2][1]) / history[-2][1] if len(history) > 1 else 0.0
+    res.notes.append(f"truncation order auto: {steps}"
+                     + ("" if abs(moved) <= st.p_tolerance else " - still moving at p=9"))
+    res.final_extras["pc_order"] = float(history[-1][0])
+    res.final_extras["pc_order_check_pct"] = 100 * moved
+    return res
+
+
 def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, steps: list[_Step]) -> dict[str, EstimateResult]:
     from .estimators.exact_ml import ExactMlEstimator
     from .estimators.kalman import KalmanEstimator
@@ -189,14 +230,7 @@ def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, s
         prior = Prior(**((st.prior.model_dump() if getattr(st, "prior", None) else None) or prior_cfg or {}))
         if isinstance(st, PcMlStep):
             u = zu[:, None] if st.order == 2 else np.column_stack([zu, thu])
-            res = PcMlEstimator(geo, prior, order=st.order, p=st.p).run(t, u, y, fs)
-            if st.check_order and res.value is not None:
-                hi = PcMlEstimator(geo, prior, order=st.order, p=st.p + 2).run(t, u, y, fs)
-                if hi.value is not None:
-                    moved = (hi.value - res.value) / res.value
-                    res.notes.append(f"truncation check: p={st.p + 2} moves the estimate by {100 * moved:+.1f} %"
-                                     + (" - raise p" if abs(moved) > 0.02 else ""))
-                    res.final_extras["pc_order_check_pct"] = 100 * moved
+            res = _pc_ml(geo, prior, st, t, u, y, fs)
         elif isinstance(st, ExactMlStep):
             u = zu[:, None] if st.order == 2 else np.column_stack([zu, thu])
             res = ExactMlEstimator(geo, prior, order=st.order, n_mass=st.n_mass, n_damping=st.n_damping).run(t, u, y, fs)
