@@ -36,4 +36,4 @@ pipeline:                   # without this section every estimator the channels 
   # optional: skipped (with a warning) on trips without suspension accelerometers
   - {estimator: pc_ml, order: 2, p: auto, optional: true}   # p raised 3, 5, 7, 9 until the estimate stops moving
   - {estimator: rls, w: 9.0, optional: true}
-  - {estimator: ekf, r: 0.05, optional: true}
+  - {estimator: ekf, r: 0.2, optional: true}

@@ -105,9 +105,9 @@ class RegressorStep(_Step):
 
 class KalmanStep(_Step):
     estimator: Literal["ekf", "ukf"]
-    r: float = Field(0.05, gt=0)
-    q_param: float = Field(1e-4, ge=0)
-    p_param: float = Field(0.25, gt=0)
+    r: float = Field(0.2, gt=0)
+    q_param: float = Field(1e-5, ge=0)
+    p_param: float = Field(0.02, gt=0)
 
 
 STEP_MODELS = {"pc_ml": PcMlStep, "exact_ml": ExactMlStep, "rls": RegressorStep, "rtls": RegressorStep,

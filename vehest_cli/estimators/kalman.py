@@ -53,10 +53,11 @@ class KalmanEstimator:
     kind: str = "ekf"  # or "ukf"
     mass0: float = 1400.0
     damping0: float = 6000.0
-    r: float = 0.05  # measurement noise variance [(m/s^2)^2]
+    r: float = 0.2  # measurement noise variance [(m/s^2)^2]; model error counts here too
     q_state: float = 1e-6
-    q_param: float = 1e-4  # relative random-walk variance per step
-    p_param: float = 0.25  # initial relative variance of the parameters
+    q_param: float = 1e-5  # relative random-walk variance per second
+    p_param: float = 0.02  # initial relative std of the parameters: larger ones diverged on the
+    #                        full car's data (the first innovations drive K/m negative)
     report_s: float = 1.0
     min_excitation: float = 0.05
 
