@@ -209,7 +209,7 @@ def _pc_ml(geo, prior, st: PcMlStep, t, u, y, fs) -> EstimateResult:
 def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, steps: list[_Step]) -> dict[str, EstimateResult]:
     from .estimators.exact_ml import ExactMlEstimator
     from .estimators.kalman import KalmanEstimator
-    from .estimators.pc_ml import PcMlEstimator, Prior
+    from .estimators.pc_ml import Prior
     from .estimators.regressors import RegressorEstimator
     from .models.base_excitation import unsprung_inputs
 
