@@ -106,7 +106,6 @@ def test_ekf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(exc
     kf.B = np.array([[0.0], [-dt]])
     kf.H = np.array([[-p1, -p2]])
     kf.Q, kf.R, kf.P, kf.x = f.Q[:2, :2], f.R, f.P[:2, :2].copy(), np.zeros((2, 1))
-    ours = []
     for k in range(600):
         F = F_jacobian(f.x, dt)
         f.x = fx(f.x, dt, u[k])
@@ -114,7 +113,6 @@ def test_ekf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(exc
         f.update(np.array([y[k]]), H_jacobian, hx)
         kf.predict(u=np.array([[u[k]]]))
         kf.update(np.array([[y[k]]]))
-        ours.append(f.x[:2].copy())
         assert f.x[:2] == pytest.approx(kf.x[:, 0], rel=1e-3, abs=1e-7)
 
 
@@ -226,3 +224,27 @@ def test_missing_channel_and_bad_prior_messages(tmp_path, capsys, sim_trip):
     with pytest.raises(SystemExit) as exc:
         main(["estimate", str(log), "-c", str(cfg), "-o", str(tmp_path)])
     assert exc.value.code == 2 and "lower bound" in capsys.readouterr().err
+
+
+def test_ukf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
+    """The UKF is exact on a linear system: with frozen parameters it is the linear KF."""
+    from filterpy.kalman import KalmanFilter
+
+    m, c = 1296.0, 4000.0
+    u = excitation[:400]
+    y = _direct(second_order, m, c, u[:, None]) + np.random.default_rng(3).normal(0, 0.05, 400)
+    dt = 1 / FS
+    p1, p2 = GEO.K / m, c / m
+    est = KalmanEstimator(GEO, "ukf", mass0=m, damping0=c, q_param=0.0, p_param=1e-9, r=0.05)
+    f, _, _ = est._filter(dt)
+    kf = KalmanFilter(dim_x=2, dim_z=1)
+    kf.F = np.array([[1, dt], [-dt * p1, 1 - dt * p2]])
+    kf.B = np.array([[0.0], [-dt]])
+    kf.H = np.array([[-p1, -p2]])
+    kf.Q, kf.R, kf.P, kf.x = f.Q[:2, :2], f.R, f.P[:2, :2].copy(), np.zeros((2, 1))
+    for k in range(400):
+        f.predict(u=u[k])
+        f.update(np.array([y[k]]))
+        kf.predict(u=np.array([[u[k]]]))
+        kf.update(np.array([[y[k]]]))
+        assert f.x[:2] == pytest.approx(kf.x[:, 0], rel=1e-3, abs=1e-7)
