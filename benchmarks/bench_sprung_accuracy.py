@@ -19,7 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.sprung_trips import accuracy_trips, pitch_trip  # noqa: E402
+from benchmarks.sprung_trips import accuracy_trips, pitch_mild_trip, pitch_trip  # noqa: E402
 from vehest_cli.config import config_from_dict  # noqa: E402
 from vehest_cli.pipeline import parse_pipeline, run_sprung  # noqa: E402
 
@@ -75,17 +75,19 @@ def main() -> None:
                     worst = max(worst, abs(r[3]))
         print(f"| {label} | " + " | ".join(cells) + f" | {worst:.1f} |")
 
-    trip, truth = pitch_trip()
-    m_true = truth["masses"]["sprung_kg"]
-    pitch = np.degrees(np.nanmax(np.abs(np.cumsum(np.nan_to_num(trip.columns["pitch_rate"])) / 100.0)))
-    print(f"\nPitch-heavy trip: 30 cm x 3 m bumps every 60 m at 20 km/h ({truth['duration_s']:.0f} s, "
-          f"peak body pitch about {pitch:.1f} deg)\n")
-    print("| estimator | final error % | within 10 % after s |")
-    print("|---|---:|---:|")
-    for label, res in zip(LABELS, run(trip, truth)):
-        err = "no estimate" if res.value is None else f"{100 * (res.value - m_true) / m_true:+.1f}"
-        w = within_time(res, m_true)
-        print(f"| {label} | {err} | {'-' if w is None else f'{w:.0f}'} |")
+    for title, (trip, truth) in (
+            ("30 cm x 3 m bumps every 60 m at 20 km/h (wheels lift off)", pitch_trip()),
+            ("30 cm x 8 m bumps every 150 m at 15 km/h (no lift-off)", pitch_mild_trip())):
+        m_true = truth["masses"]["sprung_kg"]
+        pitch = np.degrees(np.nanmax(np.abs(np.cumsum(np.nan_to_num(trip.columns["pitch_rate"])) / 100.0)))
+        print(f"\nPitch-heavy trip: {title} ({truth['duration_s']:.0f} s, peak body pitch about {pitch:.1f} deg, "
+              f"lift-off {100 * truth['lift_off_fraction']:.1f} % of the time)\n")
+        print("| estimator | final error % | within 10 % after s |")
+        print("|---|---:|---:|")
+        for label, res in zip(LABELS, run(trip, truth)):
+            err = "no estimate" if res.value is None else f"{100 * (res.value - m_true) / m_true:+.1f}"
+            w = within_time(res, m_true)
+            print(f"| {label} | {err} | {'-' if w is None else f'{w:.0f}'} |")
 
 
 if __name__ == "__main__":

@@ -59,3 +59,10 @@ def pitch_trip():
     route = [{"terrain": "smooth_asphalt", "length_m": 1500, "speed_kmh": 20}]
     events = [{"type": "bump", "at_m": float(x), "height_m": 0.30, "length_m": 3.0} for x in range(60, 1450, 60)]
     return trip("pitch_bumps", route, 1296.0, seed=77, events=events)
+
+
+def pitch_mild_trip():
+    """Long bumps (30 cm high, 8 m long) every 150 m at 15 km/h: pitch without wheel lift-off."""
+    route = [{"terrain": "smooth_asphalt", "length_m": 1500, "speed_kmh": 15}]
+    events = [{"type": "bump", "at_m": float(x), "height_m": 0.30, "length_m": 8.0} for x in range(150, 1450, 150)]
+    return trip("pitch_mild", route, 1296.0, seed=78, events=events)
