@@ -50,7 +50,6 @@ ZLIB_DEFLATE = 2
 # Bounds on sizes claimed inside the file, so a crafted file cannot exhaust memory.
 MAX_OBJECT_BYTES = 64 * 1024 * 1024
 WORK_BUFFER_BYTES = 4 * 1024 * 1024
-_SIG = np.frombuffer(b"LOBJ", np.uint8)
 
 try:  # the C object scanner (setup.py builds it; optional)
     from . import _blfscan
