@@ -51,6 +51,18 @@ def _progress(label: str, enabled: bool):
         yield update
 
 
+@contextmanager
+def _status():
+    """A spinner with a line of status on stderr (TTY only, not with --quiet)."""
+    if State.quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.console import Console
+
+    with Console(stderr=True).status("working") as st:
+        yield lambda text: st.update(text)
+
+
 def _warn(warnings: list[str]) -> None:
     if State.quiet:
         return
@@ -142,8 +154,8 @@ def estimate(log_file: Path, config: str | None, dbc: tuple[Path, ...], out_dir:
 
     cfg = _load(config)
     out_dir = out_dir or Path("out") / log_file.name.split(".")[0]
-    with _progress(f"reading {log_file.name}", True) as progress:
-        summ, files = estimate_trip(log_file, cfg, list(dbc), out_dir, progress)
+    with _progress(f"reading {log_file.name}", True) as progress, _status() as status:
+        summ, files = estimate_trip(log_file, cfg, list(dbc), out_dir, progress, status)
     if as_json:
         click.echo(json.dumps(summ, indent=2))
         return

@@ -19,7 +19,7 @@ def load_trip(path: Path, cfg: Config, extra_dbc: list[Path], progress=None):
     return ingest_log(path, cfg, extra_dbc, progress)
 
 
-def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None):
+def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None):
     trip = load_trip(Path(path), cfg, extra_dbc, progress)
     cols = trip.columns
     rate = float(trip.meta.get("rate_hz") or 1.0 / (cols["t"][1] - cols["t"][0]))
@@ -27,7 +27,7 @@ def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path,
     warnings = list(trip.meta.get("warnings", []))
     results = {}
     if steps:
-        results = run_sprung(cols, rate, cfg, prefilter, steps)
+        results = run_sprung(cols, rate, cfg, prefilter, steps, status)
     if not results:
         warnings.append("no estimator could run: the trip lacks the suspension accelerometers "
                         "(accel_z_body, accel_z_fl ... accel_z_rr)")

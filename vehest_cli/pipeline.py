@@ -206,7 +206,9 @@ def _pc_ml(geo, prior, st: PcMlStep, t, u, y, fs) -> EstimateResult:
     return res
 
 
-def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, steps: list[_Step]) -> dict[str, EstimateResult]:
+def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, steps: list[_Step],
+               status=None) -> dict[str, EstimateResult]:
+    """Run the estimator steps; ``status(text)`` (optional) is told which one is running."""
     from .estimators.exact_ml import ExactMlEstimator
     from .estimators.kalman import KalmanEstimator
     from .estimators.pc_ml import Prior
@@ -227,6 +229,8 @@ def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, s
     y = acc["accel_z_body"]
     results: dict[str, EstimateResult] = {}
     for st in steps:
+        if status is not None:
+            status(f"estimating: {st.estimator}" + (f" (order {st.order})" if getattr(st, "order", 2) == 4 else ""))
         prior = Prior(**((st.prior.model_dump() if getattr(st, "prior", None) else None) or prior_cfg or {}))
         if isinstance(st, PcMlStep):
             u = zu[:, None] if st.order == 2 else np.column_stack([zu, thu])
