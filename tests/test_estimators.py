@@ -248,3 +248,27 @@ def test_ukf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(exc
         kf.predict(u=np.array([[u[k]]]))
         kf.update(np.array([[y[k]]]))
         assert f.x[:2] == pytest.approx(kf.x[:, 0], rel=1e-3, abs=1e-7)
+
+
+def test_trace_decimation_keeps_every_nth_row_and_the_last(sim_trip, tmp_path):
+    import pandas as pd
+
+    from vehest_cli.config import config_from_dict
+    from vehest_cli.estimate import estimate_trip
+
+    from .conftest import DEMO_DBC
+
+    log, _, _ = sim_trip
+    cfg = {"vehicle": {"preset": "altima"}, "pipeline": [{"estimator": "rls"}]}
+    base = {"sources": {"dbc": [str(DEMO_DBC)]}, "channels": {
+        c: {"signal": f"SUSP_ACCEL.AccZ_{s}"} for c, s in
+        (("accel_z_body", "Body"), ("accel_z_fl", "FL"), ("accel_z_fr", "FR"), ("accel_z_rl", "RL"),
+         ("accel_z_rr", "RR"))}}
+    full, _ = estimate_trip(log, config_from_dict({**cfg, **base}), [], tmp_path / "a")
+    dec, _ = estimate_trip(log, config_from_dict({**cfg, **base, "outputs": {"trace_decimation": 10}}), [],
+                           tmp_path / "b")
+    a = pd.read_csv(tmp_path / "a" / "traces.csv")
+    b = pd.read_csv(tmp_path / "b" / "traces.csv")
+    assert len(b) == len(a[::10]) + (0 if (len(a) - 1) % 10 == 0 else 1)
+    assert b["value"].iloc[-1] == pytest.approx(a["value"].iloc[-1])
+    assert full["estimates"]["rls"]["value_kg"] == pytest.approx(dec["estimates"]["rls"]["value_kg"])

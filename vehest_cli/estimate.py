@@ -36,5 +36,5 @@ def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path,
     except VehestError:
         unsprung = 0.0
     summ = summary(cols, trip.meta, results, unsprung, warnings)
-    files = write_outputs(out_dir, summ, results)
+    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation)
     return summ, files

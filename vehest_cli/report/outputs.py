@@ -59,7 +59,8 @@ def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], unsprung
             "mass": mass_summary(results, unsprung_kg), "terrain": None, "warnings": list(warnings)}
 
 
-def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult]) -> list[Path]:
+def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1) -> list[Path]:
+    """Write both files atomically; ``decimation``: keep every n-th trace row (the last always)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
@@ -67,7 +68,10 @@ def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult])
     w.writerow(["t", "estimator", "quantity", "value", "std", "damping"])
     for name, r in results.items():
         damp = r.extras.get("damping", np.full(r.trace_t.size, np.nan))
-        for t, v, s, d in zip(r.trace_t, r.trace_value, r.trace_std, damp):
+        keep = np.zeros(r.trace_t.size, bool)
+        keep[::max(1, decimation)] = True
+        keep[-1:] = True
+        for t, v, s, d in zip(r.trace_t[keep], r.trace_value[keep], r.trace_std[keep], damp[keep]):
             w.writerow([f"{t:.3f}", name, r.quantity, _num(v), _num(s), _num(d)])
     traces = out_dir / "traces.csv"
     atomic_write_bytes(traces, lambda tmp: Path(tmp).write_text(buf.getvalue()))
