@@ -90,22 +90,28 @@ def test_kalman_jacobians_match_finite_differences():
     np.testing.assert_allclose(H_jacobian(x), Hn, rtol=1e-6, atol=1e-9)
 
 
-def test_ekf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
-    """With the parameters known and frozen the EKF is a linear Kalman filter: filterpy's own."""
+def _frozen_filter_and_reference(kind: str, u, seed: int):
+    """Our filter with the true parameters frozen, and filterpy's linear KalmanFilter for the
+    same 2-state system (the reference), with the same Q, R, P; plus measurements."""
     from filterpy.kalman import KalmanFilter
 
     m, c = 1296.0, 4000.0
-    u = excitation[:600]
-    y = _direct(second_order, m, c, u[:, None]) + np.random.default_rng(2).normal(0, 0.05, 600)
+    y = _direct(second_order, m, c, u[:, None]) + np.random.default_rng(seed).normal(0, 0.05, u.size)
     dt = 1 / FS
     p1, p2 = GEO.K / m, c / m
-    est = KalmanEstimator(GEO, "ekf", mass0=m, damping0=c, q_param=0.0, p_param=1e-9, r=0.05)
-    f, _, _ = est._filter(dt)
+    f, _, _ = KalmanEstimator(GEO, kind, mass0=m, damping0=c, q_param=0.0, p_param=1e-9, r=0.05)._filter(dt)
     kf = KalmanFilter(dim_x=2, dim_z=1)
     kf.F = np.array([[1, dt], [-dt * p1, 1 - dt * p2]])
     kf.B = np.array([[0.0], [-dt]])
     kf.H = np.array([[-p1, -p2]])
     kf.Q, kf.R, kf.P, kf.x = f.Q[:2, :2], f.R, f.P[:2, :2].copy(), np.zeros((2, 1))
+    return f, kf, y, dt
+
+
+def test_ekf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
+    """With the parameters known and frozen the EKF is a linear Kalman filter: filterpy's own."""
+    u = excitation[:600]
+    f, kf, y, dt = _frozen_filter_and_reference("ekf", u, 2)
     for k in range(600):
         F = F_jacobian(f.x, dt)
         f.x = fx(f.x, dt, u[k])
@@ -228,20 +234,8 @@ def test_missing_channel_and_bad_prior_messages(tmp_path, capsys, sim_trip):
 
 def test_ukf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
     """The UKF is exact on a linear system: with frozen parameters it is the linear KF."""
-    from filterpy.kalman import KalmanFilter
-
-    m, c = 1296.0, 4000.0
     u = excitation[:400]
-    y = _direct(second_order, m, c, u[:, None]) + np.random.default_rng(3).normal(0, 0.05, 400)
-    dt = 1 / FS
-    p1, p2 = GEO.K / m, c / m
-    est = KalmanEstimator(GEO, "ukf", mass0=m, damping0=c, q_param=0.0, p_param=1e-9, r=0.05)
-    f, _, _ = est._filter(dt)
-    kf = KalmanFilter(dim_x=2, dim_z=1)
-    kf.F = np.array([[1, dt], [-dt * p1, 1 - dt * p2]])
-    kf.B = np.array([[0.0], [-dt]])
-    kf.H = np.array([[-p1, -p2]])
-    kf.Q, kf.R, kf.P, kf.x = f.Q[:2, :2], f.R, f.P[:2, :2].copy(), np.zeros((2, 1))
+    f, kf, y, _ = _frozen_filter_and_reference("ukf", u, 3)
     for k in range(400):
         f.predict(u=u[k])
         f.update(np.array([y[k]]))
