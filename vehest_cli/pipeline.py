@@ -56,6 +56,8 @@ class PrefilterStep(_Step):
     rate_hz: float = Field(100.0, gt=0)
     bias_tau_s: float = Field(20.0, gt=0)
     zero_phase: bool = False
+    max_long_accel: float | None = Field(1.0, gt=0)  # m/s^2: leave out harder braking/acceleration
+    exclude_margin_s: float = Field(2.0, ge=0)
 
 
 class PriorModel(_Step):
@@ -172,15 +174,15 @@ def condition(trip_cols: dict, fs_hz: float, pre: PrefilterStep) -> tuple[np.nda
     return decimate(np.asarray(trip_cols["t"], float), factor), out
 
 
-def _pc_ml(geo, prior, st: PcMlStep, t, u, y, fs) -> EstimateResult:
+def _pc_ml(geo, prior, st: PcMlStep, t, u, y, fs, exclude=None) -> EstimateResult:
     """PC-ML at a fixed p (with a p + 2 check), or raising p until the estimate stops moving
     (the paper's advice), reporting every step's estimate in the notes."""
     from .estimators.pc_ml import PcMlEstimator
 
     if st.p != "auto":
-        res = PcMlEstimator(geo, prior, order=st.order, p=int(st.p)).run(t, u, y, fs)
+        res = PcMlEstimator(geo, prior, order=st.order, p=int(st.p)).run(t, u, y, fs, exclude)
         if st.check_order and res.value is not None:
-            hi = PcMlEstimator(geo, prior, order=st.order, p=int(st.p) + 2).run(t, u, y, fs)
+            hi = PcMlEstimator(geo, prior, order=st.order, p=int(st.p) + 2).run(t, u, y, fs, exclude)
             if hi.value is not None:
                 moved = (hi.value - res.value) / res.value
                 res.notes.append(f"truncation check: p={int(st.p) + 2} moves the estimate by {100 * moved:+.1f} %"
@@ -189,7 +191,7 @@ def _pc_ml(geo, prior, st: PcMlStep, t, u, y, fs) -> EstimateResult:
         return res
     history, res = [], None
     for p in (3, 5, 7, 9):
-        nxt = PcMlEstimator(geo, prior, order=st.order, p=p).run(t, u, y, fs)
+        nxt = PcMlEstimator(geo, prior, order=st.order, p=p).run(t, u, y, fs, exclude)
         if nxt.value is None:
             return nxt if res is None else res
         history.append((p, nxt.value))
@@ -204,6 +206,24 @@ def _pc_ml(geo, prior, st: PcMlStep, t, u, y, fs) -> EstimateResult:
     res.final_extras["pc_order"] = float(history[-1][0])
     res.final_extras["pc_order_check_pct"] = 100 * moved
     return res
+
+
+def hard_longitudinal(trip_cols: dict, fs_hz: float, pre: PrefilterStep, n: int) -> np.ndarray | None:
+    """Samples (at the estimation rate) within ``exclude_margin_s`` of a longitudinal
+    acceleration beyond ``max_long_accel``: braking and launches pitch the body through load
+    transfer, an input the base-excitation models do not have."""
+    from .dsp.filters import decimate, lowpass, remove_bias
+
+    if pre.max_long_accel is None or "accel_x" not in trip_cols:
+        return None
+    ax = remove_bias(np.asarray(trip_cols["accel_x"], float), fs_hz, 60.0)  # the slow part is grade
+    ax = lowpass(ax, fs_hz, 1.0, 0.7)
+    factor = max(1, int(round(fs_hz / pre.rate_hz)))
+    hard = decimate(np.abs(np.nan_to_num(ax)) > pre.max_long_accel, factor)[:n]
+    grow = int(pre.exclude_margin_s * fs_hz / factor)
+    if grow and hard.any():
+        hard = np.convolve(hard.astype(float), np.ones(2 * grow + 1), mode="same") > 0
+    return hard
 
 
 def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, steps: list[_Step],
@@ -227,6 +247,11 @@ def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, s
     fs = fs_hz / max(1, int(round(fs_hz / pre.rate_hz)))
     zu, thu = unsprung_inputs(geo, acc["accel_z_fl"], acc["accel_z_fr"], acc["accel_z_rl"], acc["accel_z_rr"])
     y = acc["accel_z_body"]
+    exclude = hard_longitudinal(trip_cols, fs_hz, pre, y.size)
+    note = None
+    if exclude is not None and exclude.any():
+        note = (f"left out {exclude.sum() / fs:.0f} s of braking/acceleration beyond "
+                f"{pre.max_long_accel:g} m/s^2 (prefilter.max_long_accel)")
     results: dict[str, EstimateResult] = {}
     for st in steps:
         if status is not None:
@@ -234,16 +259,19 @@ def run_sprung(trip_cols: dict, fs_hz: float, cfg: Config, pre: PrefilterStep, s
         prior = Prior(**((st.prior.model_dump() if getattr(st, "prior", None) else None) or prior_cfg or {}))
         if isinstance(st, PcMlStep):
             u = zu[:, None] if st.order == 2 else np.column_stack([zu, thu])
-            res = _pc_ml(geo, prior, st, t, u, y, fs)
+            res = _pc_ml(geo, prior, st, t, u, y, fs, exclude)
         elif isinstance(st, ExactMlStep):
             u = zu[:, None] if st.order == 2 else np.column_stack([zu, thu])
-            res = ExactMlEstimator(geo, prior, order=st.order, n_mass=st.n_mass, n_damping=st.n_damping).run(t, u, y, fs)
+            res = ExactMlEstimator(geo, prior, order=st.order, n_mass=st.n_mass, n_damping=st.n_damping).run(
+                t, u, y, fs, exclude)
         elif isinstance(st, RegressorStep):
             res = RegressorEstimator(geo, st.estimator, st.w, st.zeta, st.forgetting, prior.mass_mean,
-                                     prior.damping_mean).run(t, zu, y, fs)
+                                     prior.damping_mean).run(t, zu, y, fs, exclude)
         else:
             res = KalmanEstimator(geo, st.estimator, prior.mass_mean, prior.damping_mean, st.r,
-                                  q_param=st.q_param, p_param=st.p_param).run(t, zu, y, fs)
+                                  q_param=st.q_param, p_param=st.p_param).run(t, zu, y, fs, exclude)
+        if note:
+            res.notes.append(note)
         key = res.name
         if key in results:
             key = f"{key}_{len(results)}"

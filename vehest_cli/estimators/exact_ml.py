@@ -46,12 +46,13 @@ class ExactMlEstimator:
     min_excitation: float = 0.05
     max_relative_std: float = 0.25
 
-    def _costs(self, masses, dampings, t, u, y, fs_hz, report):
+    def _costs(self, masses, dampings, t, u, y, fs_hz, report, exclude=None):
         model = MODELS[self.order]
         mm, cc = [a.ravel() for a in np.meshgrid(masses, dampings, indexing="ij")]
         Ad, Bd, C = _discretize_many([model(self.geometry, m, c) for m, c in zip(mm, cc)], 1.0 / fs_hz)
         G, ns = Ad.shape[0], Ad.shape[1]
         valid = ~np.isnan(y) & ~np.isnan(u).any(axis=1)
+        counted = valid if exclude is None else valid & ~exclude
         settle = int(self.settle_s * fs_hz)
         J = np.zeros(G)
         n_used = 0
@@ -66,7 +67,7 @@ class ExactMlEstimator:
                 run_len = 0
             else:
                 yhat = np.einsum("gi,gi->g", C, x)
-                if run_len >= settle:
+                if run_len >= settle and counted[k]:
                     e = y[k] - yhat
                     J += e * e
                     n_used += 1
@@ -78,13 +79,14 @@ class ExactMlEstimator:
                 out_n.append(n_used)
         return J, n_used, out_t, out_J, out_n
 
-    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float) -> EstimateResult:
+    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float,
+            exclude: np.ndarray | None = None) -> EstimateResult:
         name = "exact_ml" if self.order == 2 else "exact_ml_pitch"
         p = self.prior
         u = np.asarray(u, float).reshape(len(t), -1)
         masses = np.linspace(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread, self.n_mass)
         damps = np.linspace(p.damping_mean - p.damping_spread, p.damping_mean + p.damping_spread, self.n_damping)
-        _, n_used, tr_t, tr_J, tr_n = self._costs(masses, damps, t, u, y, fs_hz, report=True)
+        _, n_used, tr_t, tr_J, tr_n = self._costs(masses, damps, t, u, y, fs_hz, report=True, exclude=exclude)
         tr_m, tr_c, tr_sd = [], [], []
         for J, n in zip(tr_J, tr_n):
             m, c, sd = _refine(J.reshape(self.n_mass, self.n_damping), masses, damps, n)
@@ -96,7 +98,7 @@ class ExactMlEstimator:
             dm, dc = masses[1] - masses[0], damps[1] - damps[0]
             fm = np.linspace(tr_m[-1] - 2 * dm, tr_m[-1] + 2 * dm, 21)
             fc = np.linspace(max(tr_c[-1] - 2 * dc, 1.0), tr_c[-1] + 2 * dc, 11)
-            J, n_used, _, _, _ = self._costs(fm, fc, t, u, y, fs_hz, report=False)
+            J, n_used, _, _, _ = self._costs(fm, fc, t, u, y, fs_hz, report=False, exclude=exclude)
             m, c, sd = _refine(J.reshape(fm.size, fc.size), fm, fc, n_used)
             tr_m[-1], tr_c[-1], tr_sd[-1] = m, c, sd
             notes.append("refined on a 21 x 11 grid")

@@ -79,7 +79,8 @@ class KalmanEstimator:
         f.R = np.array([[self.r]])
         return f, x0, P0
 
-    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float) -> EstimateResult:
+    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float,
+            exclude: np.ndarray | None = None) -> EstimateResult:
         dt = 1.0 / fs_hz
         f, x0, P0 = self._filter(dt)
         block = max(1, int(round(self.report_s * fs_hz)))
@@ -90,14 +91,17 @@ class KalmanEstimator:
             if np.isnan(u[k]) or np.isnan(y[k]):
                 f.x[:2] = 0.0  # a gap: restart the states, keep the parameters
             else:
+                skip = exclude is not None and exclude[k]  # predict through, no update
                 if self.kind == "ekf":
                     F = F_jacobian(f.x, dt)
                     f.x = fx(f.x, dt, u[k])
                     f.P = F @ f.P @ F.T + f.Q
-                    f.update(np.array([y[k]]), H_jacobian, hx)
+                    if not skip:
+                        f.update(np.array([y[k]]), H_jacobian, hx)
                 else:
                     f.predict(u=u[k])
-                    f.update(np.array([y[k]]))
+                    if not skip:
+                        f.update(np.array([y[k]]))
                 n_ok += 1
             if (k + 1) % block == 0 and n_ok >= 50:
                 p1, p2 = f.x[2], f.x[3]

@@ -165,9 +165,11 @@ class PcMlEstimator:
     min_excitation: float = 0.05  # m/s^2 rms of the (filtered) unsprung input
     max_relative_std: float = 0.25
 
-    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float) -> EstimateResult:
+    def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float,
+            exclude: np.ndarray | None = None) -> EstimateResult:
         """``u``: inputs (n, 1) for order 2 ``[z_u'']``, (n, 2) for order 4 ``[z_u'', th_u'']``;
-        ``y``: c.g. acceleration; all gravity-free and filtered; NaN rows are gaps."""
+        ``y``: c.g. acceleration; all gravity-free and filtered; NaN rows are gaps.
+        ``exclude``: samples the filter runs through but the cost leaves out (hard braking)."""
         self.prior.check()
         name = "pc_ml" if self.order == 2 else "pc_ml_pitch"
         model = MODELS[self.order]
@@ -191,6 +193,8 @@ class PcMlEstimator:
             seg[:settle] = np.nan  # transient from the unknown initial state
             c[a:b] = seg
         use = ~np.isnan(c).any(axis=1) & valid
+        if exclude is not None:
+            use &= ~exclude
         grid = CostGrid(self.p)
         # recursive sums, reported every report_s
         block = max(1, int(round(self.report_s * fs_hz)))

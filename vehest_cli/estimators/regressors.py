@@ -133,8 +133,12 @@ class RegressorEstimator:
     scale_s: float = 10.0
     min_excitation: float = 0.05
 
-    def run(self, t: np.ndarray, a_u: np.ndarray, a_s: np.ndarray, fs_hz: float) -> EstimateResult:
+    def run(self, t: np.ndarray, a_u: np.ndarray, a_s: np.ndarray, fs_hz: float,
+            exclude: np.ndarray | None = None) -> EstimateResult:
         phi, y = regressors(a_s, a_u, self.geometry.K, fs_hz, self.w, self.zeta)
+        if exclude is not None:  # filtered through, left out of the sums
+            phi[exclude] = np.nan
+            y[exclude] = np.nan
         if self.method == "rls":
             th, cov, n_ok = rls_vectorized(phi, y, self.forgetting, np.array([self.mass0, self.damping0]), self.p0)
         else:
