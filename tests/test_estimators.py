@@ -266,3 +266,18 @@ def test_trace_decimation_keeps_every_nth_row_and_the_last(sim_trip, tmp_path):
     assert len(b) == len(a[::10]) + (0 if (len(a) - 1) % 10 == 0 else 1)
     assert b["value"].iloc[-1] == pytest.approx(a["value"].iloc[-1])
     assert full["estimates"]["rls"]["value_kg"] == pytest.approx(dec["estimates"]["rls"]["value_kg"])
+
+
+def test_hard_braking_is_left_out_with_its_margin():
+    from vehest_cli.pipeline import PrefilterStep, hard_longitudinal
+
+    fs = 100.0
+    t = np.arange(12000) / fs
+    ax = 0.3 * np.sin(2 * np.pi * 0.05 * t)  # gentle speed changes
+    ax[6000:6300] -= 4.0  # 3 s of hard braking
+    mask = hard_longitudinal({"accel_x": ax, "t": t}, fs, PrefilterStep(), t.size)
+    assert mask[6050:6250].all()  # the braking
+    assert mask[5900] and mask[6400]  # plus the margin (2 s, less the 1 Hz filter's spread)
+    assert not mask[:5500].any() and not mask[7000:].any()
+    assert hard_longitudinal({"t": t}, fs, PrefilterStep(), t.size) is None  # no IMU: nothing left out
+    assert hard_longitudinal({"accel_x": ax, "t": t}, fs, PrefilterStep(max_long_accel=None), t.size) is None
