@@ -273,11 +273,12 @@ def test_hard_braking_is_left_out_with_its_margin():
 
     fs = 100.0
     t = np.arange(12000) / fs
-    ax = 0.3 * np.sin(2 * np.pi * 0.05 * t)  # gentle speed changes
-    ax[6000:6300] -= 4.0  # 3 s of hard braking
-    mask = hard_longitudinal({"accel_x": ax, "t": t}, fs, PrefilterStep(), t.size)
+    a = 0.3 * np.sin(2 * np.pi * 0.05 * t)  # gentle speed changes
+    a[6000:6300] -= 4.0  # 3 s of hard braking
+    speed = 15.0 + np.cumsum(a) / fs
+    mask = hard_longitudinal({"speed": speed, "t": t}, fs, PrefilterStep(), t.size)
     assert mask[6050:6250].all()  # the braking
     assert mask[5900] and mask[6400]  # plus the margin (2 s, less the 1 Hz filter's spread)
     assert not mask[:5500].any() and not mask[7000:].any()
-    assert hard_longitudinal({"t": t}, fs, PrefilterStep(), t.size) is None  # no IMU: nothing left out
-    assert hard_longitudinal({"accel_x": ax, "t": t}, fs, PrefilterStep(max_long_accel=None), t.size) is None
+    assert hard_longitudinal({"t": t}, fs, PrefilterStep(), t.size) is None  # no speed: nothing left out
+    assert hard_longitudinal({"speed": speed, "t": t}, fs, PrefilterStep(max_long_accel=None), t.size) is None

@@ -211,15 +211,17 @@ def _pc_ml(geo, prior, st: PcMlStep, t, u, y, fs, exclude=None) -> EstimateResul
 def hard_longitudinal(trip_cols: dict, fs_hz: float, pre: PrefilterStep, n: int) -> np.ndarray | None:
     """Samples (at the estimation rate) within ``exclude_margin_s`` of a longitudinal
     acceleration beyond ``max_long_accel``: braking and launches pitch the body through load
-    transfer, an input the base-excitation models do not have."""
-    from .dsp.filters import decimate, lowpass, remove_bias
+    transfer, an input the base-excitation models do not have.  The acceleration is the
+    derivative of the (1 Hz low-passed) speed: an IMU's ``accel_x`` would also feel the body's
+    pitch angle, and so mask the very bumps that excite the ride."""
+    from .dsp.filters import decimate, lowpass
 
-    if pre.max_long_accel is None or "accel_x" not in trip_cols:
+    if pre.max_long_accel is None or "speed" not in trip_cols:
         return None
-    ax = remove_bias(np.asarray(trip_cols["accel_x"], float), fs_hz, 60.0)  # the slow part is grade
-    ax = lowpass(ax, fs_hz, 1.0, 0.7)
+    v = lowpass(np.asarray(trip_cols["speed"], float), fs_hz, 1.0, 0.7)
+    ax = np.gradient(np.nan_to_num(v), 1.0 / fs_hz)
     factor = max(1, int(round(fs_hz / pre.rate_hz)))
-    hard = decimate(np.abs(np.nan_to_num(ax)) > pre.max_long_accel, factor)[:n]
+    hard = decimate(np.abs(ax) > pre.max_long_accel, factor)[:n]
     grow = int(pre.exclude_margin_s * fs_hz / factor)
     if grow and hard.any():
         hard = np.convolve(hard.astype(float), np.ones(2 * grow + 1), mode="same") > 0

@@ -142,8 +142,9 @@ class RegressorEstimator:
         if self.method == "rls":
             th, cov, n_ok = rls_vectorized(phi, y, self.forgetting, np.array([self.mass0, self.damping0]), self.p0)
         else:
-            first = slice(0, int(self.scale_s * fs_hz))
-            scale = np.sqrt(np.nanmean(np.column_stack([phi, y])[first] ** 2, axis=0))
+            z = np.column_stack([phi, y])
+            first = z[~np.isnan(z).any(axis=1)][: int(self.scale_s * fs_hz)]  # the first valid seconds
+            scale = np.sqrt(np.mean(first ** 2, axis=0)) if first.size else np.ones(3)
             scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
             th, n_ok = rtls_vectorized(phi, y, self.forgetting, scale)
             cov = None
