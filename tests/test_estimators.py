@@ -282,3 +282,20 @@ def test_hard_braking_is_left_out_with_its_margin():
     assert not mask[:5500].any() and not mask[7000:].any()
     assert hard_longitudinal({"t": t}, fs, PrefilterStep(), t.size) is None  # no speed: nothing left out
     assert hard_longitudinal({"speed": speed, "t": t}, fs, PrefilterStep(max_long_accel=None), t.size) is None
+
+
+def test_default_config_on_a_trip_without_accelerometers_skips_optional_estimators(tmp_path, capsys):
+    """The commute sample has no suspension accelerometers: the default pipeline's optional
+    estimators are skipped with a warning, exit 0, a summary saying why."""
+    from vehest_cli.cli import main
+
+    from .conftest import DEFAULT_CONFIG, REPO
+
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(REPO / "sample_logs" / "commute" / "commute.blf"), "-c", str(DEFAULT_CONFIG),
+              "-o", str(tmp_path), "--json"])
+    assert exc.value.code == 0
+    summ = json.loads(capsys.readouterr().out)
+    assert summ["estimates"] == {} and summ["mass"]["total_kg"] is None
+    assert any("no estimator could run" in w for w in summ["warnings"])
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "traces.csv").exists()

@@ -234,3 +234,13 @@ def test_bad_scenarios_are_config_errors(tmp_path):
     p.write_text("route: [{terrain: gravel, length_m: -1, speed_kmh: 10}]\n")
     with pytest.raises(ConfigError, match="route\\[0\\].length_m"):
         load_scenario(p)
+
+
+def test_simulate_command_refuses_unknown_formats(tmp_path, capsys):
+    from vehest_cli.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", str(REPO / "configs" / "scenarios" / "mixed_ride.yaml"), "-o", str(tmp_path),
+              "--format", "blf,mf4"])
+    assert exc.value.code == 2 and "mf4" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # nothing written
