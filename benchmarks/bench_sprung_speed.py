@@ -18,7 +18,8 @@ from scipy import signal
 
 from vehest_cli.estimators.exact_ml import ExactMlEstimator
 from vehest_cli.estimators.kalman import KalmanEstimator
-from vehest_cli.estimators.pc_ml import PcMlEstimator, Prior, discretize, run_filter
+from vehest_cli.estimators.pc_ml import PcMlEstimator, Prior, run_filter
+from vehest_cli.models.discretize import foh
 from vehest_cli.estimators.regressors import RegressorEstimator
 from vehest_cli.models.base_excitation import RideGeometry, second_order
 
@@ -33,8 +34,8 @@ def main() -> None:
     rng = np.random.default_rng(0)
     u = signal.lfilter([1], [1, -0.9], rng.normal(0, 2, n))
     A, B, C, _ = second_order(geo, 1296.0, 4000.0)
-    Ad, Bd = discretize(A, B, 1 / fs)
-    y = run_filter(Ad, Bd, u[:, None]) @ C.ravel() + rng.normal(0, 0.02, n)
+    Ad, Bd, G1 = foh(A, B, 1 / fs)
+    y = run_filter(Ad, Bd, u[:, None], G1) @ C.ravel() + rng.normal(0, 0.02, n)
     t = np.arange(n) / fs
     thu = 0.3 * np.roll(u, 11)
     prior = Prior(1400.0, 700.0, 6000.0, 5500.0)

@@ -11,10 +11,11 @@ import pytest
 from scipy import signal
 
 from vehest_cli.estimators.exact_ml import ExactMlEstimator
-from vehest_cli.estimators.kalman import F_jacobian, H_jacobian, KalmanEstimator, fx, hx
-from vehest_cli.estimators.pc_ml import PcMlEstimator, Prior, basis, discretize, galerkin, run_filter
+from vehest_cli.estimators.kalman import F_jacobian, H_jacobian, KalmanEstimator, fx, hx, step
+from vehest_cli.estimators.pc_ml import PcMlEstimator, Prior, basis, galerkin, run_filter
 from vehest_cli.estimators.regressors import RegressorEstimator, regressors, rls_recursive, rls_vectorized
 from vehest_cli.models.base_excitation import RideGeometry, fourth_order, second_order
+from vehest_cli.models.discretize import foh, zoh
 
 GEO = RideGeometry(41_800.0, 31_700.0, 2.59 * 0.38, 2.59)
 PRIOR = Prior(1400.0, 700.0, 6000.0, 5500.0)
@@ -22,9 +23,10 @@ FS = 100.0
 
 
 def _direct(model, m, c, u):
-    """The model at one parameter pair, by scipy's discrete simulation (independent of ours)."""
+    """The model at one parameter pair, by scipy's discrete simulation (independent of ours),
+    the input linear between samples (first-order hold)."""
     A, B, C, D = model(GEO, m, c)
-    sysd = signal.cont2discrete((A, B, C, D), 1 / FS, method="zoh")
+    sysd = signal.cont2discrete((A, B, C, D), 1 / FS, method="foh")
     _, y, _ = signal.dlsim(sysd, u)
     return y[:, 0]
 
@@ -46,8 +48,8 @@ def test_pc_output_at_a_fixed_parameter_converges_to_direct_simulation(excitatio
     errs = []
     for p in (1, 3, 11):
         Abar, Bbar, Cbar = galerkin(model, GEO, PRIOR, p)
-        Ad, Bd = discretize(Abar, Bbar, 1 / FS)
-        y_pc = (run_filter(Ad, Bd, u) @ Cbar.T) @ basis(np.array([xi[0]]), np.array([xi[1]]), p)[0]
+        Ad, Bd, G1 = foh(Abar, Bbar, 1 / FS)
+        y_pc = (run_filter(Ad, Bd, u, G1) @ Cbar.T) @ basis(np.array([xi[0]]), np.array([xi[1]]), p)[0]
         errs.append(np.sqrt(np.mean((y_pc - ref) ** 2)) / np.sqrt(np.mean(ref ** 2)))
     # wide prior (700-2100 kg) and 1/m in the dynamics: convergence is real but slow
     # (measured: 20 %, 12 %, 5 %, 4 % at p = 1, 3, 5, 11 for the 2nd order)
@@ -84,15 +86,18 @@ def test_rls_vectorized_equals_recursive_and_batch_least_squares(excitation):
 def test_kalman_jacobians_match_finite_differences():
     x = np.array([0.01, -0.05, 60.0, 4.0])
     dt, h = 0.01, 1e-7
-    Fn = np.column_stack([(fx(x + h * e, dt, 0.3) - fx(x - h * e, dt, 0.3)) / (2 * h) for e in np.eye(4)])
+    u = (0.3, -0.2)
+    Fn = np.column_stack([(fx(x + h * e, dt, u) - fx(x - h * e, dt, u)) / (2 * h) for e in np.eye(4)])
     Hn = np.column_stack([(hx(x + h * e) - hx(x - h * e)) / (2 * h) for e in np.eye(4)])
-    np.testing.assert_allclose(F_jacobian(x, dt), Fn, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(F_jacobian(x, dt, u), Fn, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(H_jacobian(x), Hn, rtol=1e-6, atol=1e-9)
 
 
 def _frozen_filter_and_reference(kind: str, u, seed: int):
     """Our filter with the true parameters frozen, and filterpy's linear KalmanFilter for the
-    same 2-state system (the reference), with the same Q, R, P; plus measurements."""
+    same 2-state system (the reference), with the same Q, R, P; plus measurements.  The
+    reference runs on scipy's first-order-hold discretisation in its shifted state
+    ``xi_k = x_k - G1 u_k`` (``cont2discrete`` with the states as outputs gives ``G1 = Dd``)."""
     from filterpy.kalman import KalmanFilter
 
     m, c = 1296.0, 4000.0
@@ -100,26 +105,27 @@ def _frozen_filter_and_reference(kind: str, u, seed: int):
     dt = 1 / FS
     p1, p2 = GEO.K / m, c / m
     f, _, _ = KalmanEstimator(GEO, kind, mass0=m, damping0=c, q_param=0.0, p_param=1e-9, r=0.05)._filter(dt)
+    A = np.array([[0.0, 1.0], [-p1, -p2]])
+    Ad, Bd, _, G1, _ = signal.cont2discrete((A, np.array([[0.0], [-1.0]]), np.eye(2), np.zeros((2, 1))), dt,
+                                            method="foh")
     kf = KalmanFilter(dim_x=2, dim_z=1)
-    kf.F = np.array([[1, dt], [-dt * p1, 1 - dt * p2]])
-    kf.B = np.array([[0.0], [-dt]])
+    kf.F, kf.B = Ad, Bd
     kf.H = np.array([[-p1, -p2]])
     kf.Q, kf.R, kf.P, kf.x = f.Q[:2, :2], f.R, f.P[:2, :2].copy(), np.zeros((2, 1))
-    return f, kf, y, dt
+    return f, kf, y, dt, G1
 
 
 def test_ekf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
     """With the parameters known and frozen the EKF is a linear Kalman filter: filterpy's own."""
     u = excitation[:600]
-    f, kf, y, dt = _frozen_filter_and_reference("ekf", u, 2)
+    f, kf, y, dt, G1 = _frozen_filter_and_reference("ekf", u, 2)
+    kf.x = -G1 * u[0]  # both start from x_0 = 0
     for k in range(600):
-        F = F_jacobian(f.x, dt)
-        f.x = fx(f.x, dt, u[k])
-        f.P = F @ f.P @ F.T + f.Q
-        f.update(np.array([y[k]]), H_jacobian, hx)
-        kf.predict(u=np.array([[u[k]]]))
-        kf.update(np.array([[y[k]]]))
-        assert f.x[:2] == pytest.approx(kf.x[:, 0], rel=1e-3, abs=1e-7)
+        step(f, "ekf", dt, u[k - 1] if k else None, u[k], y[k])
+        if k:
+            kf.predict(u=np.array([[u[k - 1]]]))
+        kf.update(np.array([[y[k] - float((kf.H @ G1)[0, 0]) * u[k]]]))
+        assert f.x[:2] == pytest.approx(kf.x[:, 0] + G1[:, 0] * u[k], rel=1e-3, abs=1e-7)
 
 
 # -- on the simulator's full car ---------------------------------------------------------------
@@ -235,13 +241,14 @@ def test_missing_channel_and_bad_prior_messages(tmp_path, capsys, sim_trip):
 def test_ukf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
     """The UKF is exact on a linear system: with frozen parameters it is the linear KF."""
     u = excitation[:400]
-    f, kf, y, _ = _frozen_filter_and_reference("ukf", u, 3)
+    f, kf, y, dt, G1 = _frozen_filter_and_reference("ukf", u, 3)
+    kf.x = -G1 * u[0]
     for k in range(400):
-        f.predict(u=u[k])
-        f.update(np.array([y[k]]))
-        kf.predict(u=np.array([[u[k]]]))
-        kf.update(np.array([[y[k]]]))
-        assert f.x[:2] == pytest.approx(kf.x[:, 0], rel=1e-3, abs=1e-7)
+        step(f, "ukf", dt, u[k - 1] if k else None, u[k], y[k])
+        if k:
+            kf.predict(u=np.array([[u[k - 1]]]))
+        kf.update(np.array([[y[k] - float((kf.H @ G1)[0, 0]) * u[k]]]))
+        assert f.x[:2] == pytest.approx(kf.x[:, 0] + G1[:, 0] * u[k], rel=1e-3, abs=1e-7)
 
 
 def test_trace_decimation_keeps_every_nth_row_and_the_last(sim_trip, tmp_path):
@@ -299,3 +306,36 @@ def test_default_config_on_a_trip_without_accelerometers_skips_optional_estimato
     assert summ["estimates"] == {} and summ["mass"]["total_kg"] is None
     assert any("no estimator could run" in w for w in summ["warnings"])
     assert (tmp_path / "summary.json").exists() and (tmp_path / "traces.csv").exists()
+
+
+def test_discretisations_match_scipy():
+    A, B, C, D = fourth_order(GEO, 1296.0, 4000.0)
+    for method, ours in (("zoh", zoh(A, B, 0.01)), ("foh", foh(A, B, 0.01))):
+        Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), 0.01, method=method)
+        np.testing.assert_allclose(ours[0], Ad, atol=1e-12)
+        np.testing.assert_allclose(ours[1], Bd, atol=1e-12)
+        if method == "foh":
+            np.testing.assert_allclose(C @ ours[2], Dd, atol=1e-12)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_exact_ml_unbiased_on_a_continuous_simulation_sampled_at_100_hz(order):
+    """Data from the continuous model (1 kHz, scipy lsim) low-passed and decimated to 100 Hz as
+    the pipeline does: zero-order hold ended 1.7 % low here; first-order hold must not."""
+    from vehest_cli.dsp.filters import decimate, lowpass
+
+    fs, n, m, c = 1000.0, 60_000, 1296.0, 5000.0
+    rng = np.random.default_rng(3)
+    sos = signal.butter(4, [0.5, 15], "band", fs=fs, output="sos")
+    u = np.column_stack([signal.sosfiltfilt(sos, rng.standard_normal(n)) * 3,
+                         signal.sosfiltfilt(sos, rng.standard_normal(n))])[:, :order // 2]
+    A, B, C, D = (second_order if order == 2 else fourth_order)(GEO, m, c)
+    t = np.arange(n) / fs
+    _, y, _ = signal.lsim(signal.StateSpace(A, B, C, D), u, t)
+
+    def down(x):
+        return decimate(lowpass(x, fs, 5.0, 0.7, False), 10)
+
+    ud = np.column_stack([down(col) for col in u.T])
+    r = ExactMlEstimator(GEO, Prior(1400.0, 700.0, 8000.0, 7500.0), order=order).run(down(t), ud, down(y), 100.0)
+    assert r.value == pytest.approx(m, rel=0.005)

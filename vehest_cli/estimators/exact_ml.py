@@ -1,7 +1,8 @@
 """Exact maximum likelihood on the base-excitation model, over a parameter grid (the reference
 for PC-ML: the same likelihood without polynomial truncation; ALGORITHMS.md section 2).
 
-For every ``(m, C)`` of a grid the model (2nd or 4th order) is discretised (zero-order hold)
+For every ``(m, C)`` of a grid the model (2nd or 4th order) is discretised (first-order hold,
+``models/discretize.py``)
 and run on the measured inputs - all grid points at once, one time step at a time, so the
 estimator stays recursive - and the squared output error is accumulated:
 ``J_k(m, C) = sum_{t<=k} (y_t - yhat_t(m, C))^2``.  The estimate at each report time is the
@@ -17,21 +18,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.base_excitation import MODELS, RideGeometry
+from ..models.discretize import foh
 from .base import EstimateResult
 from .pc_ml import Prior, _result
 
 
 def _discretize_many(mats, dt: float):
-    from scipy.linalg import expm
-
+    """Stacked first-order-hold models: ``xi+ = Ad xi + Bd u``, ``yhat = C xi + D u``."""
     A = np.stack([m[0] for m in mats])
     B = np.stack([m[1] for m in mats])
-    n, k = A.shape[1], B.shape[2]
-    M = np.zeros((len(mats), n + k, n + k))
-    M[:, :n, :n], M[:, :n, n:] = A, B
-    E = expm(M * dt)
     C = np.stack([m[2][0] for m in mats])
-    return E[:, :n, :n], E[:, :n, n:], C
+    Ad, Bd, G1 = foh(A, B, dt)
+    return Ad, Bd, C, np.einsum("gi,gij->gj", C, G1)
 
 
 @dataclass
@@ -49,7 +47,7 @@ class ExactMlEstimator:
     def _costs(self, masses, dampings, t, u, y, fs_hz, report, exclude=None):
         model = MODELS[self.order]
         mm, cc = [a.ravel() for a in np.meshgrid(masses, dampings, indexing="ij")]
-        Ad, Bd, C = _discretize_many([model(self.geometry, m, c) for m, c in zip(mm, cc)], 1.0 / fs_hz)
+        Ad, Bd, C, D = _discretize_many([model(self.geometry, m, c) for m, c in zip(mm, cc)], 1.0 / fs_hz)
         G, ns = Ad.shape[0], Ad.shape[1]
         valid = ~np.isnan(y) & ~np.isnan(u).any(axis=1)
         counted = valid if exclude is None else valid & ~exclude
@@ -66,7 +64,7 @@ class ExactMlEstimator:
                 x[:] = 0.0
                 run_len = 0
             else:
-                yhat = np.einsum("gi,gi->g", C, x)
+                yhat = np.einsum("gi,gi->g", C, x) + D @ u[k]
                 if run_len >= settle and counted[k]:
                     e = y[k] - yhat
                     J += e * e

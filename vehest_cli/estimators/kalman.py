@@ -3,11 +3,16 @@ ALGORITHMS.md section 4).
 
 State ``[x1, x2, p1, p2]`` with ``p1 = K/m`` and ``p2 = C/m`` (bilinear dynamics, which
 converge better than ``m``, ``C`` themselves), the parameters as random walks; the 2nd-order
-base-excitation model discretised by forward Euler at the estimation rate::
+base-excitation model
 
-    x1+ = x1 + dt x2
-    x2+ = x2 + dt (-p1 x1 - p2 x2 - u)
-    y   = -p1 x1 - p2 x2
+    x1' = x2,   x2' = -p1 x1 - p2 x2 - u,   y = -p1 x1 - p2 x2
+
+is stepped from sample k-1 to k by one classical Runge-Kutta (RK4) step with the input linear
+between the two samples (first-order hold, as in ``models/discretize.py``).  Forward Euler at
+100 Hz, the textbook choice, biased the mass 5 % high on the estimator's own model
+(``tests/test_estimators.py``); RK4 at ``w dt ~ 0.08`` is exact to ~1e-7.  The EKF's state
+Jacobian of the RK4 map is exact for the states (the map is linear in them) and by central
+differences for the two parameters.
 
 so ``m = K / p1`` and ``C = p2 m``.  Tuning: process noise on the states and parameters,
 measurement noise ``r``, initial covariance and state (the paper counts at least 25 scalars;
@@ -26,25 +31,67 @@ from ..models.base_excitation import RideGeometry
 from .base import EstimateResult, converged_flag, time_to_stay_within
 
 
-def fx(x, dt, u=0.0):
+def fx(x, dt, u=(0.0, 0.0)):
+    """RK4 step of the augmented state over ``dt``; ``u = (u_{k-1}, u_k)``, linear between."""
     x1, x2, p1, p2 = x
-    return np.array([x1 + dt * x2, x2 + dt * (-p1 * x1 - p2 * x2 - u), p1, p2])
+    u0, u1 = u
+    um = 0.5 * (u0 + u1)
+
+    def f(a, b, w):
+        return b, -p1 * a - p2 * b - w
+
+    k1 = f(x1, x2, u0)
+    k2 = f(x1 + 0.5 * dt * k1[0], x2 + 0.5 * dt * k1[1], um)
+    k3 = f(x1 + 0.5 * dt * k2[0], x2 + 0.5 * dt * k2[1], um)
+    k4 = f(x1 + dt * k3[0], x2 + dt * k3[1], u1)
+    return np.array([x1 + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+                     x2 + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), p1, p2])
 
 
 def hx(x):
     return np.array([-x[2] * x[0] - x[3] * x[1]])
 
 
-def F_jacobian(x, dt):
-    x1, x2, p1, p2 = x
-    return np.array([[1.0, dt, 0.0, 0.0],
-                     [-dt * p1, 1.0 - dt * p2, -dt * x1, -dt * x2],
-                     [0.0, 0.0, 1.0, 0.0],
-                     [0.0, 0.0, 0.0, 1.0]])
+def F_jacobian(x, dt, u=(0.0, 0.0)):
+    """d fx / d x: the state columns from unit states with zero input (fx is linear in them),
+    the parameter columns by central differences."""
+    x = np.asarray(x, float)
+    F = np.eye(4)
+    for j in (0, 1):
+        e = np.zeros(4)
+        e[j], e[2], e[3] = 1.0, x[2], x[3]
+        F[:2, j] = fx(e, dt)[:2]
+    for j in (2, 3):
+        h = 1e-6 * max(abs(x[j]), 1e-3)
+        xp, xm = x.copy(), x.copy()
+        xp[j] += h
+        xm[j] -= h
+        F[:2, j] = (fx(xp, dt, u)[:2] - fx(xm, dt, u)[:2]) / (2 * h)
+    return F
 
 
 def H_jacobian(x):
     return np.array([[-x[2], -x[3], -x[0], -x[1]]])
+
+
+def step(f, kind: str, dt: float, u_prev: float | None, u_k: float, y_k: float | None) -> None:
+    """One sample: predict from k-1 to k (skipped at the first sample of a run, ``u_prev=None``),
+    then update with ``y_k`` unless it is None."""
+    if u_prev is not None:
+        uu = (u_prev, u_k)
+        if kind == "ekf":
+            F = F_jacobian(f.x, dt, uu)
+            f.x = fx(f.x, dt, uu)
+            f.P = F @ f.P @ F.T + f.Q
+        else:
+            f.predict(u=uu)
+    elif kind == "ukf":  # first sample of a run: sigma points without a step
+        f.sigmas_f = f.points_fn.sigma_points(f.x, f.P)
+    if y_k is not None:
+        if kind == "ekf":
+            f.update(np.array([y_k]), H_jacobian, hx)
+        else:
+            f.update(np.array([y_k]))
 
 
 @dataclass
@@ -87,21 +134,15 @@ class KalmanEstimator:
         tr_t, tr_m, tr_c, tr_sd = [], [], [], []
         K = self.geometry.K
         n_ok = 0
+        u_prev = None  # the previous sample's input; None after a gap
         for k in range(len(t)):
             if np.isnan(u[k]) or np.isnan(y[k]):
                 f.x[:2] = 0.0  # a gap: restart the states, keep the parameters
+                u_prev = None
             else:
                 skip = exclude is not None and exclude[k]  # predict through, no update
-                if self.kind == "ekf":
-                    F = F_jacobian(f.x, dt)
-                    f.x = fx(f.x, dt, u[k])
-                    f.P = F @ f.P @ F.T + f.Q
-                    if not skip:
-                        f.update(np.array([y[k]]), H_jacobian, hx)
-                else:
-                    f.predict(u=u[k])
-                    if not skip:
-                        f.update(np.array([y[k]]))
+                step(f, self.kind, dt, u_prev, u[k], None if skip else y[k])
+                u_prev = u[k]
                 n_ok += 1
             if (k + 1) % block == 0 and n_ok >= 50:
                 p1, p2 = f.x[2], f.x[3]

@@ -19,7 +19,9 @@ updated exactly and recursively.  The estimate is the argmin of ``J_k`` over ``[
 from the curvature: ``cov(xi) = 2 sigma^2 H^-1`` with ``sigma^2 = J_min / (k - 2)``; it assumes
 white residuals, which filtered 100 Hz data are not, so it is optimistic.
 
-``Abar`` is discretised once (zero-order hold) and run as an ordinary linear filter; the
+``Abar`` is discretised once (first-order hold, ``models/discretize.py``: zero-order hold's
+half-sample input lag biased the estimate about 1.7 % low at 100 Hz) and run as an ordinary
+linear filter; the
 eigenvalues of ``Abar`` are checked at construction (a lower prior bound <= 0 can make the
 expanded system unstable, and is refused).
 """
@@ -33,6 +35,7 @@ from numpy.polynomial import legendre
 
 from ..errors import ConfigError
 from ..models.base_excitation import MODELS, RideGeometry
+from ..models.discretize import foh
 from .base import EstimateResult, converged_flag, time_to_stay_within
 
 
@@ -91,19 +94,9 @@ def galerkin(model, geo: RideGeometry, prior: Prior, p: int, quad: int | None = 
     return Abar.reshape(N * ns, N * ns), Bbar.reshape(N * ns, ni), Cbar.reshape(N, N * ns)
 
 
-def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order hold: ``exp([[A, B], [0, 0]] dt)``."""
-    from scipy.linalg import expm
-
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = expm(M * dt)
-    return E[:n, :n], E[:n, n:]
-
-
-def run_filter(Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """States of ``X_{k+1} = Ad X_k + Bd u_k`` from rest: (n, dim); X_k uses inputs before k."""
+def run_filter(Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray, G1: np.ndarray | None = None) -> np.ndarray:
+    """States of ``xi_{k+1} = Ad xi_k + Bd u_k`` from rest, returned as ``x_k = xi_k + G1 u_k``
+    (the first-order-hold output map; ``G1=None`` for zero-order hold): (n, dim)."""
     n = u.shape[0]
     bu = u @ Bd.T
     out = np.empty((n, Ad.shape[0]))
@@ -112,6 +105,8 @@ def run_filter(Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray) -> np.ndarray:
     for k in range(n):
         out[k] = x
         x = x @ AdT + bu[k]
+    if G1 is not None:
+        out += u @ G1.T
     return out
 
 
@@ -178,7 +173,7 @@ class PcMlEstimator:
         if eig.real.max() >= 0:
             raise ConfigError(f"{name}: the expanded system is unstable for this prior "
                               f"(max Re(eig) = {eig.real.max():.3g}); narrow the prior or raise its lower bounds")
-        Ad, Bd = discretize(Abar, Bbar, 1.0 / fs_hz)
+        Ad, Bd, G1 = foh(Abar, Bbar, 1.0 / fs_hz)
         u = np.asarray(u, float).reshape(len(t), -1)
         N = Cbar.shape[0]
         valid = ~np.isnan(y) & ~np.isnan(u).any(axis=1)
@@ -188,7 +183,7 @@ class PcMlEstimator:
         for a, b in zip(edges[::2], edges[1::2]):
             if b - a <= settle:
                 continue
-            X = run_filter(Ad, Bd, u[a:b])
+            X = run_filter(Ad, Bd, u[a:b], G1)
             seg = X @ Cbar.T
             seg[:settle] = np.nan  # transient from the unknown initial state
             c[a:b] = seg
