@@ -37,3 +37,6 @@ pipeline:                   # without this section every estimator the channels 
   - {estimator: pc_ml, order: 2, p: auto, optional: true}   # p raised 3, 5, 7, 9 until the estimate stops moving
   - {estimator: rls, w: 9.0, optional: true}
   - {estimator: ekf, r: 0.2, optional: true}
+  # total mass from longitudinal dynamics (speed, accel_x, wheel or engine torque); physical
+  # force model from the vehicle preset, or `model: <folder>` from `vehest calibrate-longitudinal`
+  - {estimator: longitudinal, optional: true}

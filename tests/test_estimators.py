@@ -214,15 +214,15 @@ def test_estimate_command_writes_summary_and_traces(sim_trip, tmp_path, capsys):
     assert exc.value.code == 0
     summ = json.loads(capsys.readouterr().out)
     assert summ["schema"] == "vehest.summary/1"
-    assert set(summ["estimates"]) == {"pc_ml", "rls", "ekf"}
-    for e in summ["estimates"].values():
-        assert e["quantity"] == "sprung_mass"
+    assert set(summ["estimates"]) == {"pc_ml", "rls", "ekf", "longitudinal"}
+    for name, e in summ["estimates"].items():
+        assert e["quantity"] == ("total_mass" if name == "longitudinal" else "sprung_mass")
     assert summ["estimates"]["pc_ml"]["value_kg"] == pytest.approx(truth["masses"]["sprung_kg"], rel=0.08)
     import pandas as pd
 
     traces = pd.read_csv(tmp_path / "traces.csv")
     assert list(traces.columns) == ["t", "estimator", "quantity", "value", "std", "damping"]
-    assert set(traces["estimator"]) == {"pc_ml", "rls", "ekf"}
+    assert set(traces["estimator"]) - {"longitudinal"} == {"pc_ml", "rls", "ekf"}
     assert json.loads((tmp_path / "summary.json").read_text()) == summ
 
 
@@ -293,7 +293,7 @@ def test_hard_braking_is_left_out_with_its_margin():
 
 def test_default_config_on_a_trip_without_accelerometers_skips_optional_estimators(tmp_path, capsys):
     """The commute sample has no suspension accelerometers: the default pipeline's optional
-    estimators are skipped with a warning, exit 0, a summary saying why."""
+    sprung-mass estimators are skipped with a warning, the longitudinal one runs, exit 0."""
     from vehest_cli.cli import main
 
     from .conftest import DEFAULT_CONFIG, REPO
@@ -303,9 +303,25 @@ def test_default_config_on_a_trip_without_accelerometers_skips_optional_estimato
               "-o", str(tmp_path), "--json"])
     assert exc.value.code == 0
     summ = json.loads(capsys.readouterr().out)
+    assert list(summ["estimates"]) == ["longitudinal"]
+    assert summ["estimates"]["longitudinal"]["quantity"] == "total_mass"
+    assert summ["mass"]["method"].startswith("longitudinal")
+    assert any("SUSP_ACCEL" in w for w in summ["warnings"])
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "traces.csv").exists()
+
+
+def test_a_trip_no_estimator_can_use_still_gets_a_summary_saying_why(tmp_path, capsys):
+    from vehest_cli.cli import main
+    from vehest_cli.io.tripfile import TripTable, write_trip
+
+    t = np.arange(3000) / 100.0
+    write_trip(TripTable({"t": t, "speed": np.full(t.size, 10.0)}, {"rate_hz": 100.0}), tmp_path / "bare.parquet")
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(tmp_path / "bare.parquet"), "-o", str(tmp_path / "out"), "--json"])
+    assert exc.value.code == 0
+    summ = json.loads(capsys.readouterr().out)
     assert summ["estimates"] == {} and summ["mass"]["total_kg"] is None
     assert any("no estimator could run" in w for w in summ["warnings"])
-    assert (tmp_path / "summary.json").exists() and (tmp_path / "traces.csv").exists()
 
 
 def test_discretisations_match_scipy():

@@ -17,7 +17,7 @@ import click
 
 from . import __version__
 from .config import Config, config_from_dict, load_config
-from .errors import EXIT_TRIP_FAILED, EXIT_USAGE, VehestError
+from .errors import EXIT_TRIP_FAILED, EXIT_USAGE, ConfigError, VehestError
 
 log = logging.getLogger("vehest")
 
@@ -184,6 +184,43 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
     if m["total_kg"] is not None:
         con.print(f"total mass {m['total_kg']:.0f} kg ({m['method']})")
     con.print("wrote " + ", ".join(str(p) for p in files))
+
+
+@cli.command("calibrate-longitudinal")
+@click.argument("trips", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--masses", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="CSV with columns file,total_mass_kg (one row per trip).")
+@click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (vehicle, channels, the "
+              "longitudinal step's settings).")
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Model folder to write (model.json, hybrid.pkl).")
+@click.option("--hybrid/--no-hybrid", default=True, help="Also train the hybrid neural-network model (default: yes).")
+@click.option("--hidden", default="10,5,2", help="Hidden layer sizes of the hybrid network (default 10,5,2).")
+@click.option("--json", "as_json", is_flag=True, help="Print the model's metadata as JSON.")
+def calibrate_longitudinal(trips: tuple[Path, ...], masses: Path, config: str | None, out_dir: Path, hybrid: bool,
+                           hidden: str, as_json: bool) -> None:
+    """Fit the longitudinal force model on TRIPS of known mass; write a model folder that
+    `longitudinal` pipeline steps load with `model: <folder>`."""
+    from .longitudinal.calibration_job import calibrate_logs
+
+    try:
+        layers = tuple(int(x) for x in hidden.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError("--hidden: comma-separated layer sizes, e.g. 10,5,2") from None
+    cfg = _load(config)
+    with _progress("cross-validating", True) as progress, _status() as status:
+        meta = calibrate_logs(list(trips), masses, cfg, out_dir, hybrid, layers, progress, status)
+    if as_json:
+        click.echo(json.dumps(meta, indent=2))
+        return
+    for kind in ("calibrated", "hybrid"):
+        if kind in meta:
+            k = meta[kind]
+            click.echo(f"{kind:10s} leave-one-trip-out rms error {k['cv_rms_error_kg']:.1f} kg, "
+                       f"model std {100 * k['model_rel_sd']:.1f} %")
+    th = meta["calibrated"]["theta"]
+    click.echo("parameters: " + ", ".join(f"{n} {v:.4g}" for n, v in th.items()))
+    click.echo(f"wrote {meta['model']}")
 
 
 @cli.command()

@@ -7,6 +7,7 @@ from pathlib import Path
 from .config import Config
 from .errors import VehestError
 from .io.tripfile import read_trip
+from .longitudinal.step import LongitudinalStep
 from .pipeline import parse_pipeline, run_sprung, vehicle_geometry
 from .report.outputs import summary, write_outputs
 
@@ -19,18 +20,38 @@ def load_trip(path: Path, cfg: Config, extra_dbc: list[Path], progress=None):
     return ingest_log(path, cfg, extra_dbc, progress)
 
 
+def _longitudinal(cols, rate, cfg, st, warnings, status):
+    from .errors import MissingChannelError
+    from .longitudinal.step import run_longitudinal
+
+    if status is not None:
+        status("estimating: longitudinal")
+    try:
+        return run_longitudinal(cols, rate, cfg, st, cfg.path.parent if cfg.path else None)
+    except MissingChannelError as exc:
+        if not st.optional:
+            raise
+        warnings.append(f"longitudinal skipped (optional): {exc}".split("\n")[0])
+        return {}
+
+
 def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None):
     trip = load_trip(Path(path), cfg, extra_dbc, progress)
     cols = trip.columns
     rate = float(trip.meta.get("rate_hz") or 1.0 / (cols["t"][1] - cols["t"][0]))
     prefilter, steps = parse_pipeline(cfg, trip.channels)
     warnings = list(trip.meta.get("warnings", []))
+    sprung = [st for st in steps if not isinstance(st, LongitudinalStep)]
     results = {}
-    if steps:
-        results = run_sprung(cols, rate, cfg, prefilter, steps, status)
+    if sprung:
+        results = run_sprung(cols, rate, cfg, prefilter, sprung, status)
+    for st in steps:
+        if isinstance(st, LongitudinalStep):
+            results.update(_longitudinal(cols, rate, cfg, st, warnings, status))
     if not results:
         warnings.append("no estimator could run: the trip lacks the suspension accelerometers "
-                        "(accel_z_body, accel_z_fl ... accel_z_rr)")
+                        "(accel_z_body, accel_z_fl ... accel_z_rr) and the longitudinal channels "
+                        "(speed, accel_x, wheel_torque or engine_torque + gear)")
     try:
         _, _, unsprung = vehicle_geometry(cfg)
     except VehestError:

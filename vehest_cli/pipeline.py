@@ -13,7 +13,9 @@ Steps (YAML, in order)::
 Each step's options are checked against that step's own pydantic model, so a typo is an
 error naming the step (``pipeline[1].pp: Extra inputs are not permitted``).  Without a
 ``pipeline:`` section the default pipeline runs: the prefilter and every estimator whose
-input channels the trip has (sprung mass: ``accel_z_body`` and the four ``accel_z_*``).
+input channels the trip has (sprung mass: ``accel_z_body`` and the four ``accel_z_*``;
+total mass from longitudinal dynamics, ``vehest_cli/longitudinal/step.py``: ``speed``,
+``accel_x`` and ``wheel_torque`` or ``engine_torque`` + ``gear``).
 """
 
 from __future__ import annotations
@@ -27,23 +29,10 @@ from .config import Config, _format_validation_error
 from .errors import ConfigError, MissingChannelError
 from .estimators.base import EstimateResult
 from .models.base_excitation import RideGeometry
+from .longitudinal.step import LongitudinalStep
+from .vehicles import vehicle_params
 
 SPRUNG_CHANNELS = ("accel_z_body", "accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr")
-
-# What the estimators know of each vehicle (spec-sheet values; the simulator keeps its own).
-VEHICLE_PRESETS = {
-    "altima": {"spring_front_npm": 41_800.0, "spring_rear_npm": 31_700.0, "wheelbase_m": 2.59,
-               "cg_to_front_m": 2.59 * 0.38, "pitch_gyration_m": 1.2, "unsprung_mass_kg": 164.0,
-               "prior": {"mass_mean": 1400.0, "mass_spread": 700.0, "damping_mean": 8000.0, "damping_spread": 7500.0}},
-    "bmw325": {"spring_front_npm": 25_000.0, "spring_rear_npm": 25_000.0, "wheelbase_m": 2.57,
-               "cg_to_front_m": 1.25, "pitch_gyration_m": 1.2, "unsprung_mass_kg": 130.0,
-               "prior": {"mass_mean": 1300.0, "mass_spread": 650.0, "damping_mean": 5000.0, "damping_spread": 4500.0}},
-    "light_truck": {"spring_front_npm": 75_000.0, "spring_rear_npm": 110_000.0, "wheelbase_m": 3.45,
-                    "cg_to_front_m": 1.6, "pitch_gyration_m": 1.5, "unsprung_mass_kg": 330.0,
-                    "prior": {"mass_mean": 2600.0, "mass_spread": 1300.0, "damping_mean": 12000.0,
-                              "damping_spread": 11000.0}},
-}
-
 
 class _Step(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -113,9 +102,15 @@ class KalmanStep(_Step):
 
 
 STEP_MODELS = {"pc_ml": PcMlStep, "exact_ml": ExactMlStep, "rls": RegressorStep, "rtls": RegressorStep,
-               "ekf": KalmanStep, "ukf": KalmanStep}
+               "ekf": KalmanStep, "ukf": KalmanStep, "longitudinal": LongitudinalStep}
 DEFAULT_ESTIMATORS = [{"estimator": "pc_ml"}, {"estimator": "pc_ml", "order": 4}, {"estimator": "exact_ml"},
                       {"estimator": "rls"}, {"estimator": "rtls"}, {"estimator": "ekf"}, {"estimator": "ukf"}]
+
+
+def has_longitudinal_channels(channels) -> bool:
+    """Speed, the IMU's accel_x and a torque: what the default pipeline's longitudinal step needs."""
+    return ("speed" in channels and "accel_x" in channels
+            and ("wheel_torque" in channels or ("engine_torque" in channels and "gear" in channels)))
 
 
 def parse_pipeline(cfg: Config, channels: list[str]) -> tuple[PrefilterStep, list[_Step]]:
@@ -124,6 +119,8 @@ def parse_pipeline(cfg: Config, channels: list[str]) -> tuple[PrefilterStep, lis
     default = raw is None
     if default:
         raw = [{"prefilter": {}}] + (DEFAULT_ESTIMATORS if all(c in channels for c in SPRUNG_CHANNELS) else [])
+        if has_longitudinal_channels(channels):
+            raw.append({"estimator": "longitudinal"})
     prefilter = PrefilterStep()
     steps: list[_Step] = []
     for i, item in enumerate(raw):
@@ -147,12 +144,7 @@ def parse_pipeline(cfg: Config, channels: list[str]) -> tuple[PrefilterStep, lis
 
 def vehicle_geometry(cfg: Config) -> tuple[RideGeometry, dict, float]:
     """(geometry, prior dict, unsprung mass) from ``vehicle:`` (a preset and overrides)."""
-    v = dict(cfg.vehicle)
-    name = v.pop("preset", None)
-    base = dict(VEHICLE_PRESETS.get(name, {})) if name else {}
-    if name and name not in VEHICLE_PRESETS:
-        raise ConfigError(f"vehicle.preset: unknown '{name}' (known: {', '.join(VEHICLE_PRESETS)})")
-    base.update(v)
+    base = vehicle_params(cfg)
     need = ("spring_front_npm", "spring_rear_npm", "wheelbase_m", "cg_to_front_m")
     missing = [k for k in need if k not in base]
     if missing:

@@ -30,6 +30,7 @@ class EstimateResult:
     extras: dict[str, np.ndarray] = field(default_factory=dict)
     final_extras: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    details: dict = field(default_factory=dict)  # estimator-specific summary fields (JSON-ready)
 
     def summary(self) -> dict:
         out = {"quantity": self.quantity, "value_kg": _f(self.value), "std_kg": _f(self.std),
@@ -37,7 +38,20 @@ class EstimateResult:
                "excitation": _f(self.excitation), "insufficient_excitation": bool(self.insufficient_excitation),
                "notes": list(self.notes)}
         out.update({k: _f(v) for k, v in self.final_extras.items()})
+        out.update(_jsonable(self.details))
         return out
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (bool, str)) or x is None:
+        return x
+    if isinstance(x, (int, float, np.floating, np.integer)):
+        return _f(x)
+    return x
 
 
 def _f(x):

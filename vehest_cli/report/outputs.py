@@ -6,7 +6,15 @@
      "trip": {"source", "sha256", "start", "duration_s", "distance_m"},
      "estimates": {"<estimator>": {"quantity": "sprung_mass", "value_kg", "std_kg", "converged",
                                    "time_to_converge_s", "excitation", "insufficient_excitation",
-                                   "damping_nspm", "notes": [...]}},
+                                   "damping_nspm", "notes": [...]},
+                   "longitudinal": {"quantity": "total_mass", "value_kg", "std_kg", ...,
+                                    "interval_95_kg": [lo, hi], "selected_s", "flags": [...],
+                                    "uncertainty_kg": {"noise", "force_model", "calibration",
+                                                       "autocorrelation_inflation"},
+                                    "residual_ratio", "halves_kg": [first, second],
+                                    "selection": {"kept_fraction", "kept_s",
+                                                  "removed_fraction": {rule: fraction},
+                                                  "rules_not_applied": [...]}}},
      "mass": {"total_kg", "std_kg", "method"},
      "terrain": null,
      "warnings": [...]}
@@ -43,10 +51,13 @@ def trip_info(cols: dict, meta: dict) -> dict:
 def mass_summary(results: dict[str, EstimateResult], unsprung_kg: float) -> dict:
     """Total mass from the best-supported sprung estimate plus the configured unsprung mass
     (the full fusion of all methods comes with the trip report)."""
-    order = ["pc_ml", "exact_ml", "pc_ml_pitch", "ekf", "ukf", "rls", "rtls"]
+    order = ["pc_ml_pitch", "pc_ml", "exact_ml_pitch", "exact_ml", "ekf", "ukf", "rls", "rtls",
+             "longitudinal_hybrid", "longitudinal"]
     for name in order + [k for k in results if k not in order]:
         r = results.get(name)
         if r is not None and r.value is not None:
+            if r.quantity == "total_mass":
+                return {"total_kg": r.value, "std_kg": r.std, "method": f"{name} (longitudinal dynamics)"}
             return {"total_kg": r.value + unsprung_kg, "std_kg": r.std,
                     "method": f"{name} sprung mass + {unsprung_kg:g} kg configured unsprung mass"}
     return {"total_kg": None, "std_kg": None, "method": "none: no estimator produced a value"}

@@ -85,7 +85,7 @@ class Sensors(_Strict):
     accel_bias: float = Field(0.1, ge=0)  # m/s^2, each accelerometer's bias drawn in +-
     imu_noise: float = Field(0.02, ge=0)
     wheel_speed_scale_error: float = Field(0.01, ge=0)  # each wheel's radius error drawn in +-
-    torque_gain_error: float = 0.0  # reported engine torque = (1 + e) * true
+    torque_gain_error: float = 0.0  # reported engine and wheel torque = (1 + e) * true
     can_delay_ms: tuple[float, float] = (0.0, 0.0)  # powertrain messages: mean, sd
     jitter: float = Field(0.05, ge=0, le=0.5)
 
@@ -231,7 +231,8 @@ def simulate_trip(trip: Trip, seed: int):
                      "SteerRate": np.degrees(np.gradient(v.steering_ratio * np.arctan(L * kappa), 1 / fs))},
         "BRAKE": {"BrakePressure": i_of(drive.brake_force) / 60.0, "BrakePedal": np.round(i_of(drive.brake)),
                   "AbsActive": 0 * t},
-        "WHEEL_TORQUE": {"WheelTorque": i_of(drive.wheel_torque)},
+        # the ECU derives the wheel torque from its engine torque model: the same gain error
+        "WHEEL_TORQUE": {"WheelTorque": i_of(drive.wheel_torque) * (1 + s.torque_gain_error)},
     }
 
     def diag(name, tm):

@@ -1,0 +1,189 @@
+"""Recursive least squares on the total mass with forgetting, and its uncertainty
+(Randon et al., section 4.3; ALGORITHMS.md section 5), made "self-aware" (the paper's future
+work): a standard deviation and 95 % interval on every estimate, and flags when data and
+model disagree.
+
+On the selected samples, with forgetting ``lambda`` (``memory_s`` of selected driving)::
+
+    M_k = lambda M_{k-1} + z_k z_k^T,     m_k = p_a^T M_k p_f / p_a^T M_k p_a
+
+(the scalar RLS with forgetting from a flat start is exactly this weighted least squares).
+Variance of ``m_k``, three parts:
+
+* noise: ``sigma_e^2 sum lambda^2(k-i) a_i^2 / (sum lambda^(k-i) a_i^2)^2`` with the weighted
+  residual variance, times a Newey-West (Bartlett kernel, ``hac_lag_s``) inflation for the
+  autocorrelation of ``a_i e_i``: filtered 10 Hz residuals are far from white, and ignoring
+  that made the interval several times too narrow;
+* force-model parameters: ``g^T Sigma_theta g`` with ``g = dm/dtheta`` by central
+  differences through ``M`` (physical model: the configured spreads of efficiency x torque
+  gain, rotating mass, CdA, C_rr);
+* model error measured in calibration (leave-one-trip-out), ``(model_rel_sd m)^2``.
+
+Flags: too little selected driving (no number), interval too wide (no number), drift (the
+first and second half of the selected data disagree beyond 3 sigma of their noise), model
+mismatch (residual rms beyond ``max_residual_ratio`` of ``m rms(a)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..longitudinal.force_model import ForceModel, mass_from_sums
+from .base import EstimateResult, converged_flag, time_to_stay_within
+
+
+@dataclass
+class LongitudinalEstimator:
+    model: ForceModel
+    memory_s: float | None = 600.0  # of selected driving; None: no forgetting
+    report_s: float = 5.0
+    hac_lag_s: float = 10.0
+    min_selected_s: float = 60.0
+    max_relative_std: float = 0.25
+    max_residual_ratio: float = 0.6
+    drift_sigma: float = 3.0
+    name: str = "longitudinal"
+
+    def run(self, t: np.ndarray, z: np.ndarray, keep: np.ndarray, fs_hz: float) -> EstimateResult:
+        keep = keep & np.isfinite(z).all(axis=1)
+        idx = np.flatnonzero(keep)
+        lam = 1.0 if self.memory_s is None else 1.0 - 1.0 / (self.memory_s * fs_hz)
+        p_a, p_f = self.model.coefficients()
+        notes = [f"force model: {self.model.kind} ({self.model.source})"] + list(self.model.notes)
+        block = max(1, int(round(self.report_s * fs_hz)))
+        M = np.zeros((z.shape[1],) * 2)
+        M2 = np.zeros_like(M)
+        W1 = 0.0
+        tr_t, tr_m, tr_sd = [], [], []
+        zs = z[idx]
+        ends = np.minimum(np.arange(block, t.size + block, block), t.size)
+        bounds = np.searchsorted(idx, ends)
+        start = 0
+        infl = 1.0
+        for k_end, end in zip(ends, bounds):
+            end = int(end)
+            if end > start:
+                nb = end - start
+                w = lam ** np.arange(nb - 1, -1, -1)
+                zb = zs[start:end]
+                M = lam ** nb * M + (zb * w[:, None]).T @ zb
+                M2 = lam ** (2 * nb) * M2 + (zb * (w * w)[:, None]).T @ zb
+                W1 = lam ** nb * W1 + w.sum()
+                start = end
+            if start == 0 or start / fs_hz < min(self.min_selected_s, 30.0):
+                continue
+            m = mass_from_sums(M, p_a, p_f)
+            if len(tr_t) % 6 == 0:  # the autocorrelation inflation every 6th report (30 s)
+                infl = self._inflation(zs[:start], idx[:start], m, p_a, p_f, fs_hz, lam)
+            sd = np.sqrt(self._noise_var(M, M2, W1, m, p_a, p_f) * infl + self._model_var(M, m))
+            tr_t.append(t[k_end - 1])
+            tr_m.append(m)
+            tr_sd.append(sd)
+        tr_t, tr_m, tr_sd = map(np.array, (tr_t, tr_m, tr_sd))
+        sel_s = idx.size / fs_hz
+        details: dict = {"flags": [], "selected_s": sel_s}
+        if idx.size == 0 or sel_s < self.min_selected_s:
+            notes.append(f"too little valid driving: {sel_s:.0f} s selected, needs {self.min_selected_s:g} s "
+                         "(min_selected_s); no estimate")
+            details["flags"].append("too_little_data")
+            return EstimateResult(self.name, "total_mass", tr_t, tr_m, tr_sd, None, None, False, None, 0.0, True,
+                                  notes=notes, details=details)
+        m = mass_from_sums(M, p_a, p_f)
+        infl = self._inflation(zs, idx, m, p_a, p_f, fs_hz, lam)
+        noise_var = self._noise_var(M, M2, W1, m, p_a, p_f) * infl
+        theta_var, model_var = self._model_var(M, m, split=True)
+        std = float(np.sqrt(noise_var + theta_var + model_var))
+        tr_m[-1], tr_sd[-1] = m, std
+        a = zs @ p_a
+        excitation = float(np.sqrt(np.mean(a ** 2)))
+        resid = zs @ p_f - m * a
+        ratio = float(np.sqrt(np.mean(resid ** 2)) / (abs(m) * excitation)) if excitation > 0 else float("inf")
+        details.update({
+            "interval_95_kg": [m - 1.96 * std, m + 1.96 * std],
+            "uncertainty_kg": {"noise": float(np.sqrt(noise_var)), "force_model": float(np.sqrt(theta_var)),
+                               "calibration": float(np.sqrt(model_var)), "autocorrelation_inflation": float(infl)},
+            "residual_ratio": ratio})
+        limit = self.max_residual_ratio
+        if self.model.expected_residual_ratio is not None:
+            limit = max(limit, 2.0 * self.model.expected_residual_ratio)
+        if ratio > limit:
+            details["flags"].append("model_mismatch")
+            notes.append(f"data and model disagree: residual rms is {ratio:.2f} of m rms(a) (limit {limit:.2f})")
+        half = idx.size // 2
+        if half >= 10 * fs_hz:
+            m1, v1 = self._batch(zs[:half], idx[:half], p_a, p_f, fs_hz)
+            m2, v2 = self._batch(zs[half:], idx[half:], p_a, p_f, fs_hz)
+            zscore = abs(m1 - m2) / np.sqrt(v1 + v2) if v1 + v2 > 0 else 0.0
+            details["halves_kg"] = [m1, m2]
+            if zscore > self.drift_sigma and abs(m1 - m2) > 0.03 * abs(m):
+                details["flags"].append("drift")
+                notes.append(f"the estimate drifts across the trip: {m1:.0f} kg on the first half of the selected "
+                             f"data, {m2:.0f} kg on the second ({zscore:.1f} sigma)")
+        poor = not np.isfinite(std) or std > self.max_relative_std * abs(m)
+        if poor:
+            details["flags"].append("interval_too_wide")
+            notes.append(f"relative std {std / abs(m):.2f} beyond {self.max_relative_std:g}: no estimate")
+        value = None if poor else m
+        return EstimateResult(
+            self.name, "total_mass", tr_t, tr_m, tr_sd, value, None if poor else std,
+            converged=(not poor) and converged_flag(tr_t, tr_m),
+            time_to_converge_s=None if poor else time_to_stay_within(tr_t, tr_m, m),
+            excitation=excitation, insufficient_excitation=poor,
+            final_extras={"interval_low_kg": m - 1.96 * std, "interval_high_kg": m + 1.96 * std,
+                          "selected_s": sel_s},
+            notes=notes, details=details)
+
+    # -- variance parts --------------------------------------------------------------------
+    @staticmethod
+    def _noise_var(M, M2, W1, m, p_a, p_f) -> float:
+        saa = p_a @ M @ p_a
+        if saa <= 0 or W1 <= 1:
+            return float("nan")
+        rss = p_f @ M @ p_f - 2 * m * (p_a @ M @ p_f) + m * m * saa
+        sigma2 = max(rss, 0.0) / W1
+        return float(sigma2 * (p_a @ M2 @ p_a) / saa ** 2)
+
+    def _model_var(self, M, m, split: bool = False):
+        th = self.model.theta
+        theta_var = 0.0
+        cov = self.model.theta_cov
+        if cov is not None:
+            g = np.zeros(th.size)
+            for j in np.flatnonzero(np.diag(cov) > 0):
+                h = 1e-4 * max(abs(th[j]), np.sqrt(cov[j, j]))
+                tp, tm = th.copy(), th.copy()
+                tp[j] += h
+                tm[j] -= h
+                g[j] = (mass_from_sums(M, *self.model.coefficients(tp))
+                        - mass_from_sums(M, *self.model.coefficients(tm))) / (2 * h)
+            theta_var = float(g @ cov @ g)
+        model_var = float((self.model.model_rel_sd * m) ** 2)
+        return (theta_var, model_var) if split else theta_var + model_var
+
+    def _inflation(self, zs, idx, m, p_a, p_f, fs_hz, lam) -> float:
+        """Newey-West factor ``1 + 2 sum_l (1 - l/(L+1)) rho_w(l)`` of ``w = a e`` over the
+        samples the forgetting still weighs (lags only within contiguous selected runs)."""
+        if lam < 1.0:
+            keep_n = int(3 / (1 - lam))
+            zs, idx = zs[-keep_n:], idx[-keep_n:]
+        a = zs @ p_a
+        w = a * (zs @ p_f - m * a)
+        w = w - w.mean()
+        s0 = float(w @ w)
+        if s0 <= 0:
+            return 1.0
+        L = max(1, int(round(self.hac_lag_s * fs_hz)))
+        acc = 0.0
+        for lag in range(1, min(L, w.size - 1) + 1):
+            same = (idx[lag:] - idx[:-lag]) == lag
+            acc += (1 - lag / (L + 1)) * float(np.sum(w[lag:][same] * w[:-lag][same]))
+        return max(1.0, 1.0 + 2 * acc / s0)
+
+    def _batch(self, zs, idx, p_a, p_f, fs_hz) -> tuple[float, float]:
+        """Mass and noise variance (with inflation) of one stretch, no forgetting."""
+        M = zs.T @ zs
+        m = mass_from_sums(M, p_a, p_f)
+        var = self._noise_var(M, M, float(zs.shape[0]), m, p_a, p_f)
+        return m, var * self._inflation(zs, idx, m, p_a, p_f, fs_hz, 1.0)

@@ -1,0 +1,172 @@
+"""``vehest calibrate-longitudinal``: fit the force model on trips of known mass (Randon et al.,
+section 3.3, equation (6)).
+
+Per selected sample of trip j (mass ``m_j``) the model is linear in ``theta``::
+
+    m_j (x'' + g sin alpha) = th0 + th1 T_w + th2 x'' + th2g x'' R^2 + th3 x'^2 - th_rr m_j g cos alpha
+
+fitted by robust regression (scikit-learn's ``HuberRegressor`` on standardised columns: CAN
+glitches and unmodelled stretches get linear, not quadratic, weight).  The **hybrid** model
+then trains a small ``MLPRegressor`` (the paper's 10-5-2 ReLU by default) on the residual
+``m_j a - f_theta`` from CAN features without acceleration or grade
+(``force_model.HYBRID_FEATURES``), so it models gravity-independent forces only.
+
+Honest uncertainty: every trip is held out in turn (leave-one-trip-out), the model refitted
+on the rest and the held-out trip's mass estimated with the pipeline's own estimator; the
+spread of those errors beyond their own noise std is the model's relative std
+``model_rel_sd``, added to every later estimate's variance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .force_model import COMPONENTS, THETA, ForceModel, components, hybrid_features
+
+
+@dataclass
+class CalibrationTrip:
+    name: str
+    mass_kg: float
+    z: np.ndarray  # components (n, 8)
+    features: np.ndarray  # hybrid features (n, k)
+    keep: np.ndarray
+    t: np.ndarray
+    fs_hz: float
+
+
+def _design(trips: list[CalibrationTrip], with_gear: bool):
+    rows, target, groups = [], [], []
+    for j, tr in enumerate(trips):
+        z = tr.z[tr.keep]
+        m = tr.mass_kg
+        cols = [-m * z[:, 1], z[:, 2], z[:, 3], z[:, 4]] + ([z[:, 5]] if with_gear else []) + [z[:, 6]]
+        rows.append(np.column_stack(cols))
+        target.append(m * z[:, 0])
+        groups.append(np.full(z.shape[0], j))
+    return np.vstack(rows), np.concatenate(target), np.concatenate(groups)
+
+
+def fit_theta(trips: list[CalibrationTrip]) -> np.ndarray:
+    """Robust fit of ``theta`` (THETA order; ``hybrid_gain`` 0)."""
+    from sklearn.linear_model import HuberRegressor
+
+    with_gear = any(np.any(tr.z[tr.keep, 5] != 0) for tr in trips)
+    X, y, _ = _design(trips, with_gear)
+    ok = np.isfinite(X).all(axis=1) & np.isfinite(y)
+    X, y = X[ok], y[ok]
+    sx = X.std(axis=0)
+    sx[sx == 0] = 1.0
+    sx[1] = 1.0  # the constant column: no scaling
+    sy = y.std() or 1.0
+    reg = HuberRegressor(fit_intercept=False, alpha=0.0, epsilon=1.35, max_iter=2000).fit(X / sx, y / sy)
+    coef = reg.coef_ * sy / sx
+    if not with_gear:
+        coef = np.insert(coef, 4, 0.0)
+    return np.r_[coef, 0.0]
+
+
+def residual_target(trips: list[CalibrationTrip], theta: np.ndarray):
+    """Features and residual ``m_j a - f_theta`` on the selected samples, for the network."""
+    fm = ForceModel("calibrated", theta)
+    p_a, p_f = fm.coefficients()
+    X, r = [], []
+    for tr in trips:
+        z = tr.z[tr.keep]
+        X.append(tr.features[tr.keep])
+        r.append(tr.mass_kg * (z @ p_a) - z @ p_f)
+    X, r = np.vstack(X), np.concatenate(r)
+    ok = np.isfinite(X).all(axis=1) & np.isfinite(r)
+    return X[ok], r[ok]
+
+
+def fit_network(X: np.ndarray, r: np.ndarray, hidden: tuple[int, ...], seed: int = 0):
+    from sklearn.compose import TransformedTargetRegressor
+    from sklearn.neural_network import MLPRegressor
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    mlp = MLPRegressor(hidden_layer_sizes=hidden, activation="relu", alpha=1e-3, early_stopping=True,
+                       max_iter=500, random_state=seed, n_iter_no_change=20)
+    net = TransformedTargetRegressor(regressor=make_pipeline(StandardScaler(), mlp), transformer=StandardScaler())
+    return net.fit(X, r)
+
+
+def _with_network(tr: CalibrationTrip, net) -> np.ndarray:
+    z = tr.z.copy()
+    ok = np.isfinite(tr.features).all(axis=1)
+    z[:, 7] = np.nan
+    if ok.any():
+        z[ok, 7] = net.predict(tr.features[ok])
+    return z
+
+
+def estimate_with(tr: CalibrationTrip, model: ForceModel, estimator_kw: dict):
+    from ..estimators.longitudinal import LongitudinalEstimator
+
+    z = _with_network(tr, model.network) if model.network is not None else tr.z
+    return LongitudinalEstimator(model, **estimator_kw).run(tr.t, z, tr.keep, tr.fs_hz)
+
+
+def calibrate(trips: list[CalibrationTrip], hybrid: bool = True, hidden: tuple[int, ...] = (10, 5, 2),
+              estimator_kw: dict | None = None, progress=None) -> dict:
+    """Fit on all trips, cross-validate by leaving each trip out; the artifact's content."""
+    kw = dict(estimator_kw or {})
+    kw.setdefault("min_selected_s", 0.0)
+    kw.setdefault("max_relative_std", 10.0)
+    theta = fit_theta(trips)
+    net = None
+    if hybrid:
+        X, r = residual_target(trips, theta)
+        net = fit_network(X, r, hidden)
+    kinds = ["calibrated"] + (["hybrid"] if hybrid else [])
+    cv = {k: [] for k in kinds}
+    for j, tr in enumerate(trips):
+        if progress:
+            progress(j, len(trips))
+        rest = [t for i, t in enumerate(trips) if i != j]
+        th_j = fit_theta(rest)
+        models = {"calibrated": ForceModel("calibrated", th_j)}
+        if hybrid:
+            Xj, rj = residual_target(rest, th_j)
+            models["hybrid"] = ForceModel("hybrid", np.r_[th_j[:6], 1.0], network=fit_network(Xj, rj, hidden))
+        for k, fm in models.items():
+            res = estimate_with(tr, fm, kw)
+            m = res.trace_value[-1] if res.trace_value.size else float("nan")
+            sd = res.trace_std[-1] if res.trace_std.size else float("nan")
+            cv[k].append({"trip": tr.name, "mass_kg": tr.mass_kg, "estimate_kg": float(m), "noise_std_kg": float(sd),
+                          "error_kg": float(m - tr.mass_kg)})
+    if progress:
+        progress(len(trips), len(trips))
+    out = {}
+    for k in kinds:
+        rel = np.array([c["error_kg"] / c["mass_kg"] for c in cv[k]])
+        noise = np.array([c["noise_std_kg"] / c["mass_kg"] for c in cv[k]])
+        ok = np.isfinite(rel) & np.isfinite(noise)
+        excess = float(np.mean(rel[ok] ** 2) - np.mean(noise[ok] ** 2)) if ok.any() else float("nan")
+        th = theta if k == "calibrated" else np.r_[theta[:6], 1.0]
+        fm = ForceModel(k, th, network=net if k == "hybrid" else None)
+        ratios = [estimate_with(tr, fm, kw).details.get("residual_ratio") for tr in trips]
+        ratios = [r for r in ratios if r is not None and np.isfinite(r)]
+        out[k] = {"theta": {n: float(v) for n, v in zip(THETA, th)}, "model_rel_sd": float(np.sqrt(max(excess, 0.0))),
+                  "cv": cv[k], "cv_rms_error_kg": float(np.sqrt(np.nanmean([c["error_kg"] ** 2 for c in cv[k]]))),
+                  "residual_ratio": float(np.median(ratios)) if ratios else None}
+    if hybrid:
+        out["hybrid"].update({"features": list(_features()), "hidden_layers": list(hidden)})
+    out["network"] = net
+    return out
+
+
+def _features():
+    from .force_model import HYBRID_FEATURES
+
+    return HYBRID_FEATURES
+
+
+def trip_for_calibration(name: str, mass: float, sig, sel) -> CalibrationTrip:
+    return CalibrationTrip(name, float(mass), components(sig), hybrid_features(sig), sel.keep, sig.t, sig.fs_hz)
+
+
+__all__ = ["CalibrationTrip", "calibrate", "fit_theta", "trip_for_calibration", "COMPONENTS"]

@@ -1,0 +1,96 @@
+"""Read trips of known mass, calibrate, write the model folder (the I/O around
+``calibrate.py``).
+
+``masses.csv``: columns ``file,total_mass_kg`` (``file`` as given on the command line, or
+just its name); every trip needs a row.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from datetime import datetime, timezone
+from pathlib import Path
+
+from ..errors import ConfigError
+from .artifact import save_model
+from .calibrate import calibrate, trip_for_calibration
+from .selection import select
+from .signals import derive
+from .step import LongitudinalStep, powertrain
+
+
+def read_masses(path: Path) -> dict[str, float]:
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as exc:
+        raise ConfigError(f"--masses: cannot read {path} ({exc})") from None
+    if not rows or not {"file", "total_mass_kg"} <= set(rows[0]):
+        raise ConfigError(f"--masses: {path} needs the columns file,total_mass_kg")
+    out = {}
+    for i, r in enumerate(rows, start=2):
+        try:
+            out[r["file"].strip()] = float(r["total_mass_kg"])
+        except (TypeError, ValueError):
+            raise ConfigError(f"--masses: {path} line {i}: total_mass_kg {r['total_mass_kg']!r} is not a number") \
+                from None
+    return out
+
+
+def _mass_for(path: Path, masses: dict[str, float]) -> float:
+    for key in (str(path), path.name, path.stem):
+        if key in masses:
+            return masses[key]
+    raise ConfigError(f"--masses: no row for {path} (add `{path.name},<total mass kg>`)")
+
+
+def longitudinal_step(cfg) -> LongitudinalStep:
+    """The config's longitudinal step (its signal settings and rules), else the defaults."""
+    from ..pipeline import parse_pipeline
+
+    if cfg.pipeline is not None:
+        _, steps = parse_pipeline(cfg, [])
+        for st in steps:
+            if isinstance(st, LongitudinalStep):
+                return st
+    return LongitudinalStep(estimator="longitudinal")
+
+
+def calibrate_logs(paths: list[Path], masses_csv: Path, cfg, out_dir: Path, hybrid: bool = True,
+                   hidden: tuple[int, ...] = (10, 5, 2), progress=None, status=None) -> dict:
+    from ..estimate import load_trip
+    from ..vehicles import vehicle_params
+
+    if len(paths) < 3:
+        raise ConfigError(f"calibrate-longitudinal: needs at least 3 trips of known mass (got {len(paths)}); "
+                          "cross-validation holds each one out in turn")
+    masses = read_masses(masses_csv)
+    wanted = {p: _mass_for(p, masses) for p in paths}
+    st = longitudinal_step(cfg)
+    pt = powertrain(vehicle_params(cfg))
+    trips, stats = [], []
+    for i, (p, mass) in enumerate(wanted.items()):
+        if status:
+            status(f"reading {p.name} ({i + 1}/{len(wanted)})")
+        trip = load_trip(p, cfg, [])
+        cols = trip.columns
+        rate = float(trip.meta.get("rate_hz") or 1.0 / (cols["t"][1] - cols["t"][0]))
+        sig = derive(cols, rate, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat)
+        sel = select(sig, st.rules())
+        trips.append(trip_for_calibration(p.name, mass, sig, sel))
+        stats.append({"file": str(p), "sha256": trip.meta.get("sha256"), "total_mass_kg": mass,
+                      "selected_s": sel.kept_s, "duration_s": float(cols["t"][-1] - cols["t"][0])})
+    if status:
+        status("calibrating (leave-one-trip-out cross-validation)")
+    kw = {"memory_s": st.memory_s, "hac_lag_s": st.hac_lag_s, "report_s": st.report_s}
+    fit = calibrate(trips, hybrid, hidden, kw, progress)
+    network = fit.pop("network")
+    meta = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "vehicle": pt.fingerprint(),
+            "settings": st.signal_settings(), "selection": st.selection.model_dump(),
+            "estimator": kw, "calibrated": fit["calibrated"],
+            "training": {"trips": stats, "n_samples": int(sum(t.keep.sum() for t in trips))}}
+    if hybrid:
+        meta["hybrid"] = fit["hybrid"]
+    path = save_model(out_dir, json.loads(json.dumps(meta)), network)
+    return {"model": str(path), **meta}
