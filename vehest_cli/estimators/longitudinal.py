@@ -11,9 +11,9 @@ On the selected samples, with forgetting ``lambda`` (``memory_s`` of selected dr
 Variance of ``m_k``, three parts:
 
 * noise: ``sigma_e^2 sum lambda^2(k-i) a_i^2 / (sum lambda^(k-i) a_i^2)^2`` with the weighted
-  residual variance, times a Newey-West (Bartlett kernel, ``hac_lag_s``) inflation for the
-  autocorrelation of ``a_i e_i``: filtered 10 Hz residuals are far from white, and ignoring
-  that made the interval several times too narrow;
+  residual variance, times an inflation for the autocorrelation of ``a_i e_i`` (prewhitened
+  Newey-West, ``hac_lag_s``): filtered 10 Hz residuals are far from white, and ignoring that
+  made the interval several times too narrow;
 * force-model parameters: ``g^T Sigma_theta g`` with ``g = dm/dtheta`` by central
   differences through ``M`` (physical model: the configured spreads of efficiency x torque
   gain, rotating mass, CdA, C_rr);
@@ -163,23 +163,31 @@ class LongitudinalEstimator:
         return (theta_var, model_var) if split else theta_var + model_var
 
     def _inflation(self, zs, idx, m, p_a, p_f, fs_hz, lam) -> float:
-        """Newey-West factor ``1 + 2 sum_l (1 - l/(L+1)) rho_w(l)`` of ``w = a e`` over the
-        samples the forgetting still weighs (lags only within contiguous selected runs)."""
+        """Long-run variance of ``w = a e`` over its white-noise value, by the prewhitened
+        Newey-West estimator (Andrews and Monahan, Econometrica 1992): fit an AR(1) to ``w``,
+        Bartlett-kernel HAC (``hac_lag_s``) on its innovations, recolour by ``1/(1 - phi)^2``.
+        Plain Newey-West covered 87 % instead of 95 % on AR(1) residuals with a 3 s
+        correlation time (``tests/test_longitudinal.py``).  Lags only within contiguous
+        selected runs; only the samples the forgetting still weighs."""
         if lam < 1.0:
             keep_n = int(3 / (1 - lam))
             zs, idx = zs[-keep_n:], idx[-keep_n:]
         a = zs @ p_a
         w = a * (zs @ p_f - m * a)
-        w = w - w.mean()
         s0 = float(w @ w)
-        if s0 <= 0:
+        if s0 <= 0 or w.size < 3:
             return 1.0
+        next_ok = (idx[1:] - idx[:-1]) == 1
+        prev, cur = w[:-1][next_ok], w[1:][next_ok]
+        phi = float(np.clip(prev @ cur / (prev @ prev), -0.5, 0.995)) if prev.size and prev @ prev > 0 else 0.0
+        u = w.copy()
+        u[1:][next_ok] = cur - phi * prev
         L = max(1, int(round(self.hac_lag_s * fs_hz)))
-        acc = 0.0
-        for lag in range(1, min(L, w.size - 1) + 1):
+        omega = float(u @ u)
+        for lag in range(1, min(L, u.size - 1) + 1):
             same = (idx[lag:] - idx[:-lag]) == lag
-            acc += (1 - lag / (L + 1)) * float(np.sum(w[lag:][same] * w[:-lag][same]))
-        return max(1.0, 1.0 + 2 * acc / s0)
+            omega += 2 * (1 - lag / (L + 1)) * float(np.sum(u[lag:][same] * u[:-lag][same]))
+        return max(1.0, omega / (1 - phi) ** 2 / s0)
 
     def _batch(self, zs, idx, p_a, p_f, fs_hz) -> tuple[float, float]:
         """Mass and noise variance (with inflation) of one stretch, no forgetting."""

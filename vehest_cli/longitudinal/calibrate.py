@@ -13,8 +13,12 @@ then trains a small ``MLPRegressor`` (the paper's 10-5-2 ReLU by default) on the
 
 Honest uncertainty: every trip is held out in turn (leave-one-trip-out), the model refitted
 on the rest and the held-out trip's mass estimated with the pipeline's own estimator; the
-spread of those errors beyond their own noise std is the model's relative std
-``model_rel_sd``, added to every later estimate's variance.
+rms of those relative errors is the model's relative std ``model_rel_sd``, added to every
+later estimate's variance.  It includes the held-out trips' own noise (so it is somewhat
+conservative); the first version subtracted that noise, found no excess on 6 trips, and its
+intervals covered 73-87 % of 30 test trips: per-trip systematic errors (a wheel-speed scale
+error of up to 1 % moves the mass by as much) do not shrink with more data and the noise
+std cannot see them.
 """
 
 from __future__ import annotations
@@ -88,10 +92,16 @@ def fit_network(X: np.ndarray, r: np.ndarray, hidden: tuple[int, ...], seed: int
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+
     mlp = MLPRegressor(hidden_layer_sizes=hidden, activation="relu", alpha=1e-3, early_stopping=True,
-                       max_iter=500, random_state=seed, n_iter_no_change=20)
+                       max_iter=1000, random_state=seed, n_iter_no_change=20)
     net = TransformedTargetRegressor(regressor=make_pipeline(StandardScaler(), mlp), transformer=StandardScaler())
-    return net.fit(X, r)
+    with warnings.catch_warnings():  # recorded in the artifact (hybrid.converged) instead
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return net.fit(X, r)
 
 
 def _with_network(tr: CalibrationTrip, net) -> np.ndarray:
@@ -143,18 +153,19 @@ def calibrate(trips: list[CalibrationTrip], hybrid: bool = True, hidden: tuple[i
     out = {}
     for k in kinds:
         rel = np.array([c["error_kg"] / c["mass_kg"] for c in cv[k]])
-        noise = np.array([c["noise_std_kg"] / c["mass_kg"] for c in cv[k]])
-        ok = np.isfinite(rel) & np.isfinite(noise)
-        excess = float(np.mean(rel[ok] ** 2) - np.mean(noise[ok] ** 2)) if ok.any() else float("nan")
+        ok = np.isfinite(rel)
+        mse = float(np.mean(rel[ok] ** 2)) if ok.any() else float("nan")
         th = theta if k == "calibrated" else np.r_[theta[:6], 1.0]
         fm = ForceModel(k, th, network=net if k == "hybrid" else None)
         ratios = [estimate_with(tr, fm, kw).details.get("residual_ratio") for tr in trips]
         ratios = [r for r in ratios if r is not None and np.isfinite(r)]
-        out[k] = {"theta": {n: float(v) for n, v in zip(THETA, th)}, "model_rel_sd": float(np.sqrt(max(excess, 0.0))),
+        out[k] = {"theta": {n: float(v) for n, v in zip(THETA, th)}, "model_rel_sd": float(np.sqrt(mse)),
                   "cv": cv[k], "cv_rms_error_kg": float(np.sqrt(np.nanmean([c["error_kg"] ** 2 for c in cv[k]]))),
                   "residual_ratio": float(np.median(ratios)) if ratios else None}
     if hybrid:
-        out["hybrid"].update({"features": list(_features()), "hidden_layers": list(hidden)})
+        mlp = net.regressor_[-1]
+        out["hybrid"].update({"features": list(_features()), "hidden_layers": list(hidden),
+                              "training_iterations": int(mlp.n_iter_), "converged": bool(mlp.n_iter_ < mlp.max_iter)})
     out["network"] = net
     return out
 
