@@ -71,6 +71,7 @@ def main() -> None:
             rules.setdefault(k, []).append(v)
     for label, fm in models.items():
         err, half, inside, flagged, tr_err, tr_true = [], [], [], 0, [], []
+        err10, half10, inside10 = [], [], []
         for n in test:
             sig, sel, mass, _ = prepared[n]
             res = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
@@ -81,6 +82,12 @@ def main() -> None:
             half.append(1.96 * sd)
             inside.append(abs(m - mass) <= 1.96 * sd)
             flagged += bool(res.details.get("flags"))
+            t10 = _time_at_selected(sig.t, sel.keep, 600.0, sig.fs_hz)
+            if t10 <= sig.t[-1] and (res.trace_t >= t10).any():  # the estimate at 10 min of selected driving
+                j = int(np.argmax(res.trace_t >= t10))
+                err10.append(res.trace_value[j] - mass)
+                half10.append(1.96 * res.trace_std[j])
+                inside10.append(abs(err10[-1]) <= half10[-1])
             # trace points after 5 minutes of selected driving
             late = res.trace_t >= _time_at_selected(sig.t, sel.keep, 300.0, sig.fs_hz)
             tr_err += list(res.trace_value[late] - mass)
@@ -88,17 +95,24 @@ def main() -> None:
         err, tr_err, tr_true = np.array(err), np.array(tr_err), np.array(tr_true)
         r2 = 1 - np.sum(tr_err ** 2) / np.sum((tr_true - tr_true.mean()) ** 2)
         rows.append((label, err.mean(), err.std(ddof=1), np.sqrt(np.mean(err ** 2)), np.abs(err).max(),
-                     np.mean(half), np.mean(inside), r2, flagged))
+                     np.mean(half), np.mean(inside), r2, flagged, len(err10), np.std(err10, ddof=1),
+                     np.mean(half10), np.mean(inside10)))
     print(f"\n{len(test)} test trips ({np.mean(dur_min):.0f} min each on average, {np.min(sel_min):.1f}-"
           f"{np.max(sel_min):.1f} min selected), {len(cal)} calibration trips (calibration + leave-one-trip-out "
           f"cross-validation {t_cal:.0f} s); true total mass {min(prepared[n][2] for n in test):.0f}-"
           f"{max(prepared[n][2] for n in test):.0f} kg\n")
+    print("Final estimate (end of trip):\n")
     print("| force model | mean error kg | error sd kg | rms kg | worst kg | mean 95 % half-width kg | coverage | "
           "R^2 of traces | trips flagged |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r[0]} | {r[1]:+.1f} | {r[2]:.1f} | {r[3]:.1f} | {r[4]:.0f} | {r[5]:.0f} | {100 * r[6]:.0f} % | "
               f"{r[7]:.2f} | {r[8]} |")
+    print(f"\nAt 10 minutes of selected driving ({rows[0][9]} of the {len(test)} trips get that far):\n")
+    print("| force model | error sd kg | mean 95 % half-width kg | coverage |")
+    print("|---|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r[0]} | {r[10]:.1f} | {r[11]:.0f} | {100 * r[12]:.0f} % |")
     print("\nCross-validation on the calibration trips (leave one out): "
           + ", ".join(f"{k} rms {fit[k]['cv_rms_error_kg']:.1f} kg, model std {100 * fit[k]['model_rel_sd']:.2f} %"
                       for k in ("calibrated", "hybrid")))

@@ -355,3 +355,15 @@ def test_exact_ml_unbiased_on_a_continuous_simulation_sampled_at_100_hz(order):
     ud = np.column_stack([down(col) for col in u.T])
     r = ExactMlEstimator(GEO, Prior(1400.0, 700.0, 8000.0, 7500.0), order=order).run(down(t), ud, down(y), 100.0)
     assert r.value == pytest.approx(m, rel=0.005)
+
+
+def test_pc_basis_matches_numpy_legendre():
+    from numpy.polynomial import legendre
+
+    from vehest_cli.estimators.pc_ml import multi_indices
+
+    x1, x2 = np.linspace(-1, 1, 9), np.linspace(-0.9, 0.7, 9)
+    for p in (1, 4, 9):
+        ref = np.stack([legendre.legval(x1, np.eye(p + 1)[i]) * legendre.legval(x2, np.eye(p + 1)[k])
+                        for i, k in multi_indices(p)], axis=1)
+        np.testing.assert_allclose(basis(x1, x2, p), ref, atol=1e-13)

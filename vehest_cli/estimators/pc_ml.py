@@ -58,12 +58,23 @@ def multi_indices(p: int) -> list[tuple[int, int]]:
     return [(i, d - i) for d in range(p + 1) for i in range(d, -1, -1)]
 
 
+def _legendre_table(x: np.ndarray, p: int) -> np.ndarray:
+    """``P_0 .. P_p`` at ``x`` by the three-term recurrence (Bonnet):
+    ``(k+1) P_{k+1} = (2k+1) x P_k - k P_{k-1}``: (n, p+1)."""
+    out = np.empty((x.size, p + 1))
+    out[:, 0] = 1.0
+    if p >= 1:
+        out[:, 1] = x
+    for k in range(1, p):
+        out[:, k + 1] = ((2 * k + 1) * x * out[:, k] - k * out[:, k - 1]) / (k + 1)
+    return out
+
+
 def basis(xi1: np.ndarray, xi2: np.ndarray, p: int) -> np.ndarray:
     """phi_j at the points: (n_points, N)."""
-    xi1, xi2 = np.atleast_1d(xi1), np.atleast_1d(xi2)
-    P1 = np.stack([legendre.legval(xi1, np.eye(p + 1)[i]) for i in range(p + 1)], axis=1)
-    P2 = np.stack([legendre.legval(xi2, np.eye(p + 1)[k]) for k in range(p + 1)], axis=1)
-    return np.stack([P1[:, i] * P2[:, k] for i, k in multi_indices(p)], axis=1)
+    xi1, xi2 = np.atleast_1d(np.asarray(xi1, float)), np.atleast_1d(np.asarray(xi2, float))
+    idx = np.array(multi_indices(p))
+    return _legendre_table(xi1, p)[:, idx[:, 0]] * _legendre_table(xi2, p)[:, idx[:, 1]]
 
 
 def norms(p: int) -> np.ndarray:
@@ -121,7 +132,7 @@ class CostGrid:
         self.step = g[1] - g[0]
 
     def cost(self, r, s, S, phi):
-        return r - 2 * phi @ s + np.einsum("ij,jk,ik->i", phi, S, phi)
+        return r - 2 * phi @ s + ((phi @ S) * phi).sum(axis=1)
 
     def argmin(self, r, s, S) -> tuple[float, float, float]:
         J = self.cost(r, s, S, self.phi)
