@@ -54,6 +54,7 @@ def main() -> None:
                     True, (10, 5, 2), kw)
     t_cal = time.perf_counter() - t1
     net = fit.pop("network")
+    fit.pop("probe_X")
     models = {
         "physical (config)": physical_model(pt, Uncertainty(), True),
         "calibrated": ForceModel("calibrated", np.array(list(fit["calibrated"]["theta"].values())), None,

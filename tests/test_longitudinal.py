@@ -232,11 +232,11 @@ def model_dir(tmp_path_factory):
     theta = np.array([0.011, 0.0, 1 / 0.315, -44.0, -0.18, -0.41, 0.0])
     trips = _calibration_trips(np.random.default_rng(7), theta, [1350, 1500, 1650])
     fit = calibrate(trips, hybrid=True, hidden=(5,), estimator_kw={"memory_s": None})
-    net = fit.pop("network")
+    net, probe = fit.pop("network"), fit.pop("probe_X")
     d = tmp_path_factory.mktemp("model")
     save_model(d, {"vehicle": PT.fingerprint(), "settings": {"lowpass_hz": 0.5, "grade_lowpass_hz": 0.2,
                                                              "rate_hz": 10.0},
-                   "calibrated": fit["calibrated"], "hybrid": fit["hybrid"]}, net)
+                   "calibrated": fit["calibrated"], "hybrid": fit["hybrid"]}, net, probe)
     return d, fit
 
 
@@ -255,8 +255,9 @@ def test_calibration_cross_validates_and_the_artifact_loads(model_dir):
 
 
 @pytest.mark.parametrize("tamper,expect", [
-    ("vehicle", "another vehicle"), ("settings", "other signal settings"), ("sklearn", "scikit-learn"),
-    ("pickle", "does not match the hash"), ("schema", "schema")])
+    ("vehicle", "other vehicle values"), ("settings", "other signal settings"),
+    ("probe", "does not reproduce its stored predictions"), ("pickle", "does not match the hash"),
+    ("schema", "schema")])
 def test_an_incompatible_artifact_is_refused_with_the_reason(model_dir, tmp_path, tamper, expect):
     import shutil
 
@@ -270,15 +271,30 @@ def test_an_incompatible_artifact_is_refused_with_the_reason(model_dir, tmp_path
         pt = Powertrain(0.33, gear_ratios=PT.gear_ratios, final_drive=PT.final_drive)
     elif tamper == "settings":
         settings = {**settings, "lowpass_hz": 1.0}
-    elif tamper == "sklearn":
+    elif tamper == "probe":  # another version whose network no longer gives the same outputs
         meta["libraries"]["scikit-learn"] = "0.24.2"
+        meta["pickle"]["probe"]["outputs"][0] += 1.0
     elif tamper == "pickle":
-        (d / "hybrid.pkl").write_bytes((d / "hybrid.pkl").read_bytes()[:-10])
+        (d / "model.pkl").write_bytes((d / "model.pkl").read_bytes()[:-10])
     elif tamper == "schema":
         meta["schema"] = "vehest.longitudinal-model/0"
     (d / "model.json").write_text(json.dumps(meta))
     with pytest.raises(ArtifactError, match=expect):
         load_model(d, pt, settings)
+
+
+def test_another_library_version_that_reproduces_its_predictions_loads_with_a_note(model_dir, tmp_path):
+    import shutil
+
+    from vehest_cli.longitudinal.artifact import load_model
+
+    d = tmp_path / "m"
+    shutil.copytree(model_dir[0], d)
+    meta = json.loads((d / "model.json").read_text())
+    meta["libraries"]["scikit-learn"] = "1.3.0"
+    (d / "model.json").write_text(json.dumps(meta))
+    models = load_model(d, PT, {"lowpass_hz": 0.5, "grade_lowpass_hz": 0.2, "rate_hz": 10.0})
+    assert any("reproduces its stored predictions" in n for n in models["longitudinal_hybrid"].notes)
 
 
 # -- the commands --------------------------------------------------------------------------------

@@ -127,10 +127,11 @@ def calibrate(trips: list[CalibrationTrip], hybrid: bool = True, hidden: tuple[i
     kw.setdefault("min_selected_s", 0.0)
     kw.setdefault("max_relative_std", 10.0)
     theta = fit_theta(trips)
-    net = None
+    net, probe = None, None
     if hybrid:
         X, r = residual_target(trips, theta)
         net = fit_network(X, r, hidden)
+        probe = X[:: max(1, X.shape[0] // 16)][:16]
     kinds = ["calibrated"] + (["hybrid"] if hybrid else [])
     cv = {k: [] for k in kinds}
     for j, tr in enumerate(trips):
@@ -167,6 +168,7 @@ def calibrate(trips: list[CalibrationTrip], hybrid: bool = True, hidden: tuple[i
         out["hybrid"].update({"features": list(_features()), "hidden_layers": list(hidden),
                               "training_iterations": int(mlp.n_iter_), "converged": bool(mlp.n_iter_ < mlp.max_iter)})
     out["network"] = net
+    out["probe_X"] = probe
     return out
 
 

@@ -85,12 +85,12 @@ def calibrate_logs(paths: list[Path], masses_csv: Path, cfg, out_dir: Path, hybr
         status("calibrating (leave-one-trip-out cross-validation)")
     kw = {"memory_s": st.memory_s, "hac_lag_s": st.hac_lag_s, "report_s": st.report_s}
     fit = calibrate(trips, hybrid, hidden, kw, progress)
-    network = fit.pop("network")
+    network, probe = fit.pop("network"), fit.pop("probe_X")
     meta = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "vehicle": pt.fingerprint(),
             "settings": st.signal_settings(), "selection": st.selection.model_dump(),
             "estimator": kw, "calibrated": fit["calibrated"],
             "training": {"trips": stats, "n_samples": int(sum(t.keep.sum() for t in trips))}}
     if hybrid:
         meta["hybrid"] = fit["hybrid"]
-    path = save_model(out_dir, json.loads(json.dumps(meta)), network)
+    path = save_model(out_dir, json.loads(json.dumps(meta)), network, probe)
     return {"model": str(path), **meta}

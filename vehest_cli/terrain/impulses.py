@@ -1,0 +1,82 @@
+"""Impulse detection and removal on the spatial profile (Ward and Iagnemma, section 3.3;
+ALGORITHMS.md section 6.3): potholes, rail crossings, speed bumps.
+
+A moving standard deviation over ``short_m`` (1 m) is compared with its own moving average
+over ``long_m`` (16 m); where it exceeds ``threshold`` (3) times that average there is an
+impulse, grown by ``grow_m`` (0.2 m) on each side.  Removal cuts the impulses out and shifts
+each following piece so the profile stays continuous.  Every impulse is an event with its
+distance, time, length and severity (peak-to-peak height and the std ratio).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Impulse:
+    x_start_m: float
+    x_end_m: float
+    t_start: float
+    t_end: float
+    peak_to_peak_m: float
+    ratio: float  # short-window std over the long-window average, at its peak
+
+    def as_dict(self) -> dict:
+        return {k: round(float(v), 4) for k, v in self.__dict__.items()}
+
+
+def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving mean over ``n`` samples ignoring NaN (NaN where the window is empty)."""
+    ok = np.isfinite(x)
+    c = np.r_[0.0, np.cumsum(np.where(ok, x, 0.0))]
+    k = np.r_[0, np.cumsum(ok)]
+    h = n // 2
+    lo = np.clip(np.arange(x.size) - h, 0, x.size)
+    hi = np.clip(np.arange(x.size) + h + 1, 0, x.size)
+    cnt = k[hi] - k[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(cnt > 0, (c[hi] - c[lo]) / cnt, np.nan)
+
+
+def detect(z: np.ndarray, dx: float, short_m: float = 1.0, long_m: float = 16.0, threshold: float = 3.0,
+           grow_m: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """(impulse mask, short-over-long ratio) per profile sample."""
+    ns = max(3, int(round(short_m / dx)))
+    m1 = _moving_mean(z, ns)
+    m2 = _moving_mean(z * z, ns)
+    sd = np.sqrt(np.maximum(m2 - m1 * m1, 0.0))
+    ref = _moving_mean(sd, max(ns, int(round(long_m / dx))))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = sd / ref
+    hit = np.nan_to_num(ratio) > threshold
+    g = int(round(grow_m / dx))
+    if g and hit.any():
+        hit = np.convolve(hit.astype(float), np.ones(2 * g + 1), mode="same") > 0.5
+    return hit, ratio
+
+
+def events(mask: np.ndarray, z: np.ndarray, ratio: np.ndarray, x: np.ndarray, t: np.ndarray) -> list[Impulse]:
+    edges = np.flatnonzero(np.diff(np.r_[False, mask, False].astype(np.int8)))
+    out = []
+    for a, b in zip(edges[::2], edges[1::2]):
+        seg = z[a:b]
+        ptp = float(np.nanmax(seg) - np.nanmin(seg)) if np.isfinite(seg).any() else float("nan")
+        out.append(Impulse(float(x[a]), float(x[b - 1]), float(t[a]), float(t[b - 1]), ptp,
+                           float(np.nanmax(ratio[a:b]))))
+    return out
+
+
+def remove(z: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(stitched profile, index of each kept sample in the input): masked samples cut out, each
+    following piece shifted to start where the previous one ended."""
+    keep = np.flatnonzero(~mask)
+    out = z[keep].copy()
+    if keep.size < 2:
+        return out, keep
+    jump = np.flatnonzero(np.diff(keep) > 1)  # out[j] | out[j + 1] straddle a cut
+    step = np.zeros(out.size)
+    step[jump + 1] = np.nan_to_num(out[jump] - out[jump + 1])  # earlier shifts move both alike
+    return out + np.cumsum(step), keep
