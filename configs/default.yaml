@@ -40,3 +40,7 @@ pipeline:                   # without this section every estimator the channels 
   # total mass from longitudinal dynamics (speed, accel_x, wheel or engine torque); physical
   # force model from the vehicle preset, or `model: <folder>` from `vehest calibrate-longitudinal`
   - {estimator: longitudinal, optional: true}
+  # terrain along the trip from the front-left wheel accelerometer (read again at 500 Hz); the
+  # model was trained on sample_logs/terrain with:
+  #   vehest train-terrain sample_logs/terrain -c configs/default.yaml -o configs/terrain-model --exclude grass
+  - {terrain: {model: terrain-model}, optional: true}

@@ -223,6 +223,94 @@ def calibrate_longitudinal(trips: tuple[Path, ...], masses: Path, config: str | 
     click.echo(f"wrote {meta['model']}")
 
 
+@cli.command("train-terrain")
+@click.argument("folder", type=click.Path(file_okay=False, exists=True, path_type=Path))
+@click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (vehicle quarter car, channels).")
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Model folder to write (model.json, model.pkl).")
+@click.option("--channel", default="accel_z_fl", show_default=True, help="Wheel-carrier accelerometer channel.")
+@click.option("--rate", "rate_hz", type=float, default=500.0, show_default=True,
+              help="Rate the accelerometer is read at [Hz].")
+@click.option("--segment-m", type=float, default=4.0, show_default=True, help="Segment length [m].")
+@click.option("--overlap", type=float, default=0.0, show_default=True, help="Segment overlap (0-0.9).")
+@click.option("--max-speed", "max_speed_mps", type=float, default=30.0, show_default=True,
+              help="Top speed the model must handle [m/s]; sets the feature band.")
+@click.option("--no-impulses", is_flag=True, help="Do not cut impulses out of the profile.")
+@click.option("--threshold", type=float, default=0.65, show_default=True, help="Probability below which a "
+              "segment is 'unknown'.")
+@click.option("--folds", type=int, default=5, show_default=True, help="Cross-validation folds.")
+@click.option("--exclude", multiple=True, help="A label to leave out of training (repeatable).")
+@click.option("--json", "as_json", is_flag=True, help="Print the training report as JSON.")
+def train_terrain(folder: Path, config: str | None, out_dir: Path, channel: str, rate_hz: float, segment_m: float,
+                  overlap: float, max_speed_mps: float, no_impulses: bool, threshold: float, folds: int,
+                  exclude: tuple[str, ...], as_json: bool) -> None:
+    """Train a terrain classifier on the logs of FOLDER and its labels.csv
+    (file,t_start,t_end,label; seconds since each log's first frame)."""
+    from .terrain.training import TrainSettings, train_terrain as train
+
+    if not 0 <= overlap < 0.95:
+        raise ConfigError("--overlap must be in [0, 0.95)")
+    if folds < 2:
+        raise ConfigError("--folds must be >= 2")
+    cfg = _load(config)
+    ts = TrainSettings(channel, rate_hz, segment_m, overlap, max_speed_mps=max_speed_mps, impulses=not no_impulses,
+                       threshold=threshold, folds=folds, exclude=list(exclude))
+    with _progress("reading logs", True) as p_logs, _progress("grid search", True) as p_fit:
+        report = train(folder, cfg, out_dir, ts, p_logs, p_fit)
+    if as_json:
+        click.echo(json.dumps(report, indent=2))
+        return
+    _print_training(report)
+
+
+def _print_training(r: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console(width=None if sys.stdout.isatty() else 110)
+    cv = r["cv"]
+    con.print(f"{r['segments']} segments from {len(r['logs'])} logs, band {r['band_cpm'][0]:.2f}-"
+              f"{r['band_cpm'][1]:.2f} cycles/m, best {r['best_params']}")
+    con.print(f"cross-validated: {100 * cv['correct']:.1f} % correct, {100 * cv['unknown']:.1f} % unknown, "
+              f"{100 * cv['wrong']:.1f} % wrong, {100 * cv['correct_of_labelled']:.1f} % of labelled correct")
+    cm = r["cv_confusion"]
+    t = Table("true \\ predicted", *cm["columns"], "correct")
+    for name, row in zip(cm["rows"], cm["counts"]):
+        t.add_row(name, *[str(v) for v in row], f"{100 * r['cv_per_class_correct'][name]:.1f} %")
+    con.print(t)
+    con.print(f"wrote {r['model']}")
+
+
+@cli.command()
+@click.argument("log_file", metavar="LOG|TRIP.parquet", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Terrain model folder.")
+@click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (channels, vehicle).")
+@click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path), help="Extra DBC files.")
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder (default: out/<log name>).")
+@click.option("--json", "as_json", is_flag=True, help="Print the terrain summary as JSON.")
+def classify(log_file: Path, model_dir: Path, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None,
+             as_json: bool) -> None:
+    """Classify the terrain along LOG: OUTDIR/terrain.csv and OUTDIR/impulses.csv."""
+    from .report.outputs import write_terrain
+    from .terrain.step import TerrainStep, run_terrain
+
+    cfg = _load(config)
+    out_dir = out_dir or Path("out") / log_file.name.split(".")[0]
+    with _status() as status:
+        status("classifying terrain")
+        res = run_terrain(log_file, cfg, TerrainStep(model=str(model_dir)), None, list(dbc))
+    files = write_terrain(out_dir, res)
+    if as_json:
+        click.echo(json.dumps(res.summary, indent=2))
+        return
+    _warn(res.notes)
+    fr = ", ".join(f"{k} {100 * v:.0f} %" for k, v in res.summary["fractions"].items())
+    click.echo(f"{res.summary['segments']} segments over {res.summary['distance_m'] / 1000:.2f} km: {fr}; "
+               f"{res.summary['impulses']} impulses")
+    click.echo("wrote " + ", ".join(str(p) for p in files))
+
+
 @cli.command()
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),

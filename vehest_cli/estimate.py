@@ -35,19 +35,42 @@ def _longitudinal(cols, rate, cfg, st, warnings, status):
         return {}
 
 
+def _terrain(path, cfg, st, extra_dbc, warnings, status):
+    from .errors import MissingChannelError
+    from .terrain.step import run_terrain
+
+    if status is not None:
+        status("classifying terrain")
+    try:
+        res = run_terrain(path, cfg, st, cfg.path.parent if cfg.path else None, extra_dbc)
+    except MissingChannelError as exc:
+        if not st.optional:
+            raise
+        warnings.append(f"terrain skipped (optional): {exc}".split("\n")[0])
+        return None
+    warnings.extend(res.notes)
+    return res
+
+
 def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None):
     trip = load_trip(Path(path), cfg, extra_dbc, progress)
     cols = trip.columns
     rate = float(trip.meta.get("rate_hz") or 1.0 / (cols["t"][1] - cols["t"][0]))
     prefilter, steps = parse_pipeline(cfg, trip.channels)
     warnings = list(trip.meta.get("warnings", []))
-    sprung = [st for st in steps if not isinstance(st, LongitudinalStep)]
+    from .terrain.step import TerrainStep
+
+    sprung = [st for st in steps if not isinstance(st, (LongitudinalStep, TerrainStep))]
     results = {}
     if sprung:
         results = run_sprung(cols, rate, cfg, prefilter, sprung, status)
     for st in steps:
         if isinstance(st, LongitudinalStep):
             results.update(_longitudinal(cols, rate, cfg, st, warnings, status))
+    terrain = None
+    for st in steps:
+        if isinstance(st, TerrainStep):
+            terrain = _terrain(Path(path), cfg, st, extra_dbc, warnings, status)
     if not results:
         warnings.append("no estimator could run: the trip lacks the suspension accelerometers "
                         "(accel_z_body, accel_z_fl ... accel_z_rr) and the longitudinal channels "
@@ -56,6 +79,6 @@ def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path,
         _, _, unsprung = vehicle_geometry(cfg)
     except VehestError:
         unsprung = 0.0
-    summ = summary(cols, trip.meta, results, unsprung, warnings)
-    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation)
+    summ = summary(cols, trip.meta, results, unsprung, warnings, terrain.summary if terrain else None)
+    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation, terrain)
     return summ, files

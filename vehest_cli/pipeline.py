@@ -130,13 +130,18 @@ def parse_pipeline(cfg: Config, channels: list[str]) -> tuple[PrefilterStep, lis
         try:
             if "prefilter" in item:
                 prefilter = PrefilterStep.model_validate(item["prefilter"] or {})
+            elif "terrain" in item:
+                from .terrain.step import TerrainStep
+
+                steps.append(TerrainStep.model_validate({**(item["terrain"] or {}),
+                                                         **{k: v for k, v in item.items() if k != "terrain"}}))
             elif "estimator" in item:
                 name = item["estimator"]
                 if name not in STEP_MODELS:
                     raise ConfigError(f"{where}.estimator: unknown '{name}' (known: {', '.join(STEP_MODELS)})")
                 steps.append(STEP_MODELS[name].model_validate(item))
             else:
-                raise ConfigError(f"{where}: expected 'prefilter' or 'estimator'")
+                raise ConfigError(f"{where}: expected 'prefilter', 'estimator' or 'terrain'")
         except ValidationError as exc:
             raise ConfigError(_format_validation_error(exc, where).replace(f"{where}: ", f"{where}.", 1)) from None
     return prefilter, steps

@@ -1,8 +1,9 @@
 # A small labelled terrain set for 'vehest train-terrain' (Ward and Iagnemma): the five
-# trained terrain types at several speeds; each log gets its rows in labels.csv.
+# trained terrain types at several speeds; each log gets its rows in labels.csv. The
+# Altima, so the model trained on it (configs/terrain-model) matches configs/default.yaml.
 # (grass is kept out, so a trained model can be checked to call it 'unknown'.)
 name: terrain
-vehicle: {preset: bmw325}
+vehicle: {preset: altima}
 messages: [SUSP_ACCEL, VEHICLE_CCVS, WHEEL_SPEEDS, IMU_DATA]
 physics_hz: 1000
 formats: [blf]

@@ -16,11 +16,14 @@
                                                   "removed_fraction": {rule: fraction},
                                                   "rules_not_applied": [...]}}},
      "mass": {"total_kg", "std_kg", "method"},
-     "terrain": null,
+     "terrain": null | {"segments", "fractions": {label: fraction}, "impulses", "model",
+                 "channel", "rate_hz", "distance_m", "notes"},
      "warnings": [...]}
 
 ``traces.csv``: long format, one row per (time, estimator): ``t, estimator, quantity, value,
-std, damping``.
+std, damping``.  ``terrain.csv``: ``t_start, t_end, x_start_m, x_end_m, label, probability,
+reason`` (reason: why a segment is ``unknown``: low_probability, speed, gap); ``impulses.csv``:
+``t_start, t_end, x_start_m, x_end_m, peak_to_peak_m, ratio``.
 """
 
 from __future__ import annotations
@@ -64,14 +67,46 @@ def mass_summary(results: dict[str, EstimateResult], unsprung_kg: float) -> dict
 
 
 def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], unsprung_kg: float,
-            warnings: list[str]) -> dict:
+            warnings: list[str], terrain: dict | None = None) -> dict:
     return {"schema": SCHEMA, "trip": trip_info(cols, meta),
             "estimates": {k: r.summary() for k, r in results.items()},
-            "mass": mass_summary(results, unsprung_kg), "terrain": None, "warnings": list(warnings)}
+            "mass": mass_summary(results, unsprung_kg), "terrain": terrain, "warnings": list(warnings)}
 
 
-def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1) -> list[Path]:
-    """Write both files atomically; ``decimation``: keep every n-th trace row (the last always)."""
+TERRAIN_COLUMNS = ["t_start", "t_end", "x_start_m", "x_end_m", "label", "probability", "reason"]
+IMPULSE_COLUMNS = ["t_start", "t_end", "x_start_m", "x_end_m", "peak_to_peak_m", "ratio"]
+
+
+def write_terrain(out_dir: Path, terrain) -> list[Path]:
+    """``terrain.csv`` (one row per segment) and ``impulses.csv`` (one row per impulse), atomically."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, cols, rows in (("terrain.csv", TERRAIN_COLUMNS, terrain.rows),
+                             ("impulses.csv", IMPULSE_COLUMNS, terrain.impulses)):
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([_cell(r.get(c)) for c in cols])
+        path = out_dir / name
+        atomic_write_bytes(path, lambda tmp, text=buf.getvalue(): Path(tmp).write_text(text))
+        written.append(path)
+    return written
+
+
+def _cell(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "" if not np.isfinite(v) else f"{v:.4f}"
+    return v
+
+
+def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1,
+                  terrain=None) -> list[Path]:
+    """Write the files atomically; ``decimation``: keep every n-th trace row (the last always).
+    summary.json is written last, so its presence marks a complete output folder."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
@@ -86,9 +121,10 @@ def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult],
             w.writerow([f"{t:.3f}", name, r.quantity, _num(v), _num(s), _num(d)])
     traces = out_dir / "traces.csv"
     atomic_write_bytes(traces, lambda tmp: Path(tmp).write_text(buf.getvalue()))
+    extra = write_terrain(out_dir, terrain) if terrain is not None else []
     path = out_dir / "summary.json"
     atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
-    return [path, traces]
+    return [path, traces, *extra]
 
 
 def _num(x) -> str:

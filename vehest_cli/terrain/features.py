@@ -53,15 +53,15 @@ def bins_for(s: FeatureSettings) -> int:
     return max(2, min(s.n_bins, lines))
 
 
-def band_for(rate_hz: float, max_speed_mps: float, segment_m: float, usable_fraction: float = 0.35,
-             lo: float | None = None) -> tuple[float, float]:
-    """The spatial band every speed up to ``max_speed_mps`` resolves at this table rate."""
-    hi = min(usable_fraction * rate_hz / max_speed_mps, 25.0)
+def band_for(usable_hz: float, max_speed_mps: float, segment_m: float, lo: float | None = None) -> tuple[float, float]:
+    """The spatial band every speed up to ``max_speed_mps`` resolves with an accelerometer
+    resolving ``usable_hz``."""
+    hi = min(usable_hz / max_speed_mps, 25.0)
     lo = max(2.0 / segment_m, 0.25) if lo is None else lo
     if hi <= lo * 1.5:
         from ..errors import ConfigError
 
-        raise ConfigError(f"terrain: at {rate_hz:g} Hz and up to {max_speed_mps:g} m/s the resolvable band "
+        raise ConfigError(f"terrain: resolving {usable_hz:g} Hz and up to {max_speed_mps:g} m/s the band "
                           f"[{lo:.2f}, {hi:.2f}] cycles/m is too narrow; raise resample.rate_hz, lower "
                           "max_speed_mps or use longer segments")
     return lo, hi

@@ -51,6 +51,7 @@ def spatial_profile(t: np.ndarray, height: np.ndarray, speed: np.ndarray, dx: fl
         dd = d[a:b]
         keep = np.r_[True, np.diff(dd) > 1e-9]  # strictly increasing for the spline
         z[k0:k1] = CubicSpline(dd[keep], np.asarray(height, float)[a:b][keep])(x[k0:k1])
-    tt = np.interp(x, d[moving], t[moving]) if moving.any() else np.full(n, np.nan)
-    vv = np.interp(x, d[moving], np.abs(np.asarray(speed, float))[moving]) if moving.any() else np.full(n, np.nan)
+    going = (np.abs(np.nan_to_num(speed)) > min_speed_mps) & np.isfinite(speed)  # time and speed need no height
+    tt = np.interp(x, d[going], t[going]) if going.any() else np.full(n, np.nan)
+    vv = np.interp(x, d[going], np.abs(np.asarray(speed, float))[going]) if going.any() else np.full(n, np.nan)
     return SpatialProfile(x, z, tt, vv, dx)

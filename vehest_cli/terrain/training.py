@@ -1,0 +1,102 @@
+"""``vehest train-terrain``: a labelled folder in, a terrain model folder out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from .features import FeatureSettings, band_for
+from .labels import check_counts, label_of, read_labels
+
+
+@dataclass
+class TrainSettings:
+    channel: str = "accel_z_fl"
+    rate_hz: float = 500.0
+    segment_m: float = 4.0
+    overlap: float = 0.0
+    n_bins: int = 12
+    max_speed_mps: float = 30.0
+    min_speed_mps: float = 2.0
+    impulses: bool = True
+    threshold: float = 0.65
+    n_components: int = 10
+    folds: int = 5
+    min_segments: int = 10
+    exclude: list[str] = field(default_factory=list)
+
+
+def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
+    """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats)``."""
+    from ..vehicles import vehicle_params
+    from .features import FeatureSettings
+    from .model import usable_hz
+    from .step import read_for_terrain
+    from .trip import ImpulseSettings, analyse, quarter_car
+
+    rows = read_labels(folder)
+    qc = quarter_car(vehicle_params(cfg))
+    X, y, groups, speeds, per_log = [], [], [], [], []
+    settings = None
+    for i, (name, rs) in enumerate(sorted(rows.items())):
+        cols, rate, source = read_for_terrain(Path(folder) / name, cfg, ts.channel, ts.rate_hz)
+        if settings is None:
+            lo, hi = band_for(usable_hz(rate, source, 0.35), ts.max_speed_mps, ts.segment_m)
+            settings = FeatureSettings(ts.segment_m, ts.overlap, 0.02, ts.n_bins, lo, hi, ts.min_speed_mps,
+                                       ts.max_speed_mps)
+        tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channel)
+        k, used = 0, 0
+        for t0, t1, x0, x1, v, reason in tt.info:
+            if reason:
+                continue
+            r = rs if not rs[0].by_distance else None
+            lab = label_of(rs, t0, t1) if r is not None else label_of(rs, x0, x1)
+            if lab is not None and lab not in ts.exclude:
+                X.append(tt.X[k])
+                y.append(lab)
+                groups.append(name)
+                speeds.append(v)
+                used += 1
+            k += 1
+        per_log.append({"file": name, "segments": used, "impulses": len(tt.impulses)})
+        if progress:
+            progress(i + 1, len(rows))
+    if not X:
+        raise ConfigError(f"{folder}: no labelled segment to train on (segments of {ts.segment_m:g} m inside "
+                          "labels.csv rows, at a speed the model supports)")
+    kept = {f: [r for r in rs if r.label not in ts.exclude] for f, rs in rows.items()}
+    check_counts(y, kept, ts.min_segments)
+    return np.array(X), np.array(y, dtype=object), np.array(groups), np.array(speeds), settings, qc, per_log
+
+
+def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_logs=None, progress_fit=None) -> dict:
+    from dataclasses import replace
+
+    from .classifier import label, scores, train
+    from .model import TerrainModel, save_terrain_model
+    from .trip import ImpulseSettings
+
+    X, y, groups, speeds, settings, qc, per_log = collect(folder, cfg, ts, progress_logs)
+    search, proba = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit)
+    classes = [str(c) for c in search.classes_]
+    cv_labels, _ = label(proba, search.classes_, ts.threshold)
+    from sklearn.metrics import confusion_matrix
+
+    cols = classes + ["unknown"]
+    cm = confusion_matrix(y.astype(str), cv_labels.astype(str), labels=cols)[: len(classes)]
+    per_class = {c: float(cm[i, i] / max(cm[i].sum(), 1)) for i, c in enumerate(classes)}
+    model = TerrainModel(search.best_estimator_, classes, settings, ImpulseSettings(enabled=ts.impulses), qc,
+                         ts.channel, ts.rate_hz, ts.threshold)
+    training = {"folder": str(folder), "logs": per_log, "segments": int(len(y)),
+                "segments_per_class": {c: int((y == c).sum()) for c in classes},
+                "speed_range_mps": [float(speeds.min()), float(speeds.max())],
+                "best_params": {k: float(v) for k, v in search.best_params_.items()},
+                "cv_folds": ts.folds, "cv": scores(y, cv_labels), "cv_per_class_correct": per_class,
+                "cv_confusion": {"rows": classes, "columns": cols, "counts": cm.tolist()},
+                "excluded_labels": list(ts.exclude)}
+    probe = X[:: max(1, len(X) // 16)][:16]
+    path = save_terrain_model(out_dir, replace(model), training, probe)
+    return {"model": str(path), "band_cpm": [settings.band_lo, settings.band_hi], **training}
