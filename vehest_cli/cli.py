@@ -228,12 +228,13 @@ def calibrate_longitudinal(trips: tuple[Path, ...], masses: Path, config: str | 
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (vehicle quarter car, channels).")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Model folder to write (model.json, model.pkl).")
-@click.option("--channel", default="accel_z_fl", show_default=True, help="Wheel-carrier accelerometer channel.")
+@click.option("--channel", "channels", multiple=True, help="Wheel-carrier accelerometer channel (repeatable: "
+              "features averaged over the wheels; default: all four accel_z_fl/fr/rl/rr).")
 @click.option("--rate", "rate_hz", type=float, default=500.0, show_default=True,
               help="Rate the accelerometer is read at [Hz].")
-@click.option("--segment-m", type=float, default=4.0, show_default=True, help="Segment length [m].")
+@click.option("--segment-m", type=float, default=8.0, show_default=True, help="Segment length [m] (the paper: 4).")
 @click.option("--overlap", type=float, default=0.0, show_default=True, help="Segment overlap (0-0.9).")
-@click.option("--max-speed", "max_speed_mps", type=float, default=30.0, show_default=True,
+@click.option("--max-speed", "max_speed_mps", type=float, default=33.0, show_default=True,
               help="Top speed the model must handle [m/s]; sets the feature band.")
 @click.option("--no-impulses", is_flag=True, help="Do not cut impulses out of the profile.")
 @click.option("--threshold", type=float, default=0.65, show_default=True, help="Probability below which a "
@@ -241,7 +242,8 @@ def calibrate_longitudinal(trips: tuple[Path, ...], masses: Path, config: str | 
 @click.option("--folds", type=int, default=5, show_default=True, help="Cross-validation folds.")
 @click.option("--exclude", multiple=True, help="A label to leave out of training (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print the training report as JSON.")
-def train_terrain(folder: Path, config: str | None, out_dir: Path, channel: str, rate_hz: float, segment_m: float,
+def train_terrain(folder: Path, config: str | None, out_dir: Path, channels: tuple[str, ...], rate_hz: float,
+                  segment_m: float,
                   overlap: float, max_speed_mps: float, no_impulses: bool, threshold: float, folds: int,
                   exclude: tuple[str, ...], as_json: bool) -> None:
     """Train a terrain classifier on the logs of FOLDER and its labels.csv
@@ -253,7 +255,9 @@ def train_terrain(folder: Path, config: str | None, out_dir: Path, channel: str,
     if folds < 2:
         raise ConfigError("--folds must be >= 2")
     cfg = _load(config)
-    ts = TrainSettings(channel, rate_hz, segment_m, overlap, max_speed_mps=max_speed_mps, impulses=not no_impulses,
+    from .terrain.training import WHEELS
+
+    ts = TrainSettings(list(channels) or list(WHEELS), rate_hz, segment_m, overlap, max_speed_mps=max_speed_mps, impulses=not no_impulses,
                        threshold=threshold, folds=folds, exclude=list(exclude))
     with _progress("reading logs", True) as p_logs, _progress("grid search", True) as p_fit:
         report = train(folder, cfg, out_dir, ts, p_logs, p_fit)
@@ -298,7 +302,8 @@ def classify(log_file: Path, model_dir: Path, config: str | None, dbc: tuple[Pat
     cfg = _load(config)
     out_dir = out_dir or Path("out") / log_file.name.split(".")[0]
     with _status() as status:
-        status("classifying terrain")
+        if status is not None:
+            status("classifying terrain")
         res = run_terrain(log_file, cfg, TerrainStep(model=str(model_dir)), None, list(dbc))
     files = write_terrain(out_dir, res)
     if as_json:

@@ -18,7 +18,8 @@ A scenario YAML (``configs/scenarios/*.yaml``)::
 
 A ``set:`` of such trips (each a mapping that overrides the top level) makes a labelled
 terrain set: one log per trip and ``labels.csv`` (``file,t_start,t_end,label``, seconds
-since each log's first frame).
+since each log's first frame, when the *front* axle is on each patch: the wheel a terrain
+classifier listens to by default).
 
 Pipeline per trip: the driver and powertrain drive the route (``drive``, 100 Hz), the road
 is built along it (``road``), the full car rides it at ``physics_hz`` with the front wheels
@@ -251,7 +252,10 @@ def simulate_trip(trip: Trip, seed: int):
     frames = bus_frames(db, fs, physical, duration, rng, jitter=s.jitter,
                         delays_s={m: delay for m in ("ENGINE_EEC1", "TRANSMISSION", "WHEEL_TORQUE")}, extra=extra)
     t_of_x = lambda xx: float(np.interp(xx, drive.x, drive.t))  # noqa: E731
-    segments = [{**seg, "t_start": t_of_x(seg["x_start_m"]), "t_end": t_of_x(seg["x_end_m"])}
+    # t_start/t_end: the rear axle on the patch; *_front: the front axle (the wheels a front
+    # accelerometer sits on reach each patch a wheelbase earlier)
+    segments = [{**seg, "t_start": t_of_x(seg["x_start_m"]), "t_end": t_of_x(seg["x_end_m"]),
+                 "t_start_front": t_of_x(max(seg["x_start_m"] - L, 0.0)), "t_end_front": t_of_x(seg["x_end_m"] - L)}
                 for seg in road.segments[:len(trip.route)]]
     truth = {
         "schema": "vehest.truth/1", "name": trip.name, "seed": seed, "duration_s": duration,
@@ -307,8 +311,8 @@ def run_scenario(path: str | Path, out_dir: str | Path, seed: int | None = None,
         first = frames.t_ns.min() / 1e9
         for seg in truth["terrain_segments"]:
             for fmt in formats or trip.formats:
-                labels.append((f"{trip.name}.{fmt}", round(max(seg["t_start"] - first, 0.0), 3),
-                               round(seg["t_end"] - first, 3), seg["label"]))
+                labels.append((f"{trip.name}.{fmt}", round(max(seg["t_start_front"] - first, 0.0), 3),
+                               round(seg["t_end_front"] - first, 3), seg["label"]))
     if len(trips) > 1:
         def write_labels(tmp):
             with open(tmp, "w", newline="") as f:

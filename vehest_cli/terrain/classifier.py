@@ -9,6 +9,12 @@ with ``C`` and ``gamma`` chosen by ``GridSearchCV`` over stratified k-fold cross
 (folds grouped by log when there are enough logs, so a log's neighbouring segments never sit
 on both sides of a split).  Labels whose best probability is below ``threshold`` (0.65)
 become ``unknown``.
+
+Beyond the paper, a **novelty gate**: the SVM's probabilities say which trained class a
+segment is closest to, not whether it is like any of them, so an untrained terrain (grass,
+never shown) was called gravel with confidence.  Each class gets a Gaussian in the
+pipeline's whitened space; a segment whose squared Mahalanobis distance to every class
+exceeds the chi-square ``novelty_quantile`` (0.999) of the space's dimension is ``unknown``.
 """
 
 from __future__ import annotations
@@ -31,6 +37,39 @@ def make_pipeline(n_components: int, n_features: int):
                      ("scale", MaxAbsScaler()), ("svm", svm)])
 
 
+class GatedClassifier:
+    """The fitted pipeline and its novelty gate (what a terrain model folder pickles)."""
+
+    def __init__(self, pipeline, novelty_quantile: float | None = 0.999):
+        self.pipeline = pipeline
+        self.novelty_quantile = novelty_quantile
+
+    @property
+    def classes_(self):
+        return self.pipeline.classes_
+
+    def fit_gate(self, X: np.ndarray, y: np.ndarray) -> "GatedClassifier":
+        from scipy.stats import chi2
+
+        T = self.pipeline[:-1].transform(X)
+        self.gate_ = []
+        for c in self.pipeline.classes_:
+            Tc = T[y == c]
+            cov = np.cov(Tc.T) + 1e-6 * np.eye(T.shape[1])
+            self.gate_.append((Tc.mean(axis=0), np.linalg.inv(cov)))
+        self.limit_ = float(chi2.ppf(self.novelty_quantile, T.shape[1])) if self.novelty_quantile else np.inf
+        return self
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        return self.pipeline.predict_proba(X)
+
+    def novelty(self, X: np.ndarray) -> np.ndarray:
+        """Smallest squared Mahalanobis distance to a class, over the gate's limit (> 1: novel)."""
+        T = self.pipeline[:-1].transform(X)
+        d2 = [np.einsum("ij,jk,ik->i", T - mu, ci, T - mu) for mu, ci in self.gate_]
+        return np.min(d2, axis=0) / self.limit_
+
+
 def _splitter(y: np.ndarray, groups: np.ndarray | None, folds: int):
     from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 
@@ -40,10 +79,12 @@ def _splitter(y: np.ndarray, groups: np.ndarray | None, folds: int):
 
 
 def train(X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None, n_components: int = 10, folds: int = 5,
-          grid: dict | None = None, progress=None):
-    """``(fitted GridSearchCV, cross-validated probabilities of the best model)``."""
+          grid: dict | None = None, progress=None, novelty_quantile: float | None = 0.999):
+    """``(GatedClassifier on all data, GridSearchCV, cross-validated probabilities and novelty
+    of the best settings)``."""
+    from sklearn.base import clone
     from sklearn.metrics import accuracy_score
-    from sklearn.model_selection import GridSearchCV, cross_val_predict
+    from sklearn.model_selection import GridSearchCV
 
     grid = grid or DEFAULT_GRID
     cv, g = _splitter(y, groups, folds)
@@ -60,14 +101,24 @@ def train(X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None, n_comp
                           n_jobs=1, error_score="raise")
     search.fit(X, y, groups=g)
     best = make_pipeline(n_components, X.shape[1]).set_params(**search.best_params_)
-    proba = cross_val_predict(best, X, y, groups=g, cv=cv, method="predict_proba")
-    if progress:
-        progress(n_fits, n_fits)
-    return search, proba
+    classes = list(search.classes_)
+    proba = np.zeros((len(y), len(classes)))
+    novelty = np.zeros(len(y))
+    for tr, te in cv.split(X, y, g):  # the gate refitted per fold too: an honest estimate
+        fold = GatedClassifier(clone(best).fit(X[tr], y[tr]), novelty_quantile).fit_gate(X[tr], y[tr])
+        cols = [classes.index(c) for c in fold.classes_]
+        proba[np.ix_(te, cols)] = fold.predict_proba(X[te])
+        novelty[te] = fold.novelty(X[te])
+        done[0] += 1
+        if progress:
+            progress(done[0], n_fits)
+    final = GatedClassifier(search.best_estimator_, novelty_quantile).fit_gate(X, y)
+    return final, search, proba, novelty
 
 
-def label(proba: np.ndarray, classes, threshold: float = 0.65) -> tuple[np.ndarray, np.ndarray]:
-    """(labels with ``unknown`` below the threshold, best probability)."""
+def label(proba: np.ndarray, classes, threshold: float = 0.65, novelty: np.ndarray | None = None
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """(labels with ``unknown`` below the threshold or beyond the novelty gate, best probability)."""
     classes = np.asarray(classes, dtype=object)
     if proba.size == 0:
         return np.array([], dtype=object), np.array([])
@@ -75,6 +126,8 @@ def label(proba: np.ndarray, classes, threshold: float = 0.65) -> tuple[np.ndarr
     p = proba[np.arange(proba.shape[0]), best]
     out = classes[best].copy()
     out[p < threshold] = UNKNOWN
+    if novelty is not None:
+        out[novelty > 1.0] = UNKNOWN
     return out, p
 
 

@@ -27,14 +27,14 @@ STAT_NAMES = ("log_rms", "log_slope_rms", "kurtosis", "crest")
 
 @dataclass(frozen=True)
 class FeatureSettings:
-    segment_m: float = 4.0
+    segment_m: float = 8.0
     overlap: float = 0.0  # fraction of a segment
     dx: float = 0.02
     n_bins: int = 8
     band_lo: float = 0.5  # cycles/m
     band_hi: float = 1.17  # cycles/m; set from the table rate and max_speed_mps (band_for)
     min_speed_mps: float = 2.0
-    max_speed_mps: float = 30.0
+    max_speed_mps: float = 33.0
     highpass_hz: float = 0.5
     usable_fraction: float = 0.35
 
@@ -73,35 +73,52 @@ def segment_bounds(n: int, settings: FeatureSettings) -> list[tuple[int, int]]:
     return [(a, a + length) for a in range(0, n - length + 1, stepn)]
 
 
-def features(z: np.ndarray, speed: float, s: FeatureSettings) -> np.ndarray:
-    """Feature vector of one gap-free segment driven at ``speed`` (m/s)."""
-    n = z.size
-    w = np.hanning(n)
-    zc = z - z.mean()
-    spec = np.fft.rfft(zc * w)
-    nu = np.fft.rfftfreq(n, s.dx)  # cycles/m
-    psd = (np.abs(spec) ** 2) * 2 * s.dx / np.sum(w ** 2)  # one-sided, m^2 / (cycles/m)
-    f = np.maximum(nu * speed, 1e-9)
-    gain = f ** 4 / (f ** 4 + s.highpass_hz ** 4)  # the profile's high-pass, undone
-    psd = psd / np.maximum(gain ** 2, 1e-6)
+def _bin_matrices(n: int, s: FeatureSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(line frequencies, averaging matrix lines -> bins, log-interpolation matrix over the
+    bins that hold no periodogram line)."""
+    nu = np.fft.rfftfreq(n, s.dx)
     edges = np.geomspace(s.band_lo, s.band_hi, bins_for(s) + 1)
     nb = edges.size - 1
-    idx = np.clip(np.searchsorted(edges, nu, side="right") - 1, -1, nb)
     inside = (nu >= s.band_lo) & (nu <= s.band_hi)
-    bins = np.array([psd[inside & (idx == k)].mean() if np.any(inside & (idx == k)) else np.nan
-                     for k in range(nb)])
-    if np.isnan(bins).any():  # a bin narrower than the segment's resolution: interpolate
-        centres = np.sqrt(edges[:-1] * edges[1:])
-        ok = ~np.isnan(bins)
-        bins = np.exp(np.interp(np.log(centres), np.log(centres[ok]), np.log(bins[ok])))
-    # band-limited profile (same correction) for the statistics
-    spec_b = np.fft.rfft(zc) * inside / np.maximum(gain, 1e-3)
-    zb = np.fft.irfft(spec_b, n)
-    rms = np.sqrt(np.mean(zb ** 2)) + 1e-12
-    slope = np.sqrt(np.mean(np.diff(zb) ** 2)) / s.dx + 1e-12
-    kurt = float(np.mean(zb ** 4) / rms ** 4)
-    crest = float(np.max(np.abs(zb)) / rms)
-    return np.r_[np.log10(bins + 1e-18), np.log10(rms), np.log10(slope), kurt, crest]
+    idx = np.clip(np.searchsorted(edges, nu, side="right") - 1, 0, nb - 1)
+    A = np.zeros((nu.size, nb))
+    A[np.flatnonzero(inside), idx[inside]] = 1.0
+    counts = A.sum(axis=0)
+    full = counts > 0
+    A[:, full] /= counts[full]
+    A = A[:, full]
+    centres = np.log(np.sqrt(edges[:-1] * edges[1:]))
+    eye = np.eye(int(full.sum()))
+    # row k: weights on the filled bins; log-log interpolation for an empty bin
+    W = np.array([[np.interp(centres[k], centres[full], eye[j]) for j in range(eye.shape[0])] for k in range(nb)])
+    return nu, A, W
+
+
+def features_batch(Z: np.ndarray, speeds: np.ndarray, s: FeatureSettings) -> np.ndarray:
+    """Feature vectors of gap-free segments ``Z`` (n_segments, samples) driven at ``speeds``."""
+    Z = np.atleast_2d(np.asarray(Z, float))
+    n = Z.shape[1]
+    nu, A, W = _bin_matrices(n, s)
+    w = np.hanning(n)
+    zc = Z - Z.mean(axis=1, keepdims=True)
+    f = np.maximum(nu[None, :] * np.asarray(speeds, float)[:, None], 1e-9)
+    gain = f ** 4 / (f ** 4 + s.highpass_hz ** 4)  # the profile's high-pass, undone
+    from scipy import fft as sfft
+
+    psd = np.abs(sfft.rfft(zc * w, axis=1)) ** 2 * 2 * s.dx / np.sum(w ** 2) / np.maximum(gain ** 2, 1e-6)
+    bins = np.log10(psd @ A + 1e-18) @ W.T
+    inside = (nu >= s.band_lo) & (nu <= s.band_hi)
+    zb = sfft.irfft(sfft.rfft(zc, axis=1) * inside / np.maximum(gain, 1e-3), n, axis=1)
+    rms = np.sqrt(np.mean(zb ** 2, axis=1)) + 1e-12
+    slope = np.sqrt(np.mean(np.diff(zb, axis=1) ** 2, axis=1)) / s.dx + 1e-12
+    kurt = np.mean(zb ** 4, axis=1) / rms ** 4
+    crest = np.max(np.abs(zb), axis=1) / rms
+    return np.column_stack([bins, np.log10(rms), np.log10(slope), kurt, crest])
+
+
+def features(z: np.ndarray, speed: float, s: FeatureSettings) -> np.ndarray:
+    """Feature vector of one gap-free segment driven at ``speed`` (m/s)."""
+    return features_batch(z[None, :], np.array([speed]), s)[0]
 
 
 def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, index: np.ndarray | None = None):
@@ -111,18 +128,22 @@ def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, inde
     for a classified segment, or why not (``gap``, ``speed``)."""
     z = profile.z if z is None else z
     index = np.arange(z.size) if index is None else index
-    X, info = [], []
-    for a, b in segment_bounds(z.size, s):
+    bounds = segment_bounds(z.size, s)
+    info, rows, speeds = [], [], []
+    for a, b in bounds:
         ia, ib = index[a], index[b - 1]
-        row = [float(profile.t[ia]), float(profile.t[ib]), float(profile.x[ia]), float(profile.x[ib])]
-        seg = z[a:b]
-        v = float(np.nanmean(profile.v[index[a:b]]))
-        if not np.isfinite(seg).all():
+        row = (float(profile.t[ia]), float(profile.t[ib]), float(profile.x[ia]), float(profile.x[ib]))
+        v = float(np.mean(profile.v[index[a:b]]))
+        if not np.isfinite(z[a:b]).all():
             info.append((*row, v, "gap"))
-            continue
-        if not s.min_speed_mps <= v <= s.max_speed_mps:
+        elif not s.min_speed_mps <= v <= s.max_speed_mps:
             info.append((*row, v, "speed"))
-            continue
-        X.append(features(seg, v, s))
-        info.append((*row, v, ""))
-    return (np.array(X) if X else np.zeros((0, s.n_features))), info
+        else:
+            info.append((*row, v, ""))
+            rows.append(a)
+            speeds.append(v)
+    if not rows:
+        return np.zeros((0, s.n_features)), info
+    length = bounds[0][1] - bounds[0][0]
+    Z = z[np.asarray(rows)[:, None] + np.arange(length)[None, :]]
+    return features_batch(Z, np.array(speeds), s), info

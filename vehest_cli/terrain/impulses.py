@@ -30,15 +30,14 @@ class Impulse:
 
 def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
     """Centred moving mean over ``n`` samples ignoring NaN (NaN where the window is empty)."""
+    from scipy.ndimage import uniform_filter1d
+
     ok = np.isfinite(x)
-    c = np.r_[0.0, np.cumsum(np.where(ok, x, 0.0))]
-    k = np.r_[0, np.cumsum(ok)]
-    h = n // 2
-    lo = np.clip(np.arange(x.size) - h, 0, x.size)
-    hi = np.clip(np.arange(x.size) + h + 1, 0, x.size)
-    cnt = k[hi] - k[lo]
+    size = 2 * (n // 2) + 1
+    total = uniform_filter1d(np.where(ok, x, 0.0), size, mode="constant")
+    count = uniform_filter1d(ok.astype(float), size, mode="constant")
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(cnt > 0, (c[hi] - c[lo]) / cnt, np.nan)
+        return np.where(count > 0.5 / size, total / count, np.nan)
 
 
 def detect(z: np.ndarray, dx: float, short_m: float = 1.0, long_m: float = 16.0, threshold: float = 3.0,
@@ -58,8 +57,18 @@ def detect(z: np.ndarray, dx: float, short_m: float = 1.0, long_m: float = 16.0,
     return hit, ratio
 
 
-def events(mask: np.ndarray, z: np.ndarray, ratio: np.ndarray, x: np.ndarray, t: np.ndarray) -> list[Impulse]:
-    edges = np.flatnonzero(np.diff(np.r_[False, mask, False].astype(np.int8)))
+def events(mask: np.ndarray, z: np.ndarray, ratio: np.ndarray, x: np.ndarray, t: np.ndarray,
+           merge_m: float = 2.0) -> list[Impulse]:
+    """One event per impulse; stretches closer than ``merge_m`` are one event (a speed bump's
+    two edges)."""
+    m = mask.copy()
+    if merge_m > 0 and m.any() and x.size > 1:
+        gap = int(round(merge_m / (x[1] - x[0])))
+        edges = np.flatnonzero(np.diff(np.r_[False, m, False].astype(np.int8)))
+        for b, a in zip(edges[1:-1:2], edges[2::2]):  # end of one stretch, start of the next
+            if a - b <= gap:
+                m[b:a] = True
+    edges = np.flatnonzero(np.diff(np.r_[False, m, False].astype(np.int8)))
     out = []
     for a, b in zip(edges[::2], edges[1::2]):
         seg = z[a:b]

@@ -2,7 +2,7 @@
 
 ``model.json`` (schema ``vehest.terrain-model/1``, written by ``vehest_cli/artifacts.py``):
 library versions, classes, feature and impulse settings, the quarter-car values the profile
-was computed with, the accelerometer channel and rate, the probability threshold, training
+was computed with, the accelerometer channels and rate, the probability threshold, training
 statistics (logs, segments per class, cross-validated confusion matrix).  A model whose
 quarter-car values differ from the config's vehicle still loads, with a warning (the profile
 scales differently, so the classes may shift): the user may classify another car on purpose.
@@ -32,7 +32,7 @@ class TerrainModel:
     features: FeatureSettings
     impulses: ImpulseSettings
     quarter_car: QuarterCar
-    channel: str = "accel_z_fl"
+    channels: list[str] = field(default_factory=lambda: ["accel_z_fl"])
     rate_hz: float = 500.0
     threshold: float = 0.65
     source: str = ""
@@ -44,7 +44,7 @@ def save_terrain_model(out_dir: Path, model: TerrainModel, training: dict, probe
 
     meta = {"classes": list(model.classes), "features": model.features.as_dict(),
             "impulses": asdict(model.impulses), "quarter_car": model.quarter_car.as_dict(),
-            "channel": model.channel, "rate_hz": model.rate_hz, "threshold": model.threshold,
+            "channels": list(model.channels), "rate_hz": model.rate_hz, "threshold": model.threshold,
             "training": training}
     return save(out_dir, SCHEMA, meta, model.classifier, probe_X)
 
@@ -60,7 +60,7 @@ def load_terrain_model(path: Path, qc: QuarterCar | None = None) -> TerrainModel
         notes.append(f"the terrain model's quarter car differs from the config's vehicle ({diff}): "
                      "the profile is computed with the model's values; retrain for this vehicle if labels look wrong")
     return TerrainModel(est, list(meta["classes"]), feats, ImpulseSettings(**meta["impulses"]), mqc,
-                        meta.get("channel", "accel_z_fl"), float(meta.get("rate_hz", 500.0)),
+                        list(meta.get("channels", ["accel_z_fl"])), float(meta.get("rate_hz", 500.0)),
                         float(meta.get("threshold", 0.65)), str(path), notes)
 
 
@@ -88,8 +88,11 @@ def trip_settings(model: TerrainModel, table_rate_hz: float, source_rate_hz: flo
 
 def classify(model: TerrainModel, tt: TripTerrain) -> list[dict]:
     """One row per segment: t_start, t_end, x_start_m, x_end_m, label, probability, reason."""
-    labels, probs = (label(model.classifier.predict_proba(tt.X), model.classifier.classes_, model.threshold)
-                     if tt.X.shape[0] else (np.array([]), np.array([])))
+    if tt.X.shape[0]:
+        nov = model.classifier.novelty(tt.X) if hasattr(model.classifier, "novelty") else None
+        labels, probs = label(model.classifier.predict_proba(tt.X), model.classifier.classes_, model.threshold, nov)
+    else:
+        labels, probs = np.array([]), np.array([])
     rows, k = [], 0
     for t0, t1, x0, x1, _v, reason in tt.info:
         if reason:
@@ -97,8 +100,9 @@ def classify(model: TerrainModel, tt: TripTerrain) -> list[dict]:
                          "probability": None, "reason": reason})
             continue
         p = float(probs[k])
+        reason = "" if labels[k] != UNKNOWN else ("novel" if p >= model.threshold else "low_probability")
         rows.append({"t_start": t0, "t_end": t1, "x_start_m": x0, "x_end_m": x1, "label": str(labels[k]),
-                     "probability": p, "reason": "" if labels[k] != UNKNOWN else "low_probability"})
+                     "probability": p, "reason": reason})
         k += 1
     return rows
 

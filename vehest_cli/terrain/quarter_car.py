@@ -27,8 +27,10 @@ high-pass's transient spoils the first and last seconds.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
+from scipy import fft as sfft
 
 
 @dataclass(frozen=True)
@@ -81,15 +83,23 @@ def road_profile(accel: np.ndarray, fs_hz: float, qc: QuarterCar, highpass_hz: f
         if n <= 2 * cut + 8:
             continue
         seg = a[s0:s1] - a[s0:s1].mean()
-        nfft = 1 << int(np.ceil(np.log2(n + 2 * cut)))  # zero padding: no wrap-around
-        f = np.fft.rfftfreq(nfft, 1.0 / fs_hz)
-        H = np.zeros(f.size, complex)
-        H[1:] = qc.inverse_response(f[1:]) * f[1:] ** 4 / (f[1:] ** 4 + highpass_hz ** 4)
-        y = np.fft.irfft(np.fft.rfft(seg, nfft) * H, nfft)[:n]
+        nfft = sfft.next_fast_len(n + 2 * cut, real=True)  # zero padding: no wrap-around
+        H = _response(qc, nfft, float(fs_hz), float(highpass_hz))
+        y = sfft.irfft(sfft.rfft(seg, nfft) * H, nfft)[:n]
         y[:cut] = np.nan
         y[n - cut:] = np.nan
         out[s0:s1] = y
     return out
+
+
+@lru_cache(maxsize=8)
+def _response(qc: QuarterCar, nfft: int, fs_hz: float, highpass_hz: float) -> np.ndarray:
+    """Inverse quarter car times the high-pass on the rfft grid (the same for every wheel of a trip)."""
+    f = np.fft.rfftfreq(nfft, 1.0 / fs_hz)
+    H = np.zeros(f.size, complex)
+    H[1:] = qc.inverse_response(f[1:]) * f[1:] ** 4 / (f[1:] ** 4 + highpass_hz ** 4)
+    H.setflags(write=False)
+    return H
 
 
 def highpass(x: np.ndarray, fs_hz: float, highpass_hz: float = 0.5) -> np.ndarray:

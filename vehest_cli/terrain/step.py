@@ -2,7 +2,7 @@
 model's rate, analyse, classify.
 
     pipeline:
-      - terrain: {model: terrain-model/, channel: accel_z_fl, rate_hz: 500, optional: true}
+      - terrain: {model: terrain-model/, channels: [accel_z_fl], rate_hz: 500, optional: true}
 
 The trip table is usually 100 Hz, which resolves road wavelengths only down to about 3 m at
 30 m/s; the terrain chain needs the accelerometer near its sensor rate (0.5-7 cycles/m at 30
@@ -24,7 +24,7 @@ from ..errors import MissingChannelError
 class TerrainStep(BaseModel):
     model_config = ConfigDict(extra="forbid")
     model: str
-    channel: str | None = None  # default: the model's
+    channels: list[str] | None = None  # wheel accelerometers; default: the model's
     rate_hz: float | None = Field(None, gt=0)  # default: the model's
     threshold: float | None = Field(None, gt=0, lt=1)
     optional: bool = False
@@ -38,9 +38,9 @@ class TerrainResult:
     notes: list[str] = field(default_factory=list)
 
 
-def read_for_terrain(path: Path, cfg, channel: str, rate_hz: float, extra_dbc=()):
-    """``(columns, table rate, sensor rate of the channel)`` of ``channel`` and ``speed`` only,
-    aligned at ``rate_hz`` (a parquet trip table: as it is)."""
+def read_for_terrain(path: Path, cfg, channels: list[str], rate_hz: float, extra_dbc=()):
+    """``(columns, table rate, slowest sensor rate of the channels)`` of ``channels`` and
+    ``speed`` only, aligned at ``rate_hz`` (a parquet trip table: as it is)."""
     from ..io.ingest import ingest_log
     from ..io.tripfile import read_trip
 
@@ -48,20 +48,21 @@ def read_for_terrain(path: Path, cfg, channel: str, rate_hz: float, extra_dbc=()
     if path.suffix.lower() == ".parquet":
         trip = read_trip(path)
     else:
-        missing = [c for c in (channel, "speed") if c not in cfg.channels]
+        missing = [c for c in (*channels, "speed") if c not in cfg.channels]
         if missing:
             raise MissingChannelError(f"terrain: the config maps no {' or '.join(missing)}; add it under channels:")
         narrow = cfg.model_copy(update={
-            "channels": {c: cfg.channels[c].model_copy(update={"required": True}) for c in (channel, "speed")},
+            "channels": {c: cfg.channels[c].model_copy(update={"required": True}) for c in (*channels, "speed")},
             "resample": cfg.resample.model_copy(update={"rate_hz": rate_hz})})
         trip = ingest_log(path, narrow, list(extra_dbc))
     cols = trip.columns
-    if channel not in cols or "speed" not in cols:
-        have = [c for c in (channel, "speed") if c not in cols]
-        raise MissingChannelError(f"terrain: {path.name} has no {' or '.join(have)}")
+    lacking = [c for c in (*channels, "speed") if c not in cols]
+    if lacking:
+        raise MissingChannelError(f"terrain: {path.name} has no {' or '.join(lacking)}")
     rate = float(trip.meta.get("rate_hz") or 1.0 / (cols["t"][1] - cols["t"][0]))
-    source = (trip.meta.get("channels", {}).get(channel) or {}).get("rate_hz")
-    return cols, rate, source
+    rates = [(trip.meta.get("channels", {}).get(c) or {}).get("rate_hz") for c in channels]
+    rates = [r for r in rates if r]
+    return cols, rate, (min(rates) if rates else None)
 
 
 def run_terrain(path: Path, cfg, st: TerrainStep, base_dir: Path | None = None, extra_dbc=()) -> TerrainResult:
@@ -79,15 +80,15 @@ def run_terrain(path: Path, cfg, st: TerrainStep, base_dir: Path | None = None, 
     model = load_terrain_model(mpath, qc_cfg)
     if st.threshold is not None:
         model.threshold = st.threshold
-    channel = st.channel or model.channel
-    cols, rate, source = read_for_terrain(path, cfg, channel, st.rate_hz or model.rate_hz, extra_dbc)
+    channels = st.channels or model.channels
+    cols, rate, source = read_for_terrain(path, cfg, channels, st.rate_hz or model.rate_hz, extra_dbc)
     settings, note = trip_settings(model, rate, source)
-    tt = analyse(cols, rate, model.quarter_car, settings, model.impulses, channel)
+    tt = analyse(cols, rate, model.quarter_car, settings, model.impulses, channels)
     rows = classify(model, tt)
     impulses = [i.as_dict() for i in tt.impulses]
     notes = list(model.notes) + ([note] if note else [])
     summary = {"segments": len(rows), "fractions": fractions(rows), "impulses": len(impulses),
-               "model": str(mpath), "channel": channel, "rate_hz": rate,
+               "model": str(mpath), "channels": channels, "rate_hz": rate,
                "distance_m": float(tt.profile.x[-1]) if tt.profile.x.size else 0.0, "notes": notes}
     return TerrainResult(rows, impulses, summary, notes)
 

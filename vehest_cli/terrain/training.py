@@ -11,21 +11,24 @@ from ..errors import ConfigError
 from .features import FeatureSettings, band_for
 from .labels import check_counts, label_of, read_labels
 
+WHEELS = ("accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr")
+
 
 @dataclass
 class TrainSettings:
-    channel: str = "accel_z_fl"
+    channels: list[str] = field(default_factory=lambda: list(WHEELS))
     rate_hz: float = 500.0
-    segment_m: float = 4.0
+    segment_m: float = 8.0
     overlap: float = 0.0
     n_bins: int = 12
-    max_speed_mps: float = 30.0
+    max_speed_mps: float = 33.0
     min_speed_mps: float = 2.0
     impulses: bool = True
     threshold: float = 0.65
     n_components: int = 10
     folds: int = 5
     min_segments: int = 10
+    novelty_quantile: float | None = 0.999
     exclude: list[str] = field(default_factory=list)
 
 
@@ -42,12 +45,12 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
     X, y, groups, speeds, per_log = [], [], [], [], []
     settings = None
     for i, (name, rs) in enumerate(sorted(rows.items())):
-        cols, rate, source = read_for_terrain(Path(folder) / name, cfg, ts.channel, ts.rate_hz)
+        cols, rate, source = read_for_terrain(Path(folder) / name, cfg, ts.channels, ts.rate_hz)
         if settings is None:
             lo, hi = band_for(usable_hz(rate, source, 0.35), ts.max_speed_mps, ts.segment_m)
             settings = FeatureSettings(ts.segment_m, ts.overlap, 0.02, ts.n_bins, lo, hi, ts.min_speed_mps,
                                        ts.max_speed_mps)
-        tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channel)
+        tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channels)
         k, used = 0, 0
         for t0, t1, x0, x1, v, reason in tt.info:
             if reason:
@@ -80,21 +83,22 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
     from .trip import ImpulseSettings
 
     X, y, groups, speeds, settings, qc, per_log = collect(folder, cfg, ts, progress_logs)
-    search, proba = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit)
+    gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
+                                          novelty_quantile=ts.novelty_quantile)
     classes = [str(c) for c in search.classes_]
-    cv_labels, _ = label(proba, search.classes_, ts.threshold)
+    cv_labels, _ = label(proba, search.classes_, ts.threshold, novelty)
     from sklearn.metrics import confusion_matrix
 
     cols = classes + ["unknown"]
     cm = confusion_matrix(y.astype(str), cv_labels.astype(str), labels=cols)[: len(classes)]
     per_class = {c: float(cm[i, i] / max(cm[i].sum(), 1)) for i, c in enumerate(classes)}
-    model = TerrainModel(search.best_estimator_, classes, settings, ImpulseSettings(enabled=ts.impulses), qc,
-                         ts.channel, ts.rate_hz, ts.threshold)
+    model = TerrainModel(gated, classes, settings, ImpulseSettings(enabled=ts.impulses), qc,
+                         list(ts.channels), ts.rate_hz, ts.threshold)
     training = {"folder": str(folder), "logs": per_log, "segments": int(len(y)),
                 "segments_per_class": {c: int((y == c).sum()) for c in classes},
                 "speed_range_mps": [float(speeds.min()), float(speeds.max())],
                 "best_params": {k: float(v) for k, v in search.best_params_.items()},
-                "cv_folds": ts.folds, "cv": scores(y, cv_labels), "cv_per_class_correct": per_class,
+                "cv_folds": ts.folds, "novelty_quantile": ts.novelty_quantile, "cv": scores(y, cv_labels), "cv_per_class_correct": per_class,
                 "cv_confusion": {"rows": classes, "columns": cols, "counts": cm.tolist()},
                 "excluded_labels": list(ts.exclude)}
     probe = X[:: max(1, len(X) // 16)][:16]

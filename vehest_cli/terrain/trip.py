@@ -11,7 +11,7 @@ from ..errors import ConfigError, MissingChannelError
 from .features import FeatureSettings, trip_segments
 from .impulses import Impulse, detect, events, remove
 from .quarter_car import QuarterCar, road_profile
-from .spatial import SpatialProfile, spatial_profile
+from .spatial import SpatialProfile, spatial_profiles
 
 
 @dataclass(frozen=True)
@@ -21,6 +21,7 @@ class ImpulseSettings:
     long_m: float = 16.0
     threshold: float = 3.0
     grow_m: float = 0.2
+    min_event_m: float = 0.01  # peak-to-peak height below which a cut is not reported as an event
 
 
 @dataclass
@@ -43,8 +44,13 @@ def quarter_car(params: dict) -> QuarterCar:
 
 
 def analyse(cols: dict, fs_hz: float, qc: QuarterCar, fs: FeatureSettings, imp: ImpulseSettings,
-            channel: str = "accel_z_fl") -> TripTerrain:
-    missing = [c for c in (channel, "speed") if c not in cols]
+            channel: str | list[str] = "accel_z_fl") -> TripTerrain:
+    """Profile, impulses and segment features of one trip.  With several wheel channels the
+    wheels share one distance axis: impulses are cut where any wheel has one, and each
+    segment's features are the mean over the wheels (left and right tracks are independent
+    realisations of the same terrain, so the mean halves the spectral estimate's variance)."""
+    chans = [channel] if isinstance(channel, str) else list(channel)
+    missing = [c for c in (*chans, "speed") if c not in cols]
     if missing:
         raise MissingChannelError(f"terrain: needs {' and '.join(missing)} (a wheel-carrier accelerometer and the "
                                   "speed); map it in the config's channels:")
@@ -52,13 +58,26 @@ def analyse(cols: dict, fs_hz: float, qc: QuarterCar, fs: FeatureSettings, imp: 
     if not np.nanmax(np.abs(speed), initial=0.0) > fs.min_speed_mps:
         raise MissingChannelError(f"terrain: the vehicle never moves faster than {fs.min_speed_mps:g} m/s in this "
                                   "trip (stationary): nothing to classify")
-    height = road_profile(np.asarray(cols[channel], float), fs_hz, qc, fs.highpass_hz)
-    prof = spatial_profile(np.asarray(cols["t"], float), height, speed, fs.dx, fs.min_speed_mps)
+    t = np.asarray(cols["t"], float)
+    heights = np.column_stack([road_profile(np.asarray(cols[c], float), fs_hz, qc, fs.highpass_hz) for c in chans])
+    profiles = spatial_profiles(t, heights, speed, fs.dx, fs.min_speed_mps)
+    prof = profiles[0]
     found: list[Impulse] = []
-    z, index = prof.z, None
+    zs, index = [p.z for p in profiles], None
     if imp.enabled:
-        mask, ratio = detect(prof.z, fs.dx, imp.short_m, imp.long_m, imp.threshold, imp.grow_m)
-        found = events(mask, prof.z, ratio, prof.x, prof.t)
-        z, index = remove(prof.z, mask)
-    X, info = trip_segments(prof, fs, z, index)
-    return TripTerrain(prof, found, X, info)
+        masks, ratios = zip(*(detect(p.z, fs.dx, imp.short_m, imp.long_m, imp.threshold, imp.grow_m)
+                              for p in profiles))
+        mask = np.logical_or.reduce(masks)
+        # events from the front wheels when the trip has them: the rear ones meet the same
+        # pothole a wheelbase later (still cut out, not reported twice)
+        front = [j for j, c in enumerate(chans) if c.endswith(("_fl", "_fr"))] or list(range(len(chans)))
+        with np.errstate(all="ignore"):
+            ratio = np.fmax.reduce(np.vstack([ratios[j] for j in front]), axis=0)
+            z_max = profiles[front[int(np.argmax([np.nanmax(ratios[j], initial=0) for j in front]))]].z
+        found = [e for e in events(np.logical_or.reduce([masks[j] for j in front]), z_max, ratio, prof.x, prof.t)
+                 if e.peak_to_peak_m >= imp.min_event_m]
+        cut = [remove(z, mask) for z in zs]
+        zs, index = [c[0] for c in cut], cut[0][1]
+    per_wheel = [trip_segments(prof, fs, z, index) for z in zs]
+    X = np.mean([pw[0] for pw in per_wheel], axis=0) if len(per_wheel) > 1 else per_wheel[0][0]
+    return TripTerrain(prof, found, X, per_wheel[0][1])

@@ -1,0 +1,112 @@
+"""Terrain classification accuracy, speed independence and speed.
+
+    python benchmarks/bench_terrain_accuracy.py [--segment-m 4]
+
+Train (``vehest train-terrain``'s code) on ``benchmarks/terrain_trips.py``'s training set
+(speeds 3, 8, 16, 25 m/s, 1296 kg, grass left out), test on the other trips (speeds 5, 12,
+20, 30 m/s, 1150 and 1600 kg, other roads): the paper's table (correct / unknown / wrong,
+correct among labelled), per terrain and per speed, the untrained terrain's share called
+``unknown``; with and without impulse removal.  Speed: classification (reading the log at
+500 Hz included) against the trip's duration, and training on ``sample_logs/terrain``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.terrain_trips import CACHE, UNTRAINED, build_all  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def evaluate(model_dir: Path, cfg, folder: Path):
+    from vehest_cli.terrain.labels import label_of, read_labels
+    from vehest_cli.terrain.step import TerrainStep, run_terrain
+
+    rows = read_labels(folder)
+    out, t_cls, t_trip = [], 0.0, 0.0
+    for name, rs in sorted(rows.items()):
+        speed = float(name.split("_")[0][1:])
+        t0 = time.perf_counter()
+        res = run_terrain(folder / name, cfg, TerrainStep(model=str(model_dir)))
+        t_cls += time.perf_counter() - t0
+        t_trip += max(r["t_end"] for r in res.rows) if res.rows else 0.0
+        for r in res.rows:
+            truth = label_of(rs, r["t_start"], r["t_end"])
+            if truth is not None and r["reason"] != "gap":
+                out.append((truth, r["label"], speed))
+    return out, t_trip / max(t_cls, 1e-9)
+
+
+def table(results, title: str) -> None:
+    from vehest_cli.terrain.classifier import scores
+
+    res = [r for r in results if r[0] != UNTRAINED]
+    s = scores([r[0] for r in res], [r[1] for r in res])
+    grass = [r for r in results if r[0] == UNTRAINED]
+    g_unknown = np.mean([r[1] == "unknown" for r in grass]) if grass else float("nan")
+    print(f"\n{title}: {s['segments']} trained-terrain segments: {100 * s['correct']:.1f} % correct, "
+          f"{100 * s['unknown']:.1f} % unknown, {100 * s['wrong']:.1f} % wrong, "
+          f"{100 * s['correct_of_labelled']:.1f} % of labelled correct; untrained ({UNTRAINED}, {len(grass)} "
+          f"segments): {100 * g_unknown:.0f} % unknown\n")
+    print("| | segments | correct | unknown | wrong | correct of labelled |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for key, sel in [*((f"terrain {c}", lambda r, c=c: r[0] == c) for c in sorted({r[0] for r in res})),
+                     *((f"speed {v:g} m/s", lambda r, v=v: r[2] == v) for v in sorted({r[2] for r in res}))]:
+        sub = [r for r in res if sel(r)]
+        q = scores([r[0] for r in sub], [r[1] for r in sub])
+        print(f"| {key} | {q['segments']} | {100 * q['correct']:.1f} % | {100 * q['unknown']:.1f} % | "
+              f"{100 * q['wrong']:.1f} % | {100 * q['correct_of_labelled']:.1f} % |")
+
+
+def main() -> None:
+    from vehest_cli.config import load_config
+    from vehest_cli.terrain.training import TrainSettings, train_terrain
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--segment-m", type=float, default=8.0)
+    ap.add_argument("--channels", default="accel_z_fl,accel_z_fr,accel_z_rl,accel_z_rr",
+                    help="comma-separated wheel channels")
+    ap.add_argument("--max-speed", type=float, default=33.0)
+    a = ap.parse_args()
+    build_all()
+    cfg = load_config(REPO / "configs" / "default.yaml")
+    out = REPO / "benchmarks" / ".cache" / "terrain_models"
+    for impulses in (True, False):
+        ts = TrainSettings(a.channels.split(","), segment_m=a.segment_m, impulses=impulses, exclude=[UNTRAINED],
+                           max_speed_mps=a.max_speed)
+        t0 = time.perf_counter()
+        rep = train_terrain(CACHE / "train", cfg, out / f"imp{int(impulses)}", ts)
+        t_train = time.perf_counter() - t0
+        results, speed = evaluate(out / f"imp{int(impulses)}", cfg, CACHE / "test")
+        cv = rep["cv"]
+        print(f"\n## segments {a.segment_m:g} m, wheels {a.channels}, impulse removal {'on' if impulses else 'off'}: trained in "
+              f"{t_train:.0f} s on {rep['segments']} segments (band {rep['band_cpm'][0]:.2f}-{rep['band_cpm'][1]:.2f}"
+              f" cycles/m, cross-validated {100 * cv['correct']:.1f} % correct); classification "
+              f"{speed:.0f}x real time")
+        table(results, "Held-out speeds and masses")
+    from vehest_cli.terrain.step import TerrainStep, run_terrain
+
+    long_log = next((CACHE / "speed").glob("*.blf"))
+    run_terrain(long_log, cfg, TerrainStep(model=str(out / "imp1")))  # warm caches
+    t0 = time.perf_counter()
+    res = run_terrain(long_log, cfg, TerrainStep(model=str(out / "imp1")))
+    dt = time.perf_counter() - t0
+    dur = max(r["t_end"] for r in res.rows)
+    print(f"\nClassification speed on a {dur / 60:.0f}-minute trip ({res.summary['distance_m'] / 1000:.1f} km, "
+          f"{res.summary['segments']} segments; reading the log at 500 Hz included): {dt:.2f} s, "
+          f"{dur / dt:.0f}x real time")
+    t0 = time.perf_counter()
+    train_terrain(REPO / "sample_logs" / "terrain", cfg, out / "sample", TrainSettings(exclude=[UNTRAINED]))
+    print(f"Training on sample_logs/terrain (default settings): {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
