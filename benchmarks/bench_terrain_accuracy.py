@@ -30,8 +30,11 @@ def evaluate(model_dir: Path, cfg, folder: Path):
     from vehest_cli.terrain.labels import label_of, read_labels
     from vehest_cli.terrain.step import TerrainStep, run_terrain
 
+    import json
+
     rows = read_labels(folder)
     out, t_cls, t_trip = [], 0.0, 0.0
+    imp = {"true": 0, "found": 0, "false": 0, "km": 0.0}
     for name, rs in sorted(rows.items()):
         speed = float(name.split("_")[0][1:])
         t0 = time.perf_counter()
@@ -42,7 +45,17 @@ def evaluate(model_dir: Path, cfg, folder: Path):
             truth = label_of(rs, r["t_start"], r["t_end"])
             if truth is not None and r["reason"] != "gap":
                 out.append((truth, r["label"], speed))
-    return out, t_trip / max(t_cls, 1e-9)
+        tr = json.loads((folder / name.replace(".blf", ".truth.json")).read_text())
+        hits = set()
+        for e in res.impulses:  # when the front wheels met it (within 2 m of travel)
+            near = [i for i, ti in enumerate(tr["impulses"])
+                    if e["t_start"] - 2.0 / speed - 0.05 <= ti["t_front_s"] <= e["t_end"] + 2.0 / speed + 0.05]
+            hits.update(near)
+            imp["false"] += not near
+        imp["true"] += len(tr["impulses"])
+        imp["found"] += len(hits)
+        imp["km"] += res.summary["distance_m"] / 1000
+    return out, t_trip / max(t_cls, 1e-9), imp
 
 
 def table(results, title: str) -> None:
@@ -85,13 +98,16 @@ def main() -> None:
         t0 = time.perf_counter()
         rep = train_terrain(CACHE / "train", cfg, out / f"imp{int(impulses)}", ts)
         t_train = time.perf_counter() - t0
-        results, speed = evaluate(out / f"imp{int(impulses)}", cfg, CACHE / "test")
+        results, speed, imp = evaluate(out / f"imp{int(impulses)}", cfg, CACHE / "test")
         cv = rep["cv"]
         print(f"\n## segments {a.segment_m:g} m, wheels {a.channels}, impulse removal {'on' if impulses else 'off'}: trained in "
               f"{t_train:.0f} s on {rep['segments']} segments (band {rep['band_cpm'][0]:.2f}-{rep['band_cpm'][1]:.2f}"
               f" cycles/m, cross-validated {100 * cv['correct']:.1f} % correct); classification "
               f"{speed:.0f}x real time")
         table(results, "Held-out speeds and masses")
+        if impulses:
+            print(f"\nImpulses (a pothole and a rail crossing per trip): {imp['found']} of {imp['true']} found, "
+                  f"{imp['false']} other events over {imp['km']:.1f} km ({imp['false'] / imp['km']:.1f} per km)")
     from vehest_cli.terrain.step import TerrainStep, run_terrain
 
     long_log = next((CACHE / "speed").glob("*.blf"))
