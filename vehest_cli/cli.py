@@ -167,23 +167,43 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    con = Console(width=None if sys.stdout.isatty() else 110)
+    con = Console(width=None if sys.stdout.isatty() else 120)
     tr = summ["trip"]
     dist = f", {tr['distance_m'] / 1000:.1f} km" if tr.get("distance_m") else ""
     con.print(f"[bold]{tr['source']}[/bold]  {tr['duration_s']:.0f} s{dist}")
-    table = Table("estimator", "quantity", "value kg", "std kg", "converged", "t 5 % s", "notes")
+    table = Table("estimator", "quantity", "value kg", "95 % interval kg", "converged", "t 5 % s", "flags / notes")
     for name, e in summ["estimates"].items():
         val = "-" if e["value_kg"] is None else f"{e['value_kg']:.0f}"
-        sd = "-" if e["std_kg"] is None else f"{e['std_kg']:.1f}"
+        iv = "-" if e["std_kg"] is None else f"{e['value_kg'] - 1.96 * e['std_kg']:.0f}-{e['value_kg'] + 1.96 * e['std_kg']:.0f}"
         ttc = "-" if e["time_to_converge_s"] is None else f"{e['time_to_converge_s']:.0f}"
-        flags = [n for n in e["notes"] if "raise p" in n or "insufficient" in n or "diverged" in n]
-        note = "insufficient excitation" if e["insufficient_excitation"] else ("; ".join(flags) or "")
-        table.add_row(name, e["quantity"], val, sd, "yes" if e["converged"] else "no", ttc, note)
-    con.print(table)
+        notes = [n for n in e["notes"] if "raise p" in n or "insufficient" in n or "diverged" in n
+                 or "too little" in n]
+        flags = list(e.get("flags", [])) + (["insufficient excitation"] if e["insufficient_excitation"]
+                                             and not notes else [])
+        table.add_row(name, e["quantity"], val, iv, "yes" if e["converged"] else "no", ttc,
+                      "; ".join(flags + notes))
     m = summ["mass"]
     if m["total_kg"] is not None:
-        con.print(f"total mass {m['total_kg']:.0f} kg ({m['method']})")
+        lo, hi = m["interval_95_kg"]
+        table.add_row("[bold]total (fused)[/bold]", "total_mass", f"[bold]{m['total_kg']:.0f}[/bold]",
+                      f"{lo:.0f}-{hi:.0f}", "", "", "; ".join(m.get("flags", [])))
+    con.print(table)
+    con.print(f"total mass: {m['method']}" if m["total_kg"] is None else
+              f"total mass {m['total_kg']:.0f} kg ({m['method']})")
+    ter = summ.get("terrain")
+    if ter:
+        con.print("terrain: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in ter["fractions"].items())
+                  + f"; {ter['impulses']} impulses")
     con.print("wrote " + ", ".join(str(p) for p in files))
+
+
+@cli.command()
+@click.argument("out_dir", metavar="OUTDIR", type=click.Path(file_okay=False, path_type=Path))
+def report(out_dir: Path) -> None:
+    """Rebuild OUTDIR/report.html from the files `vehest estimate` wrote there."""
+    from .report.html import write_report
+
+    click.echo(f"wrote {write_report(out_dir)}")
 
 
 @cli.command("calibrate-longitudinal")

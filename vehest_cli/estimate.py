@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from .config import Config
 from .errors import VehestError
 from .io.tripfile import read_trip
@@ -52,6 +54,14 @@ def _terrain(path, cfg, st, extra_dbc, warnings, status):
     return res
 
 
+def _truth_beside(log: Path) -> str | None:
+    """A simulator's truth file next to the log (``truth.json`` or ``<name>.truth.json``)."""
+    for cand in (log.with_name(log.name.split(".")[0] + ".truth.json"), log.parent / "truth.json"):
+        if cand.is_file():
+            return str(cand.resolve())
+    return None
+
+
 def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None):
     trip = load_trip(Path(path), cfg, extra_dbc, progress)
     cols = trip.columns
@@ -79,6 +89,15 @@ def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path,
         _, _, unsprung = vehicle_geometry(cfg)
     except VehestError:
         unsprung = 0.0
+    from .report.quality import data_quality, overview
+
     summ = summary(cols, trip.meta, results, unsprung, warnings, terrain.summary if terrain else None)
-    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation, terrain)
+    summ["data_quality"] = data_quality(cols, trip.meta)
+    summ["trip"]["truth"] = _truth_beside(Path(path))
+    over = overview(cols)
+    for name, r in results.items():
+        if "selected" in r.series:
+            ts, keep = r.series["selected"]
+            over[f"{name}_selected"] = np.interp(over["t"], ts, keep)
+    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation, terrain, over)
     return summ, files

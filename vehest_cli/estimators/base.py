@@ -31,6 +31,7 @@ class EstimateResult:
     final_extras: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     details: dict = field(default_factory=dict)  # estimator-specific summary fields (JSON-ready)
+    series: dict = field(default_factory=dict)  # name -> (t, values): for the report only
 
     def summary(self) -> dict:
         out = {"quantity": self.quantity, "value_kg": _f(self.value), "std_kg": _f(self.std),

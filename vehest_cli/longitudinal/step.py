@@ -123,6 +123,7 @@ def run_longitudinal(cols: dict, fs_hz: float, cfg, st: LongitudinalStep, base_d
                                     st.max_relative_std, st.max_residual_ratio, name=key)
         res = est.run(sig.t, components(sig, fm), sel.keep, sig.fs_hz)
         res.details["selection"] = sel.report()
+        res.series["selected"] = (sig.t, sel.keep.astype(float))
         res.notes[1:1] = sig.notes
         if sel.not_applied:
             res.notes.append("rules not applied: " + "; ".join(sel.not_applied))

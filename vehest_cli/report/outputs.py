@@ -15,7 +15,8 @@
                                     "selection": {"kept_fraction", "kept_s",
                                                   "removed_fraction": {rule: fraction},
                                                   "rules_not_applied": [...]}}},
-     "mass": {"total_kg", "std_kg", "method"},
+     "mass": {"total_kg", "std_kg", "interval_95_kg", "method", "methods": [...],
+              "consistency": {"difference_kg", "z", "limit_z"} | null, "flags": [...]},
      "terrain": null | {"segments", "fractions": {label: fraction}, "impulses", "model",
                  "channel", "rate_hz", "distance_m", "notes"},
      "warnings": [...]}
@@ -52,18 +53,10 @@ def trip_info(cols: dict, meta: dict) -> dict:
 
 
 def mass_summary(results: dict[str, EstimateResult], unsprung_kg: float) -> dict:
-    """Total mass from the best-supported sprung estimate plus the configured unsprung mass
-    (the full fusion of all methods comes with the trip report)."""
-    order = ["pc_ml_pitch", "pc_ml", "exact_ml_pitch", "exact_ml", "ekf", "ukf", "rls", "rtls",
-             "longitudinal_hybrid", "longitudinal"]
-    for name in order + [k for k in results if k not in order]:
-        r = results.get(name)
-        if r is not None and r.value is not None:
-            if r.quantity == "total_mass":
-                return {"total_kg": r.value, "std_kg": r.std, "method": f"{name} (longitudinal dynamics)"}
-            return {"total_kg": r.value + unsprung_kg, "std_kg": r.std,
-                    "method": f"{name} sprung mass + {unsprung_kg:g} kg configured unsprung mass"}
-    return {"total_kg": None, "std_kg": None, "method": "none: no estimator produced a value"}
+    """The fused total mass (``report/fusion.py``)."""
+    from .fusion import fuse
+
+    return fuse({k: r.summary() for k, r in results.items()}, unsprung_kg)
 
 
 def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], unsprung_kg: float,
@@ -103,8 +96,21 @@ def _cell(v):
     return v
 
 
+def write_overview(out_dir: Path, over: dict) -> Path:
+    """``overview.csv``: the 1 Hz trip overview the report plots (t, speed, distance, selections)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    names = list(over)
+    w.writerow(names)
+    for row in zip(*(over[n] for n in names)):
+        w.writerow([_num(v) for v in row])
+    path = Path(out_dir) / "overview.csv"
+    atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(buf.getvalue()))
+    return path
+
+
 def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1,
-                  terrain=None) -> list[Path]:
+                  terrain=None, over: dict | None = None) -> list[Path]:
     """Write the files atomically; ``decimation``: keep every n-th trace row (the last always).
     summary.json is written last, so its presence marks a complete output folder."""
     out_dir = Path(out_dir)
@@ -122,9 +128,19 @@ def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult],
     traces = out_dir / "traces.csv"
     atomic_write_bytes(traces, lambda tmp: Path(tmp).write_text(buf.getvalue()))
     extra = write_terrain(out_dir, terrain) if terrain is not None else []
+    if over is not None:
+        extra.append(write_overview(out_dir, over))
     path = out_dir / "summary.json"
     atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
-    return [path, traces, *extra]
+    files = [path, traces, *extra]
+    from .html import write_report
+
+    try:
+        files.append(write_report(out_dir))
+    except Exception as exc:  # noqa: BLE001 - the numbers are written; a plot must not lose them
+        summ["warnings"].append(f"report.html not written: {exc}")
+        atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
+    return files
 
 
 def _num(x) -> str:

@@ -1,0 +1,148 @@
+"""Fusion against its analytic form, summary.json against its JSON Schema on every sample, the
+HTML report (self-contained, every section), `vehest report` on good and corrupt folders, and
+the report in headless Chromium."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from vehest_cli.report.fusion import FusionSettings, fuse
+
+from .conftest import DEFAULT_CONFIG, REPO
+
+SCHEMA = json.loads((REPO / "docs" / "schema" / "summary.schema.json").read_text())
+SECTIONS = ("overview", "mass", "estimators", "terrain", "longitudinal", "quality", "warnings")
+
+
+def _est(v, s, q="sprung_mass"):
+    return {"quantity": q, "value_kg": v, "std_kg": s}
+
+
+def test_fusion_weights_by_inverse_variance_when_the_methods_agree():
+    fs = FusionSettings(sprung_model_rel_sd=0.0, unsprung_sd_kg=0.0)
+    m = fuse({"pc_ml": _est(1300.0, 30.0), "longitudinal": _est(1500.0, 40.0, "total_mass")}, 164.0, fs)
+    a, b, wa, wb = 1464.0, 1500.0, 1 / 30 ** 2, 1 / 40 ** 2
+    assert m["total_kg"] == pytest.approx((wa * a + wb * b) / (wa + wb))
+    assert m["std_kg"] == pytest.approx(np.sqrt(1 / (wa + wb)))
+    assert m["consistency"]["z"] == pytest.approx(36 / 50) and m["flags"] == []
+
+
+def test_fusion_flags_a_disagreement_instead_of_averaging_it():
+    m = fuse({"pc_ml_pitch": _est(1000.0, 5.0), "longitudinal": _est(1600.0, 30.0, "total_mass")}, 164.0)
+    assert m["total_kg"] is None and "methods_disagree" in m["flags"]
+    assert {x["estimator"] for x in m["methods"]} == {"pc_ml_pitch", "longitudinal"}
+
+
+def test_fusion_adds_the_model_floor_to_a_sprung_estimate_and_passes_a_lone_method():
+    m = fuse({"pc_ml": _est(1300.0, 5.0)}, 164.0)
+    assert m["total_kg"] == 1464.0
+    assert m["std_kg"] == pytest.approx(np.sqrt(5 ** 2 + (0.03 * 1300) ** 2 + 10 ** 2))
+    assert fuse({}, 164.0)["flags"] == ["no_estimate"]
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory):
+    from vehest_cli.cli import main
+
+    made = {}
+    for log in ("ride/mixed_ride.blf", "commute/commute.blf", "demo_drive.mcap"):
+        out = tmp_path_factory.mktemp(log.split("/")[-1].split(".")[0])
+        with pytest.raises(SystemExit) as exc:
+            main(["-q", "estimate", str(REPO / "sample_logs" / log), "-c", str(DEFAULT_CONFIG), "-o", str(out)])
+        assert exc.value.code == 0
+        made[log] = out
+    return made
+
+
+def test_every_summary_validates_against_the_schema(outputs):
+    import jsonschema
+
+    for out in outputs.values():
+        jsonschema.validate(json.loads((out / "summary.json").read_text()), SCHEMA)
+
+
+def test_the_schema_rejects_what_it_must():
+    import jsonschema
+
+    bad = {"schema": "vehest.summary/1", "trip": {}, "estimates": {}, "mass": {}, "terrain": None, "warnings": []}
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, SCHEMA)
+
+
+def test_report_is_self_contained_and_has_every_section(outputs):
+    import re
+
+    text = (outputs["ride/mixed_ride.blf"] / "report.html").read_text()
+    for sec in SECTIONS:
+        assert f'id="{sec}"' in text
+    assert not re.search(r'(?:src|href)\s*=\s*["\'](?!data:|#)', text)  # nothing fetched from anywhere
+    assert "http://" not in text and "https://" not in text
+    assert text.count("<img") >= 5
+    assert "truth" in text  # the simulator's truth.json is beside the sample log
+
+
+def test_a_trip_without_estimates_still_gets_a_report_saying_why(tmp_path):
+    from vehest_cli.cli import main
+    from vehest_cli.io.tripfile import TripTable, write_trip
+
+    t = np.arange(3000) / 100.0
+    write_trip(TripTable({"t": t, "speed": np.full(t.size, 10.0)}, {"rate_hz": 100.0}), tmp_path / "bare.parquet")
+    with pytest.raises(SystemExit) as exc:
+        main(["-q", "estimate", str(tmp_path / "bare.parquet"), "-o", str(tmp_path / "o")])
+    assert exc.value.code == 0
+    text = (tmp_path / "o" / "report.html").read_text()
+    assert "No estimator ran on this trip" in text and "no estimator could run" in text
+
+
+def test_vehest_report_rebuilds_and_names_the_corrupt_line(outputs, tmp_path, capsys):
+    from vehest_cli.cli import main
+
+    d = tmp_path / "o"
+    shutil.copytree(outputs["ride/mixed_ride.blf"], d)
+    (d / "report.html").unlink()
+    with pytest.raises(SystemExit) as exc:
+        main(["report", str(d)])
+    assert exc.value.code == 0 and (d / "report.html").exists()
+    lines = (d / "traces.csv").read_text().splitlines()
+    lines[7] = lines[7].replace(lines[7].split(",")[3], "abc", 1)
+    (d / "traces.csv").write_text("\n".join(lines) + "\n")
+    before = (d / "report.html").read_bytes()
+    with pytest.raises(SystemExit) as exc:
+        main(["report", str(d)])
+    assert exc.value.code == 3
+    err = capsys.readouterr().err
+    assert "traces.csv line 8" in err and "Traceback" not in err
+    assert (d / "report.html").read_bytes() == before  # the old report is not lost
+
+
+def _chromium():
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+@pytest.mark.skipif(_chromium() is None, reason="headless Chromium not installed (Debian package 'chromium'; "
+                                                 ".ci/run installs it when apt-get is available)")
+def test_report_renders_in_headless_chromium(outputs, tmp_path):
+    import matplotlib.image as mpimg
+
+    page = (outputs["ride/mixed_ride.blf"] / "report.html").resolve()
+    # every host unresolvable: a page that fetched anything would show broken images
+    base = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--host-resolver-rules=MAP * ~NOTFOUND",
+            "--virtual-time-budget=5000"]
+    dom = subprocess.run(base + ["--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    assert 'data-images-ok="yes"' in dom, "an image failed to load"
+    for sec in SECTIONS:
+        assert f'id="{sec}"' in dom
+    shot = tmp_path / "shot.png"
+    subprocess.run(base + ["--window-size=1100,4000", f"--screenshot={shot}", page.as_uri()],
+                   capture_output=True, timeout=120)
+    img = mpimg.imread(shot)
+    assert img.shape[0] >= 3000 and img[..., :3].std() > 0.05  # not a blank page

@@ -1,0 +1,85 @@
+"""One total-mass estimate from whatever the trip supports, with a consistency test.
+
+Two independent measurement principles can say what a vehicle weighs: the suspension
+(sprung-mass estimators on the ride model, plus the configured unsprung mass) and the
+powertrain (longitudinal dynamics).  Several sprung estimators share one data set, so they are
+not independent: the best-supported one represents the suspension (4th-order PC-ML, then
+2nd-order PC-ML, exact ML, EKF, UKF, RTLS, RLS), the hybrid or calibrated or physical
+longitudinal model the powertrain.
+
+Each method's variance is its own estimate's plus a model-error floor measured on the
+benchmarks (``docs/benchmarks.md``): a sprung estimate's curvature std assumes white
+residuals and said 5 kg where the full car's errors were 2-5 %, so ``sprung_model_rel_sd``
+(default 3 %, the rms error of the 4th-order estimators over the nine accuracy trips) is added,
+and the unsprung mass's configured uncertainty (``unsprung_sd_kg``, default 10 kg).  Then
+
+    m = sum(m_i / s_i^2) / sum(1 / s_i^2),   s^2 = 1 / sum(1 / s_i^2)
+
+if the methods agree: ``|m_1 - m_2| <= z sqrt(s_1^2 + s_2^2)`` with ``z`` = 2.58 (99 %).  If
+they disagree the fused value is withheld (``total_kg: null``) and ``methods_disagree``
+flagged with both candidates: averaging two numbers of which one is wrong gives a third
+wrong number with a small interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SPRUNG_ORDER = ("pc_ml_pitch", "pc_ml", "exact_ml_pitch", "exact_ml", "ekf", "ukf", "rtls", "rls")
+LONG_ORDER = ("longitudinal_hybrid", "longitudinal")
+
+
+@dataclass(frozen=True)
+class FusionSettings:
+    sprung_model_rel_sd: float = 0.03
+    unsprung_sd_kg: float = 10.0
+    z: float = 2.58
+
+
+def _pick(estimates: dict, order) -> tuple[str, dict] | tuple[None, None]:
+    for name in order:
+        e = estimates.get(name)
+        if e and e.get("value_kg") is not None and e.get("std_kg") is not None:
+            return name, e
+    return None, None
+
+
+def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSettings()) -> dict:
+    """The ``mass`` section of summary.json from its ``estimates``."""
+    methods = []
+    name, e = _pick(estimates, SPRUNG_ORDER)
+    if name:
+        sd = float(np.sqrt(e["std_kg"] ** 2 + (fs.sprung_model_rel_sd * e["value_kg"]) ** 2 + fs.unsprung_sd_kg ** 2))
+        methods.append({"method": "suspension", "estimator": name, "total_kg": e["value_kg"] + unsprung_kg,
+                        "std_kg": sd, "note": f"{name} sprung mass + {unsprung_kg:g} kg configured unsprung mass"})
+    name, e = _pick(estimates, LONG_ORDER)
+    if name:
+        methods.append({"method": "longitudinal", "estimator": name, "total_kg": e["value_kg"], "std_kg": e["std_kg"],
+                        "note": f"{name} (longitudinal dynamics)"})
+    out = {"total_kg": None, "std_kg": None, "interval_95_kg": None, "method": "none", "methods": methods,
+           "consistency": None, "flags": []}
+    if not methods:
+        out["method"] = "none: no estimator produced a value"
+        out["flags"].append("no_estimate")
+        return out
+    if len(methods) == 1:
+        m = methods[0]
+        out.update(total_kg=m["total_kg"], std_kg=m["std_kg"], method=m["note"])
+    else:
+        (a, b) = methods
+        diff = a["total_kg"] - b["total_kg"]
+        z = abs(diff) / np.sqrt(a["std_kg"] ** 2 + b["std_kg"] ** 2)
+        out["consistency"] = {"difference_kg": float(diff), "z": float(z), "limit_z": fs.z}
+        if z > fs.z:
+            out["flags"].append("methods_disagree")
+            out["method"] = (f"none: {a['estimator']} ({a['total_kg']:.0f} kg) and {b['estimator']} "
+                             f"({b['total_kg']:.0f} kg) disagree by {z:.1f} sigma; not averaged")
+            return out
+        w = np.array([1 / a["std_kg"] ** 2, 1 / b["std_kg"] ** 2])
+        vals = np.array([a["total_kg"], b["total_kg"]])
+        out.update(total_kg=float(w @ vals / w.sum()), std_kg=float(np.sqrt(1 / w.sum())),
+                   method=f"fusion of {a['estimator']} and {b['estimator']} (inverse-variance weights)")
+    out["interval_95_kg"] = [out["total_kg"] - 1.96 * out["std_kg"], out["total_kg"] + 1.96 * out["std_kg"]]
+    return out
