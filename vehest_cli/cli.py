@@ -198,6 +198,64 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
 
 
 @cli.command()
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("-c", "--config", required=True, type=click.Path(dir_okay=False), help="YAML config for every trip.")
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder: OUT/<vehicle>/<trip>/, fleet.parquet, mass_history.parquet, manifest.json.")
+@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Local worker processes.")
+@click.option("--dask", "dask", metavar="ADDRESS", help="Run on a Dask scheduler (tcp://host:8786), or 'local' for "
+              "a LocalCluster of --jobs workers.")
+@click.option("--vehicle-pattern", help="Regex with a named group 'vehicle' searched in each log's path "
+              "(default: the log's folder name).")
+@click.option("--overload-kg", type=float, help="Flag trips whose 95 % interval is above this total mass.")
+@click.option("--dry-run", is_flag=True, help="List what would run, skip or be redone; change nothing.")
+@click.option("--json", "as_json", is_flag=True, help="Print the run's report as JSON.")
+def batch(inputs: tuple[str, ...], config: str, out_dir: Path, jobs: int, dask: str | None, vehicle_pattern: str | None,
+          overload_kg: float | None, dry_run: bool, as_json: bool) -> None:
+    """Estimate every log in INPUTS (files, folders, globs, fsspec URLs) into OUT; safe to rerun,
+    to kill and to overlap."""
+    from .batch.run import BatchOptions, run_batch
+
+    if jobs < 1:
+        raise ConfigError("--jobs must be >= 1")
+    opts = BatchOptions(jobs, dask, dry_run, vehicle_pattern, overload_kg)
+    if dry_run:
+        run_batch(list(inputs), config, out_dir, opts, echo=click.echo)
+        return
+    with _batch_progress() as progress:
+        rep = run_batch(list(inputs), config, out_dir, opts, progress)
+    if as_json:
+        click.echo(json.dumps({"done": rep.done, "skipped": rep.skipped, "failed": rep.failed,
+                               "seconds": rep.seconds, "files": rep.files}, indent=2, default=str))
+    else:
+        click.echo(f"{rep.done} done, {rep.skipped} skipped (unchanged), {len(rep.failed)} failed in "
+                   f"{rep.seconds:.1f} s; wrote {', '.join(rep.files[:2])}")
+        for f in rep.failed:
+            click.echo(f"  failed: {f.get('vehicle') or '-'}/{f.get('trip')}: {f.get('error')}", err=True)
+    if rep.failed:
+        sys.exit(EXIT_TRIP_FAILED)
+
+
+@contextmanager
+def _batch_progress():
+    """A progress bar with trips done, failed, skipped and throughput (TTY, not --quiet)."""
+    if State.quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn("batch"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
+                  TimeRemainingColumn(), transient=True) as bar:
+        task = bar.add_task("", total=None)
+
+        def update(done, failed, skipped, total, per_min):
+            bar.update(task, completed=done + failed, total=total,
+                       description=f"{failed} failed, {skipped} skipped, {per_min:.1f} trips/min")
+
+        yield update
+
+
+@cli.command()
 @click.argument("out_dir", metavar="OUTDIR", type=click.Path(file_okay=False, path_type=Path))
 def report(out_dir: Path) -> None:
     """Rebuild OUTDIR/report.html from the files `vehest estimate` wrote there."""

@@ -1,0 +1,196 @@
+"""Running a batch: discover, plan against the manifest, execute on a local process pool or a
+Dask cluster, record each finished trip, write the fleet tables.
+
+Only this (main) process writes the manifest, the logs and the fleet tables; workers write
+their trip folder (atomically) and return a row.  The same rows come back whatever runs them,
+so a local pool and Dask give identical files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .discover import TripJob, discover
+from .fleet import write_fleet
+from .lock import OutputLock
+from .manifest import Manifest, config_hash
+from .worker import process_trip
+
+
+@dataclass
+class BatchOptions:
+    jobs: int = 1
+    dask: str | None = None  # scheduler address, or "local" for a LocalCluster
+    dry_run: bool = False
+    vehicle_pattern: str | None = None
+    overload_kg: float | None = None
+
+
+@dataclass
+class BatchReport:
+    planned: list[tuple[str, str]] = field(default_factory=list)  # (key, action)
+    done: int = 0
+    skipped: int = 0
+    failed: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+    files: list[str] = field(default_factory=list)
+
+
+class _Log:
+    """Structured log: one JSON object per line in ``OUT/batch.log.jsonl``."""
+
+    def __init__(self, path: Path):
+        self.fh = open(path, "a", buffering=1)
+
+    def __call__(self, event: str, **kw) -> None:
+        self.fh.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "event": event, **kw},
+                                 default=str) + "\n")
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]]):
+    """Run ``process_trip(*args)`` for each ``(tag, args)``; yield ``(tag, row)`` as each one
+    finishes (so the manifest records it at once), on Dask, a local pool, or in this process."""
+    if opts.dask:
+        from distributed import Client, LocalCluster, as_completed
+
+        cluster = None
+        if opts.dask == "local":
+            cluster = LocalCluster(n_workers=max(1, opts.jobs), threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        else:
+            client = Client(opts.dask, timeout="10s")
+        try:
+            futures = {client.submit(process_trip, *args, pure=False): tag for tag, args in tasks}
+            for fut in as_completed(list(futures)):
+                yield futures[fut], fut.result()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    elif opts.jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(opts.jobs) as ex:
+            futures = {ex.submit(process_trip, *args): tag for tag, args in tasks}
+            for fut in as_completed(futures):
+                yield futures[fut], fut.result()
+    else:
+        for tag, args in tasks:
+            yield tag, process_trip(*args)
+
+
+def _log_hash(job: TripJob, man: Manifest, key: str) -> tuple[str | None, dict, str | None]:
+    """``(sha256, stat fields, error)`` of a log."""
+    from .manifest import file_sha256
+
+    try:
+        if job.is_url:
+            import hashlib
+
+            import fsspec
+
+            h = hashlib.sha256()
+            with fsspec.open(job.source, "rb") as fh:
+                for b in iter(lambda: fh.read(1 << 20), b""):
+                    h.update(b)
+            return h.hexdigest(), {}, None
+        p = Path(job.source.removeprefix("file://"))
+        st = p.stat()
+        if not os.access(p, os.R_OK):
+            return None, {}, f"{p}: permission denied"
+        sha = man.log_hash(key, p) if man.trips.get(key) else file_sha256(p)
+        return sha, {"size": st.st_size, "mtime_ns": st.st_mtime_ns}, None
+    except OSError as exc:
+        return None, {}, f"{job.source}: cannot read ({exc.strerror or exc})"
+
+
+def run_batch(inputs: list[str], config_path: str | None, out_dir: Path, opts: BatchOptions, progress=None,
+              echo=print) -> BatchReport:
+    from ..cli import _load
+
+    t0 = time.perf_counter()
+    cfg = _load(config_path)  # a bad config stops the run before any trip (exit 2)
+    cfg_sha = config_hash(cfg)
+    jobs, bad = discover(inputs, opts.vehicle_pattern)
+    out_dir = Path(out_dir)
+    rep = BatchReport()
+    if opts.dry_run:
+        man = Manifest(out_dir)
+        for job in jobs:
+            key = f"{job.vehicle}/{job.trip}"
+            sha, _, err = _log_hash(job, man, key)
+            prev = man.trips.get(key, {})
+            action = "fail (unreadable)" if err else (
+                "skip (done)" if man.is_done(key, sha, cfg_sha, out_dir / key) else
+                "retry (failed last time)" if prev.get("status") == "failed" else
+                "redo (log or config changed)" if prev else "run")
+            rep.planned.append((key, action))
+            echo(f"{action:30s} {key}  <- {job.source}")
+        for src, why in bad:
+            rep.planned.append((src, f"fail ({why})"))
+            echo(f"{'fail (' + why + ')':30s} {src}")
+        return rep
+    with OutputLock(out_dir):
+        out_dir.mkdir(parents=True, exist_ok=True)
+        man = Manifest(out_dir)
+        log = _Log(out_dir / "batch.log.jsonl")
+        log("start", inputs=inputs, config=config_path, config_sha256=cfg_sha, jobs=opts.jobs, dask=opts.dask)
+        this_run: list[dict] = []
+        for src, why in bad:
+            row = {"vehicle": None, "trip": Path(src).name, "source": src, "status": "failed", "error": why}
+            this_run.append(row)
+            rep.failed.append(row)
+            log("failed", source=src, error=why)
+        todo, seen = [], {}
+        for job in jobs:
+            key = f"{job.vehicle}/{job.trip}"
+            if key in seen:
+                row = {"vehicle": job.vehicle, "trip": job.trip, "source": job.source, "status": "failed",
+                       "error": f"same vehicle/trip name as {seen[key]}: rename one, or use --vehicle-pattern"}
+                this_run.append(row)
+                rep.failed.append(row)
+                continue
+            seen[key] = job.source
+            sha, stat, err = _log_hash(job, man, key)
+            if err:
+                row = {"vehicle": job.vehicle, "trip": job.trip, "source": job.source, "status": "failed", "error": err}
+                man.put(key, {**row, "config_sha256": cfg_sha})
+                rep.failed.append(row)
+                log("failed", trip=key, error=err)
+                continue
+            if man.is_done(key, sha, cfg_sha, out_dir / key):
+                rep.skipped += 1
+                continue
+            todo.append((job, key, sha, stat))
+        total = len(todo)
+        if progress:
+            progress(0, 0, rep.skipped, total, 0.0)
+        tasks = [((key, stat), ({"source": j.source, "vehicle": j.vehicle, "trip": j.trip}, config_path,
+                                str(out_dir), sha)) for j, key, sha, stat in todo]
+        for (key, stat), row in _completed(opts, tasks):
+            man.put(key, {**row, **stat, "config_sha256": cfg_sha})
+            if row["status"] == "ok":
+                rep.done += 1
+                log("done", trip=key, seconds=round(row["seconds"], 3))
+            else:
+                rep.failed.append(row)
+                log("failed", trip=key, error=row["error"])
+            if progress:
+                el = time.perf_counter() - t0
+                progress(rep.done, len([f for f in rep.failed if f.get("vehicle")]), rep.skipped, total,
+                         60 * (rep.done + len(rep.failed)) / el if el > 0 else 0.0)
+        rows = [dict(v) for v in man.trips.values()] + [r for r in this_run if r not in man.trips.values()]
+        fleet, hist = write_fleet(out_dir, rows, opts.overload_kg)
+        rep.files = [str(fleet), str(hist), str(man.path), str(out_dir / "batch.log.jsonl")]
+        rep.seconds = time.perf_counter() - t0
+        log("end", done=rep.done, skipped=rep.skipped, failed=len(rep.failed), seconds=round(rep.seconds, 3))
+        log.close()
+    return rep
