@@ -160,3 +160,19 @@ def test_mass_history_flags_payload_changes_and_overloads():
     assert list(h["flags"]) == ["", "", "payload_change,overload", "overload"]
     assert h["change_kg"].iloc[2] == pytest.approx(190.0)
     assert isinstance(h, pd.DataFrame)
+
+
+def test_logs_from_an_fsspec_url(tmp_path):
+    """Any fsspec URL: here the in-memory file system (one process, so the inline runner)."""
+    import fsspec
+
+    from vehest_cli.batch.run import BatchOptions, run_batch
+
+    fs = fsspec.filesystem("memory")
+    fs.pipe("/fleetmem/VAN07/evening.blf", (SAMPLES / "demo_drive.blf").read_bytes())
+    rep = run_batch(["memory://fleetmem"], str(_strict_config(tmp_path)), tmp_path / "out", BatchOptions())
+    assert rep.done == 1 and not rep.failed
+    summ = json.loads((tmp_path / "out" / "VAN07" / "evening" / "summary.json").read_text())
+    src = summ["trip"]["source"]  # the URL, not the local copy
+    assert src.startswith("memory://") and src.endswith("fleetmem/VAN07/evening.blf")
+    assert not list((tmp_path / "out" / ".tmp").glob("*.blf"))  # the local copy is gone

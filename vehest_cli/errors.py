@@ -6,6 +6,7 @@ Exit codes (documented in the README):
 * 1 a trip failed (batch: some trips failed)
 * 2 usage or configuration error (bad option, bad config, channel the log lacks)
 * 3 unreadable or corrupt input with nothing usable
+* 4 ``vehest batch``: another batch run holds the output folder (``batch/lock.py``)
 """
 
 from __future__ import annotations

@@ -62,8 +62,12 @@ def _truth_beside(log: Path) -> str | None:
     return None
 
 
-def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None):
+def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,
+                  source_name: str | None = None):
+    """``source_name``: what to call the log in the outputs (a URL the file was copied from)."""
     trip = load_trip(Path(path), cfg, extra_dbc, progress)
+    if source_name:
+        trip.meta["source"] = source_name
     cols = trip.columns
     rate = float(trip.meta.get("rate_hz") or 1.0 / (cols["t"][1] - cols["t"][0]))
     prefilter, steps = parse_pipeline(cfg, trip.channels)

@@ -173,8 +173,9 @@ def run_batch(inputs: list[str], config_path: str | None, out_dir: Path, opts: B
         total = len(todo)
         if progress:
             progress(0, 0, rep.skipped, total, 0.0)
+        threads = max(1, (os.cpu_count() or 1) // max(1, opts.jobs))
         tasks = [((key, stat), ({"source": j.source, "vehicle": j.vehicle, "trip": j.trip}, config_path,
-                                str(out_dir), sha)) for j, key, sha, stat in todo]
+                                str(out_dir), sha, threads)) for j, key, sha, stat in todo]
         for (key, stat), row in _completed(opts, tasks):
             man.put(key, {**row, **stat, "config_sha256": cfg_sha})
             if row["status"] == "ok":

@@ -53,8 +53,19 @@ def row_from_summary(summ: dict) -> dict:
     return row
 
 
-def process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: str) -> dict:
-    """Estimate one trip into ``out_root/<vehicle>/<trip>``; the row for the fleet table."""
+def process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: str, threads: int | None = None) -> dict:
+    """Estimate one trip into ``out_root/<vehicle>/<trip>``; the row for the fleet table.
+    ``threads``: BLAS/OpenMP threads for this trip (the driver gives each of N workers its share
+    of the cores: two workers each starting two BLAS threads on two cores only contend)."""
+    if threads:
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=threads):
+            return _process_trip(job, config_path, out_root, log_sha256)
+    return _process_trip(job, config_path, out_root, log_sha256)
+
+
+def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: str) -> dict:
     from ..cli import _load
     from ..errors import VehestError
     from ..estimate import estimate_trip
@@ -74,9 +85,7 @@ def process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: 
         else:
             path = Path(src.removeprefix("file://"))
         cfg = _load(config_path)
-        summ, _ = estimate_trip(path, cfg, [], work)
-        if local is not None:
-            summ["trip"]["source"] = src
+        summ, _ = estimate_trip(path, cfg, [], work, source_name=src if local is not None else None)
         _swap_in(work, out_root / job["vehicle"] / job["trip"], tmp_dir)
         return {**base, "status": "ok", "error": None, **row_from_summary(summ),
                 "seconds": time.perf_counter() - t0}
