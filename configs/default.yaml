@@ -35,6 +35,7 @@ pipeline:                   # without this section every estimator the channels 
   - prefilter: {cutoff_hz: 5, zeta: 0.7, rate_hz: 100, bias_tau_s: 20}
   # optional: skipped (with a warning) on trips without suspension accelerometers
   - {estimator: pc_ml, order: 2, p: auto, optional: true}   # p raised 3, 5, 7, 9 until the estimate stops moving
+  - {estimator: pc_ml, order: 4, p: auto, optional: true}   # with pitch (pc_ml_pitch): within 4.2 % on the benchmark
   - {estimator: rls, w: 9.0, optional: true}
   - {estimator: ekf, r: 0.2, optional: true}
   # total mass from longitudinal dynamics (speed, accel_x, wheel or engine torque); physical

@@ -214,7 +214,7 @@ def test_estimate_command_writes_summary_and_traces(sim_trip, tmp_path, capsys):
     assert exc.value.code == 0
     summ = json.loads(capsys.readouterr().out)
     assert summ["schema"] == "vehest.summary/1"
-    assert set(summ["estimates"]) == {"pc_ml", "rls", "ekf", "longitudinal"}
+    assert set(summ["estimates"]) == {"pc_ml", "pc_ml_pitch", "rls", "ekf", "longitudinal"}
     for name, e in summ["estimates"].items():
         assert e["quantity"] == ("total_mass" if name == "longitudinal" else "sprung_mass")
     assert summ["estimates"]["pc_ml"]["value_kg"] == pytest.approx(truth["masses"]["sprung_kg"], rel=0.08)
@@ -222,7 +222,7 @@ def test_estimate_command_writes_summary_and_traces(sim_trip, tmp_path, capsys):
 
     traces = pd.read_csv(tmp_path / "traces.csv")
     assert list(traces.columns) == ["t", "estimator", "quantity", "value", "std", "damping"]
-    assert set(traces["estimator"]) - {"longitudinal"} == {"pc_ml", "rls", "ekf"}
+    assert set(traces["estimator"]) - {"longitudinal"} == {"pc_ml", "pc_ml_pitch", "rls", "ekf"}
     assert json.loads((tmp_path / "summary.json").read_text()) == summ
 
 

@@ -103,5 +103,8 @@ def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path,
         if "selected" in r.series:
             ts, keep = r.series["selected"]
             over[f"{name}_selected"] = np.interp(over["t"], ts, keep)
+    from .report.outputs import rounded
+
+    summ = rounded(summ)
     files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation, terrain, over)
     return summ, files

@@ -109,6 +109,19 @@ def write_overview(out_dir: Path, over: dict) -> Path:
     return path
 
 
+def rounded(x, digits: int = 9):
+    """Floats to ``digits`` significant digits, recursively: the last bits of a finite-difference
+    curvature differ between processes (SIMD paths depend on memory alignment), and a summary
+    should be the same file whichever worker wrote it."""
+    if isinstance(x, float):
+        return float(f"{x:.{digits}g}") if np.isfinite(x) else x
+    if isinstance(x, dict):
+        return {k: rounded(v, digits) for k, v in x.items()}
+    if isinstance(x, list):
+        return [rounded(v, digits) for v in x]
+    return x
+
+
 def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1,
                   terrain=None, over: dict | None = None) -> list[Path]:
     """Write the files atomically; ``decimation``: keep every n-th trace row (the last always).
