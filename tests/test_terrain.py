@@ -236,3 +236,32 @@ def test_a_model_for_another_quarter_car_is_flagged(tmp_path):
     assert any("quarter car differs" in n for n in model.notes)
     assert not load_terrain_model(REPO / "configs" / "terrain-model",
                                   QuarterCar(324.0, 41.0, 36_750.0, 2_850.0, 220_000.0, 150.0)).notes
+
+
+def test_an_unusable_model_in_an_optional_step_is_a_warning_not_a_failure(tmp_path, capsys):
+    import shutil
+
+    import yaml
+
+    from vehest_cli.cli import main
+
+    shutil.copytree(REPO / "configs" / "terrain-model", tmp_path / "m")
+    (tmp_path / "m" / "model.pkl").write_bytes(b"not a pickle")
+    cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    cfg["sources"]["dbc"] = [str(REPO / "configs" / "vehest_demo.dbc")]
+    cfg["pipeline"] = [{"estimator": "rls", "optional": True},
+                       {"terrain": {"model": str(tmp_path / "m")}, "optional": True}]
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(REPO / "sample_logs" / "ride" / "mixed_ride.blf"), "-c", str(tmp_path / "c.yaml"),
+              "-o", str(tmp_path / "o"), "--json"])
+    assert exc.value.code == 0
+    summ = json.loads(capsys.readouterr().out)
+    assert summ["terrain"] is None and summ["estimates"]["rls"]["value_kg"] is not None
+    assert any("terrain skipped" in w and "does not match the hash" in w for w in summ["warnings"])
+    cfg["pipeline"][1]["optional"] = False  # required: the same model is an error naming the file
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", str(REPO / "sample_logs" / "ride" / "mixed_ride.blf"), "-c", str(tmp_path / "c.yaml"),
+              "-o", str(tmp_path / "o2")])
+    assert exc.value.code == 2 and "model.pkl" in capsys.readouterr().err

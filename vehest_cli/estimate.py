@@ -28,9 +28,11 @@ def _longitudinal(cols, rate, cfg, st, warnings, status):
 
     if status is not None:
         status("estimating: longitudinal")
+    from .artifacts import ArtifactError
+
     try:
         return run_longitudinal(cols, rate, cfg, st, cfg.path.parent if cfg.path else None)
-    except MissingChannelError as exc:
+    except (MissingChannelError, ArtifactError) as exc:
         if not st.optional:
             raise
         warnings.append(f"longitudinal skipped (optional): {exc}".split("\n")[0])
@@ -38,6 +40,7 @@ def _longitudinal(cols, rate, cfg, st, warnings, status):
 
 
 def _terrain(path, cfg, st, extra_dbc, warnings, status):
+    from .artifacts import ArtifactError
     from .errors import MissingChannelError
     from .terrain.step import run_terrain
 
@@ -45,7 +48,7 @@ def _terrain(path, cfg, st, extra_dbc, warnings, status):
         status("classifying terrain")
     try:
         res = run_terrain(path, cfg, st, cfg.path.parent if cfg.path else None, extra_dbc)
-    except MissingChannelError as exc:
+    except (MissingChannelError, ArtifactError) as exc:  # optional: the estimates still come out
         if not st.optional:
             raise
         warnings.append(f"terrain skipped (optional): {exc}".split("\n")[0])
