@@ -111,14 +111,27 @@ def main() -> None:
     from vehest_cli.terrain.step import TerrainStep, run_terrain
 
     long_log = next((CACHE / "speed").glob("*.blf"))
+    from vehest_cli.terrain.model import classify, load_terrain_model, trip_settings
+    from vehest_cli.terrain.step import read_for_terrain
+    from vehest_cli.terrain.trip import analyse
+
+    model = load_terrain_model(out / "imp1")
     run_terrain(long_log, cfg, TerrainStep(model=str(out / "imp1")))  # warm caches
-    t0 = time.perf_counter()
-    res = run_terrain(long_log, cfg, TerrainStep(model=str(out / "imp1")))
-    dt = time.perf_counter() - t0
-    dur = max(r["t_end"] for r in res.rows)
-    print(f"\nClassification speed on a {dur / 60:.0f}-minute trip ({res.summary['distance_m'] / 1000:.1f} km, "
-          f"{res.summary['segments']} segments; reading the log at 500 Hz included): {dt:.2f} s, "
-          f"{dur / dt:.0f}x real time")
+    best_read, best_cls = np.inf, np.inf
+    for _ in range(3):  # the best of three: this machine is noisy
+        t0 = time.perf_counter()
+        cols, rate, source = read_for_terrain(long_log, cfg, model.channels, model.rate_hz)
+        t1 = time.perf_counter()
+        tt = analyse(cols, rate, model.quarter_car, trip_settings(model, rate, source)[0], model.impulses,
+                     model.channels)
+        rows = classify(model, tt)
+        t2 = time.perf_counter()
+        best_read, best_cls = min(best_read, t1 - t0), min(best_cls, t2 - t1)
+    dur = max(r["t_end"] for r in rows)
+    print(f"\nClassification speed on a {dur / 60:.0f}-minute trip ({tt.profile.x[-1] / 1000:.1f} km, {len(rows)} "
+          f"segments, four wheels; best of 3): profile, impulses, features and classifier {best_cls:.2f} s = "
+          f"{dur / best_cls:.0f}x real time; with reading the accelerometers again at 500 Hz "
+          f"({best_read:.2f} s) {dur / (best_cls + best_read):.0f}x")
     t0 = time.perf_counter()
     train_terrain(REPO / "sample_logs" / "terrain", cfg, out / "sample", TrainSettings(exclude=[UNTRAINED]))
     print(f"Training on sample_logs/terrain (default settings): {time.perf_counter() - t0:.1f} s")
