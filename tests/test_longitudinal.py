@@ -12,7 +12,7 @@ import pytest
 
 from vehest_cli.dsp.filters import lowpass
 from vehest_cli.estimators.longitudinal import LongitudinalEstimator
-from vehest_cli.longitudinal.force_model import THETA, ForceModel, Uncertainty, components, physical_model
+from vehest_cli.longitudinal.force_model import THETA, Uncertainty, physical_model
 from vehest_cli.longitudinal.selection import SelectionRules, select
 from vehest_cli.longitudinal.signals import Powertrain, derive
 from vehest_cli.longitudinal.step import powertrain

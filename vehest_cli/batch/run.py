@@ -54,6 +54,18 @@ class _Log:
         self.fh.close()
 
 
+def _warm_imports() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+    import sklearn.svm  # noqa: F401
+
+    from .. import estimate  # noqa: F401
+    from ..report import html  # noqa: F401
+    from ..terrain import step  # noqa: F401
+
+
 def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]]):
     """Run ``process_trip(*args)`` for each ``(tag, args)``; yield ``(tag, row)`` as each one
     finishes (so the manifest records it at once), on Dask, a local pool, or in this process."""
@@ -78,6 +90,7 @@ def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]]):
     elif opts.jobs > 1:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
+        _warm_imports()  # forked workers inherit them instead of each importing for seconds
         with ProcessPoolExecutor(opts.jobs) as ex:
             futures = {ex.submit(process_trip, *args): tag for tag, args in tasks}
             for fut in as_completed(futures):

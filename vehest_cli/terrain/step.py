@@ -13,7 +13,7 @@ segments faster than its rate supports are ``unknown`` with the reason.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -93,4 +93,4 @@ def run_terrain(path: Path, cfg, st: TerrainStep, base_dir: Path | None = None, 
     return TerrainResult(rows, impulses, summary, notes)
 
 
-__all__ = ["TerrainStep", "TerrainResult", "run_terrain", "read_for_terrain", "replace"]
+__all__ = ["TerrainStep", "TerrainResult", "run_terrain", "read_for_terrain"]

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from .features import FeatureSettings, band_for
+from .features import band_for
 from .labels import check_counts, label_of, read_labels
 
 WHEELS = ("accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr")
