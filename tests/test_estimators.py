@@ -115,17 +115,21 @@ def _frozen_filter_and_reference(kind: str, u, seed: int):
     return f, kf, y, dt, G1
 
 
-def test_ekf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
-    """With the parameters known and frozen the EKF is a linear Kalman filter: filterpy's own."""
-    u = excitation[:600]
-    f, kf, y, dt, G1 = _frozen_filter_and_reference("ekf", u, 2)
+def _compare_with_linear_kf(kind: str, u, seed: int) -> None:
+    """Run our filter and the reference side by side; the states agree at every step."""
+    f, kf, y, dt, G1 = _frozen_filter_and_reference(kind, u, seed)
     kf.x = -G1 * u[0]  # both start from x_0 = 0
-    for k in range(600):
-        step(f, "ekf", dt, u[k - 1] if k else None, u[k], y[k])
+    for k in range(u.size):
+        step(f, kind, dt, u[k - 1] if k else None, u[k], y[k])
         if k:
             kf.predict(u=np.array([[u[k - 1]]]))
         kf.update(np.array([[y[k] - float((kf.H @ G1)[0, 0]) * u[k]]]))
         assert f.x[:2] == pytest.approx(kf.x[:, 0] + G1[:, 0] * u[k], rel=1e-3, abs=1e-7)
+
+
+def test_ekf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
+    """With the parameters known and frozen the EKF is a linear Kalman filter: filterpy's own."""
+    _compare_with_linear_kf("ekf", excitation[:600], 2)
 
 
 # -- on the simulator's full car ---------------------------------------------------------------
@@ -240,15 +244,7 @@ def test_missing_channel_and_bad_prior_messages(tmp_path, capsys, sim_trip):
 
 def test_ukf_matches_filterpy_linear_kalman_filter_when_parameters_are_known(excitation):
     """The UKF is exact on a linear system: with frozen parameters it is the linear KF."""
-    u = excitation[:400]
-    f, kf, y, dt, G1 = _frozen_filter_and_reference("ukf", u, 3)
-    kf.x = -G1 * u[0]
-    for k in range(400):
-        step(f, "ukf", dt, u[k - 1] if k else None, u[k], y[k])
-        if k:
-            kf.predict(u=np.array([[u[k - 1]]]))
-        kf.update(np.array([[y[k] - float((kf.H @ G1)[0, 0]) * u[k]]]))
-        assert f.x[:2] == pytest.approx(kf.x[:, 0] + G1[:, 0] * u[k], rel=1e-3, abs=1e-7)
+    _compare_with_linear_kf("ukf", excitation[:400], 3)
 
 
 def test_trace_decimation_keeps_every_nth_row_and_the_last(sim_trip, tmp_path):

@@ -52,18 +52,13 @@ def trip_info(cols: dict, meta: dict) -> dict:
             "duration_s": float(t[-1] - t[0]) if t.size else 0.0, "distance_m": dist}
 
 
-def mass_summary(results: dict[str, EstimateResult], unsprung_kg: float) -> dict:
-    """The fused total mass (``report/fusion.py``)."""
-    from .fusion import fuse
-
-    return fuse({k: r.summary() for k, r in results.items()}, unsprung_kg)
-
-
 def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], unsprung_kg: float,
             warnings: list[str], terrain: dict | None = None) -> dict:
-    return {"schema": SCHEMA, "trip": trip_info(cols, meta),
-            "estimates": {k: r.summary() for k, r in results.items()},
-            "mass": mass_summary(results, unsprung_kg), "terrain": terrain, "warnings": list(warnings)}
+    from .fusion import fuse
+
+    estimates = {k: r.summary() for k, r in results.items()}
+    return {"schema": SCHEMA, "trip": trip_info(cols, meta), "estimates": estimates,
+            "mass": fuse(estimates, unsprung_kg), "terrain": terrain, "warnings": list(warnings)}
 
 
 TERRAIN_COLUMNS = ["t_start", "t_end", "x_start_m", "x_end_m", "label", "probability", "reason"]
