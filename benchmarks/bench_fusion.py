@@ -56,7 +56,7 @@ def main() -> None:
     from concurrent.futures import ProcessPoolExecutor
 
     from vehest_cli.config import load_config
-    from vehest_cli.estimate import estimate_trip
+    from vehest_cli.jobs.estimate import estimate_trip
 
     with ProcessPoolExecutor(2) as ex:
         dirs = list(ex.map(_build, range(len(PAYLOADS))))

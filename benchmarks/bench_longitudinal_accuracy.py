@@ -27,20 +27,19 @@ from benchmarks.longitudinal_trips import build_all, load  # noqa: E402
 
 def main() -> None:
     from vehest_cli.config import load_config
-    from vehest_cli.estimators.longitudinal import LongitudinalEstimator
+    from vehest_cli.longitudinal.estimator import LongitudinalEstimator
     from vehest_cli.longitudinal.calibrate import calibrate, trip_for_calibration
     from vehest_cli.longitudinal.force_model import ForceModel, Uncertainty, components, physical_model
     from vehest_cli.longitudinal.selection import select
-    from vehest_cli.longitudinal.signals import derive
-    from vehest_cli.longitudinal.step import LongitudinalStep, powertrain
-    from vehest_cli.vehicles import vehicle_params
+    from vehest_cli.longitudinal.signals import derive, powertrain
+    from vehest_cli.steps.longitudinal import LongitudinalOptions
 
     t0 = time.perf_counter()
     names = build_all()
     print(f"trips ready in {time.perf_counter() - t0:.0f} s")
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "default.yaml")
-    st = LongitudinalStep(estimator="longitudinal")
-    pt = powertrain(vehicle_params(cfg))
+    st = LongitudinalOptions()
+    pt = powertrain(cfg.vehicle.params())
     prepared = {}
     for name in names:
         trip, truth = load(name)
@@ -77,12 +76,12 @@ def main() -> None:
             sig, sel, mass, _ = prepared[n]
             res = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
                                         st.max_relative_std, st.max_residual_ratio).run(
-                sig.t, components(sig, fm), sel.keep, sig.fs_hz)
+                sig.t, components(sig, fm), sig.fs_hz, exclude=~sel.keep)
             m, sd = res.trace_value[-1], res.trace_std[-1]
             err.append(m - mass)
             half.append(1.96 * sd)
             inside.append(abs(m - mass) <= 1.96 * sd)
-            flagged += bool(res.details.get("flags"))
+            flagged += bool(res.flags)
             t10 = _time_at_selected(sig.t, sel.keep, 600.0, sig.fs_hz)
             if t10 <= sig.t[-1] and (res.trace_t >= t10).any():  # the estimate at 10 min of selected driving
                 j = int(np.argmax(res.trace_t >= t10))

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.sprung_trips import accuracy_trips, pitch_mild_trip, pitch_trip  # noqa: E402
 from vehest_cli.config import config_from_dict  # noqa: E402
-from vehest_cli.pipeline import parse_pipeline, run_sprung  # noqa: E402
+from vehest_cli.pipeline import run_config  # noqa: E402
 
 ESTIMATORS = [{"estimator": "pc_ml", "p": 3, "check_order": False}, {"estimator": "pc_ml", "p": "auto"},
               {"estimator": "pc_ml", "order": 4, "p": "auto"}, {"estimator": "exact_ml"},
@@ -43,9 +43,7 @@ def within_time(res, truth, band=0.10):
 
 def run(trip, truth):
     cfg = config_from_dict({"vehicle": {"preset": "altima"}, "pipeline": [{"prefilter": {}}] + ESTIMATORS})
-    pre, steps = parse_pipeline(cfg, trip.channels)
-    results = run_sprung(trip.columns, float(trip.meta["rate_hz"]), cfg, pre, steps)
-    return list(results.values())
+    return list(run_config(trip, cfg).results.values())
 
 
 def main() -> None:

@@ -26,7 +26,8 @@ from vehest_cli.estimators.kalman import KalmanEstimator  # noqa: E402
 from vehest_cli.estimators.pc_ml import PcMlEstimator, Prior  # noqa: E402
 from vehest_cli.estimators.regressors import RegressorEstimator  # noqa: E402
 from vehest_cli.models.base_excitation import unsprung_inputs  # noqa: E402
-from vehest_cli.pipeline import PrefilterStep, condition, vehicle_geometry  # noqa: E402
+from vehest_cli.steps.prefilter import PrefilterOptions  # noqa: E402
+from vehest_cli.steps.sprung import condition  # noqa: E402
 from vehest_cli.config import config_from_dict  # noqa: E402
 
 FIG = Path(__file__).resolve().parents[1] / "docs" / "figures"
@@ -35,10 +36,11 @@ SEEDS = {"smooth": 1, "dirt_gravel": 11, "rough": 21}
 
 def inputs(terrain: str):
     tr, truth = trip(terrain, TERRAINS[terrain], 1296.0, SEEDS[terrain])
-    geo, prior, _ = vehicle_geometry(config_from_dict({"vehicle": {"preset": "altima"}}))
-    t, acc = condition(tr.columns, 100.0, PrefilterStep())
+    vehicle = config_from_dict({"vehicle": {"preset": "altima"}}).vehicle
+    geo, prior = vehicle.ride_geometry(), vehicle.ride_prior()
+    t, acc = condition(tr.columns, 100.0, PrefilterOptions())
     zu, _ = unsprung_inputs(geo, acc["accel_z_fl"], acc["accel_z_fr"], acc["accel_z_rl"], acc["accel_z_rr"])
-    return geo, Prior(**prior), t, zu, acc["accel_z_body"], truth["masses"]["sprung_kg"]
+    return geo, prior, t, zu, acc["accel_z_body"], truth["masses"]["sprung_kg"]
 
 
 def panel(ax, results, truth, title):
@@ -85,11 +87,11 @@ def main() -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     table = {}
     for ax, method in zip(axes, ("rls", "rtls")):
-        runs = [(f"w = {w:g}", RegressorEstimator(geo, method, w=w).run(t, zu, y, 100)) for w in ws]
+        runs = [(f"w = {w:g}", RegressorEstimator(geo, method, w_radps=w).run(t, zu, y, 100)) for w in ws]
         panel(ax, runs, m, f"{method.upper()} on dirt/gravel: w [rad/s]")
         for terrain, (g2, p2, t2, zu2, y2, m2) in data.items():
             for w in ws:
-                r = RegressorEstimator(g2, method, w=w).run(t2, zu2, y2, 100)
+                r = RegressorEstimator(g2, method, w_radps=w).run(t2, zu2, y2, 100)
                 table[(method, terrain, w)] = None if r.value is None else 100 * (r.value - m2) / m2
     fig.tight_layout()
     fig.savefig(FIG / "sensitivity_regressors_w.png", dpi=110)
@@ -111,7 +113,7 @@ def main() -> None:
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
     kal = {}
     for ax, kind in zip(axes[:2], ("ekf", "ukf")):
-        runs = [(f"r = {r:g}", KalmanEstimator(geo, kind, prior.mass_mean, prior.damping_mean, r=r)
+        runs = [(f"r = {r:g}", KalmanEstimator(geo, kind, prior.mass_mean, prior.damping_mean, r_m2ps4=r)
                  .run(t[:n], zu[:n], y[:n], 100)) for r in rs]
         panel(ax, runs, m, f"{kind.upper()} on dirt/gravel (150 s): measurement noise r")
         kal[kind] = runs
@@ -119,9 +121,9 @@ def main() -> None:
                                                            for lab, r in runs))
     best_r = min(rs, key=lambda r: abs((dict(kal["ekf"])[f"r = {r:g}"].value or 1e9) - m))
     tuned = [("PC-ML p=7", PcMlEstimator(geo, prior, p=7).run(t[:n], zu[:n, None], y[:n], 100)),
-             (f"EKF r={best_r:g}", KalmanEstimator(geo, "ekf", prior.mass_mean, prior.damping_mean, r=best_r)
+             (f"EKF r={best_r:g}", KalmanEstimator(geo, "ekf", prior.mass_mean, prior.damping_mean, r_m2ps4=best_r)
               .run(t[:n], zu[:n], y[:n], 100)),
-             (f"UKF r={best_r:g}", KalmanEstimator(geo, "ukf", prior.mass_mean, prior.damping_mean, r=best_r)
+             (f"UKF r={best_r:g}", KalmanEstimator(geo, "ukf", prior.mass_mean, prior.damping_mean, r_m2ps4=best_r)
               .run(t[:n], zu[:n], y[:n], 100))]
     panel(axes[2], tuned, m, "tuned filters against PC-ML")
     fig.tight_layout()

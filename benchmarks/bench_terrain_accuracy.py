@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def evaluate(model_dir: Path, cfg, folder: Path):
     from vehest_cli.terrain.labels import label_of, read_labels
-    from vehest_cli.terrain.step import TerrainStep, run_terrain
+    from vehest_cli.jobs.classify import classify_log
 
     import json
 
@@ -38,7 +38,7 @@ def evaluate(model_dir: Path, cfg, folder: Path):
     for name, rs in sorted(rows.items()):
         speed = float(name.split("_")[0][1:])
         t0 = time.perf_counter()
-        res = run_terrain(folder / name, cfg, TerrainStep(model=str(model_dir)))
+        res = classify_log(folder / name, model_dir, cfg)
         t_cls += time.perf_counter() - t0
         t_trip += max(r["t_end"] for r in res.rows) if res.rows else 0.0
         for r in res.rows:
@@ -108,19 +108,19 @@ def main() -> None:
         if impulses:
             print(f"\nImpulses (a pothole and a rail crossing per trip): {imp['found']} of {imp['true']} found, "
                   f"{imp['false']} other events over {imp['km']:.1f} km ({imp['false'] / imp['km']:.1f} per km)")
-    from vehest_cli.terrain.step import TerrainStep, run_terrain
+    from vehest_cli.jobs.classify import classify_log
 
     long_log = next((CACHE / "speed").glob("*.blf"))
     from vehest_cli.terrain.model import classify, load_terrain_model, trip_settings
-    from vehest_cli.terrain.step import read_for_terrain
+    from vehest_cli.io.ingest import read_channels
     from vehest_cli.terrain.trip import analyse
 
     model = load_terrain_model(out / "imp1")
-    run_terrain(long_log, cfg, TerrainStep(model=str(out / "imp1")))  # warm caches
+    classify_log(long_log, out / "imp1", cfg)  # warm caches
     best_read, best_cls = np.inf, np.inf
     for _ in range(3):  # the best of three: this machine is noisy
         t0 = time.perf_counter()
-        cols, rate, source = read_for_terrain(long_log, cfg, model.channels, model.rate_hz)
+        cols, rate, source = read_channels(long_log, cfg, model.channels, model.rate_hz)
         t1 = time.perf_counter()
         tt = analyse(cols, rate, model.quarter_car, trip_settings(model, rate, source)[0], model.impulses,
                      model.channels)

@@ -1,7 +1,7 @@
 # vehest default config: the demo vehicle bus (configs/vehest_demo.dbc) onto canonical channels.
 # Paths are relative to this file.
 vehicle:
-  preset: altima            # vehicle parameters are used by the estimators (later issues)
+  preset: altima            # spec-sheet values; any key here overrides the preset's (units in the names)
 sources:
   dbc: [vehest_demo.dbc]
   mcap_time: log_time       # or: header (use the message header stamp)
@@ -31,17 +31,19 @@ channels:               # required: false = a log without it just lacks the chan
 resample:
   rate_hz: 100
   max_gap_s: 0.5
-pipeline:                   # without this section every estimator the channels allow runs
+pipeline:                   # in order; without this section every step the channels allow runs
   - prefilter: {cutoff_hz: 5, zeta: 0.7, rate_hz: 100, bias_tau_s: 20}
   # optional: skipped (with a warning) on trips without suspension accelerometers
-  - {estimator: pc_ml, order: 2, p: auto, optional: true}   # p raised 3, 5, 7, 9 until the estimate stops moving
-  - {estimator: pc_ml, order: 4, p: auto, optional: true}   # with pitch (pc_ml_pitch): within 4.2 % on the benchmark
-  - {estimator: rls, w: 9.0, optional: true}
-  - {estimator: ekf, r: 0.2, optional: true}
+  - pc_ml: {order: 2, p: auto, optional: true}   # p raised 3, 5, 7, 9 until the estimate stops moving
+  - pc_ml: {order: 4, p: auto, optional: true}   # with pitch (pc_ml_pitch): within 4.2 % on the benchmark
+  - rls: {w_radps: 9.0, optional: true}
+  - ekf: {r_m2ps4: 0.2, optional: true}
   # total mass from longitudinal dynamics (speed, accel_x, wheel or engine torque); physical
   # force model from the vehicle preset, or `model: <folder>` from `vehest calibrate-longitudinal`
-  - {estimator: longitudinal, optional: true}
+  - longitudinal: {optional: true}
   # terrain along the trip from the front-left wheel accelerometer (read again at 500 Hz); the
   # model was trained on sample_logs/terrain with:
   #   vehest train-terrain sample_logs/terrain -c configs/default.yaml -o configs/terrain-model --exclude grass
-  - {terrain: {model: terrain-model}, optional: true}
+  - terrain: {model: terrain-model, optional: true}
+  # one total mass from the suspension and the powertrain (appended last when not given)
+  - fusion: {sprung_model_rel_sd: 0.03, unsprung_sd_kg: 10, z: 2.58}

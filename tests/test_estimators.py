@@ -104,7 +104,7 @@ def _frozen_filter_and_reference(kind: str, u, seed: int):
     y = _direct(second_order, m, c, u[:, None]) + np.random.default_rng(seed).normal(0, 0.05, u.size)
     dt = 1 / FS
     p1, p2 = GEO.K / m, c / m
-    f, _, _ = KalmanEstimator(GEO, kind, mass0=m, damping0=c, q_param=0.0, p_param=1e-9, r=0.05)._filter(dt)
+    f, _, _ = KalmanEstimator(GEO, kind, mass0_kg=m, damping0_nspm=c, q_param_rel_per_s=0.0, p_param_rel=1e-9, r_m2ps4=0.05)._filter(dt)
     A = np.array([[0.0, 1.0], [-p1, -p2]])
     Ad, Bd, _, G1, _ = signal.cont2discrete((A, np.array([[0.0], [-1.0]]), np.eye(2), np.zeros((2, 1))), dt,
                                             method="foh")
@@ -163,9 +163,10 @@ def sim_trip(tmp_path_factory):
 
 def _inputs(trip):
     from vehest_cli.models.base_excitation import unsprung_inputs
-    from vehest_cli.pipeline import PrefilterStep, condition
+    from vehest_cli.steps.prefilter import PrefilterOptions
+    from vehest_cli.steps.sprung import condition
 
-    t, acc = condition(trip.columns, 100.0, PrefilterStep())
+    t, acc = condition(trip.columns, 100.0, PrefilterOptions())
     zu, thu = unsprung_inputs(GEO, acc["accel_z_fl"], acc["accel_z_fr"], acc["accel_z_rl"], acc["accel_z_rr"])
     return t, zu, thu, acc["accel_z_body"]
 
@@ -251,7 +252,7 @@ def test_trace_decimation_keeps_every_nth_row_and_the_last(sim_trip, tmp_path):
     import pandas as pd
 
     from vehest_cli.config import config_from_dict
-    from vehest_cli.estimate import estimate_trip
+    from vehest_cli.jobs.estimate import estimate_trip
 
     from .conftest import DEMO_DBC
 
@@ -272,7 +273,8 @@ def test_trace_decimation_keeps_every_nth_row_and_the_last(sim_trip, tmp_path):
 
 
 def test_hard_braking_is_left_out_with_its_margin():
-    from vehest_cli.pipeline import PrefilterStep, hard_longitudinal
+    from vehest_cli.steps.prefilter import PrefilterOptions as PrefilterStep
+    from vehest_cli.steps.sprung import hard_longitudinal
 
     fs = 100.0
     t = np.arange(12000) / fs
@@ -284,7 +286,7 @@ def test_hard_braking_is_left_out_with_its_margin():
     assert mask[5900] and mask[6400]  # plus the margin (2 s, less the 1 Hz filter's spread)
     assert not mask[:5500].any() and not mask[7000:].any()
     assert hard_longitudinal({"t": t}, fs, PrefilterStep(), t.size) is None  # no speed: nothing left out
-    assert hard_longitudinal({"speed": speed, "t": t}, fs, PrefilterStep(max_long_accel=None), t.size) is None
+    assert hard_longitudinal({"speed": speed, "t": t}, fs, PrefilterStep(max_long_accel_mps2=None), t.size) is None
 
 
 def test_default_config_on_a_trip_without_accelerometers_skips_optional_estimators(tmp_path, capsys):

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from vehest_cli.dsp.filters import lowpass
-from vehest_cli.estimators.longitudinal import LongitudinalEstimator
+from vehest_cli.longitudinal.estimator import LongitudinalEstimator
 from vehest_cli.longitudinal.force_model import THETA, Uncertainty, physical_model
 from vehest_cli.longitudinal.selection import SelectionRules, select
 from vehest_cli.longitudinal.signals import Powertrain, derive
-from vehest_cli.longitudinal.step import powertrain
+from vehest_cli.longitudinal.signals import powertrain
 from vehest_cli.vehicles import VEHICLE_PRESETS
 
 from .conftest import DEFAULT_CONFIG, REPO
@@ -137,7 +137,7 @@ def test_rls_with_forgetting_equals_weighted_least_squares():
     keep = np.ones(t.size, bool)
     keep[1000:1500] = False
     est = LongitudinalEstimator(fm, memory_s=120.0, min_selected_s=0)
-    res = est.run(t, z, keep, 10.0)
+    res = est.run(t, z, 10.0, exclude=~keep)
     lam = 1 - 1 / (120.0 * 10.0)
     zi = z[keep]
     w = lam ** np.arange(zi.shape[0] - 1, -1, -1)
@@ -153,7 +153,7 @@ def test_interval_covers_the_true_mass_about_95_percent_of_the_time():
     inside, errs = [], []
     for _ in range(120):
         t, z, fm = _synthetic(rng, n=3000)
-        res = LongitudinalEstimator(fm, memory_s=None, min_selected_s=0).run(t, z, np.ones(t.size, bool), 10.0)
+        res = LongitudinalEstimator(fm, memory_s=None, min_selected_s=0).run(t, z, 10.0)
         errs.append(res.value - 1500.0)
         inside.append(abs(res.value - 1500.0) <= 1.96 * res.std)
     assert abs(np.mean(errs)) < 3 * np.std(errs) / np.sqrt(len(errs))  # unbiased
@@ -164,8 +164,8 @@ def test_too_little_valid_driving_gives_no_number_and_says_so():
     t, z, fm = _synthetic(np.random.default_rng(2), n=3000)
     keep = np.zeros(t.size, bool)
     keep[:300] = True  # 30 s
-    res = LongitudinalEstimator(fm, min_selected_s=60).run(t, z, keep, 10.0)
-    assert res.value is None and "too_little_data" in res.details["flags"]
+    res = LongitudinalEstimator(fm, min_selected_s=60).run(t, z, 10.0, exclude=~keep)
+    assert res.value is None and "too_little_data" in res.flags
     assert any("too little valid driving" in n for n in res.notes)
 
 
@@ -173,8 +173,8 @@ def test_drift_is_flagged_when_the_mass_changes_mid_trip():
     t, z, fm = _synthetic(np.random.default_rng(3), noise=30.0)
     _, z2, _ = _synthetic(np.random.default_rng(4), m=1800.0, noise=30.0)
     z[3000:] = z2[3000:]  # passengers got in
-    res = LongitudinalEstimator(fm, memory_s=None).run(t, z, np.ones(t.size, bool), 10.0)
-    assert "drift" in res.details["flags"]
+    res = LongitudinalEstimator(fm, memory_s=None).run(t, z, 10.0)
+    assert "drift" in res.flags
     m1, m2 = res.details["halves_kg"]
     assert m1 == pytest.approx(1500, rel=0.03) and m2 == pytest.approx(1800, rel=0.03)
 
@@ -183,7 +183,7 @@ def test_physical_parameter_uncertainty_propagates_as_torque_gain():
     t, z, fm = _synthetic(np.random.default_rng(5), noise=1.0)
     fm.theta_cov = np.zeros((7, 7))
     fm.theta_cov[2, 2] = (0.05 * fm.theta[2]) ** 2  # 5 % on 1/r: the mass scales with it
-    res = LongitudinalEstimator(fm).run(t, z, np.ones(t.size, bool), 10.0)
+    res = LongitudinalEstimator(fm).run(t, z, 10.0)
     # m = (th1 T + rest)/a: dm/dth1 = m_torque_part/th1; the torque carries most of f here
     assert res.details["uncertainty_kg"]["force_model"] == pytest.approx(0.05 * 1500, rel=0.35)
 

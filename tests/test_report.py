@@ -11,7 +11,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from vehest_cli.report.fusion import FusionSettings, fuse
+from vehest_cli.estimators.fusion import FusionSettings, fuse
 
 from .conftest import DEFAULT_CONFIG, REPO
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .config import Config, config_from_dict, load_config
 from .errors import EXIT_TRIP_FAILED, EXIT_USAGE, ConfigError, VehestError
+from .terrain.settings import WHEELS, TrainSettings
 
 log = logging.getLogger("vehest")
 
@@ -27,8 +27,13 @@ class State:
     quiet = False
 
 
-def _load(config: str | None) -> Config:
-    return load_config(config) if config else config_from_dict({}, source="(no config)")
+def _load(config: str | None):
+    """The config for a command (``jobs/configs.py``).  Imported here, not at the top: the
+    pipeline's imports (scipy, scikit-learn, pydantic models) cost about 0.4 s that
+    ``vehest --help`` and ``vehest info`` do not need."""
+    from .jobs.configs import load
+
+    return load(config)
 
 
 @contextmanager
@@ -98,10 +103,8 @@ def ingest(log_file: Path, config: str | None, dbc: tuple[Path, ...], output: Pa
     from .io.tripfile import write_trip
 
     cfg = _load(config)
-    if rate is not None:
-        if rate <= 0:
-            raise VehestError("--rate must be > 0")
-        cfg.resample.rate_hz = rate
+    if rate is not None:  # validated like the file's resample.rate_hz (> 0, at most 100 kHz)
+        cfg = cfg.with_overrides({"resample": {"rate_hz": rate}}, source="--rate")
     if not cfg.sources.dbc and not dbc and log_file.suffix.lower() != ".mcap":
         raise click.UsageError("CAN logs need a DBC: pass --dbc FILE or set sources.dbc in the config")
     with _progress(f"reading {log_file.name}", True) as progress:
@@ -150,7 +153,7 @@ def info(log_file: Path, config: str | None, dbc: tuple[Path, ...], as_json: boo
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json instead of the table.")
 def estimate(log_file: Path, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None, as_json: bool) -> None:
     """Estimate mass from LOG (or a trip table): summary.json and traces.csv in OUTDIR."""
-    from .estimate import estimate_trip
+    from .jobs.estimate import estimate_trip
 
     cfg = _load(config)
     out_dir = out_dir or Path("out") / log_file.name.split(".")[0]
@@ -176,12 +179,8 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
         val = "-" if e["value_kg"] is None else f"{e['value_kg']:.0f}"
         iv = "-" if e["std_kg"] is None else f"{e['value_kg'] - 1.96 * e['std_kg']:.0f}-{e['value_kg'] + 1.96 * e['std_kg']:.0f}"
         ttc = "-" if e["time_to_converge_s"] is None else f"{e['time_to_converge_s']:.0f}"
-        notes = [n for n in e["notes"] if "raise p" in n or "insufficient" in n or "diverged" in n
-                 or "too little" in n]
-        flags = list(e.get("flags", [])) + (["insufficient excitation"] if e["insufficient_excitation"]
-                                             and not notes else [])
         table.add_row(name, e["quantity"], val, iv, "yes" if e["converged"] else "no", ttc,
-                      "; ".join(flags + notes))
+                      "; ".join(e.get("flags", [])))
     m = summ["mass"]
     if m["total_kg"] is not None:
         lo, hi = m["interval_95_kg"]
@@ -279,7 +278,7 @@ def calibrate_longitudinal(trips: tuple[Path, ...], masses: Path, config: str | 
                            hidden: str, as_json: bool) -> None:
     """Fit the longitudinal force model on TRIPS of known mass; write a model folder that
     `longitudinal` pipeline steps load with `model: <folder>`."""
-    from .longitudinal.calibration_job import calibrate_logs
+    from .jobs.calibrate import calibrate_logs
 
     try:
         layers = tuple(int(x) for x in hidden.split(",") if x.strip())
@@ -301,6 +300,9 @@ def calibrate_longitudinal(trips: tuple[Path, ...], masses: Path, config: str | 
     click.echo(f"wrote {meta['model']}")
 
 
+_TS = TrainSettings()  # train-terrain's defaults live in terrain/settings.py
+
+
 @cli.command("train-terrain")
 @click.argument("folder", type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (vehicle quarter car, channels).")
@@ -308,16 +310,17 @@ def calibrate_longitudinal(trips: tuple[Path, ...], masses: Path, config: str | 
               help="Model folder to write (model.json, model.pkl).")
 @click.option("--channel", "channels", multiple=True, help="Wheel-carrier accelerometer channel (repeatable: "
               "features averaged over the wheels; default: all four accel_z_fl/fr/rl/rr).")
-@click.option("--rate", "rate_hz", type=float, default=500.0, show_default=True,
+@click.option("--rate", "rate_hz", type=float, default=_TS.rate_hz, show_default=True,
               help="Rate the accelerometer is read at [Hz].")
-@click.option("--segment-m", type=float, default=8.0, show_default=True, help="Segment length [m] (the paper: 4).")
-@click.option("--overlap", type=float, default=0.0, show_default=True, help="Segment overlap (0-0.9).")
-@click.option("--max-speed", "max_speed_mps", type=float, default=33.0, show_default=True,
+@click.option("--segment-m", type=float, default=_TS.segment_m, show_default=True,
+              help="Segment length [m] (the paper: 4).")
+@click.option("--overlap", type=float, default=_TS.overlap, show_default=True, help="Segment overlap (0-0.9).")
+@click.option("--max-speed", "max_speed_mps", type=float, default=_TS.max_speed_mps, show_default=True,
               help="Top speed the model must handle [m/s]; sets the feature band.")
 @click.option("--no-impulses", is_flag=True, help="Do not cut impulses out of the profile.")
-@click.option("--threshold", type=float, default=0.65, show_default=True, help="Probability below which a "
-              "segment is 'unknown'.")
-@click.option("--folds", type=int, default=5, show_default=True, help="Cross-validation folds.")
+@click.option("--threshold", type=float, default=_TS.threshold, show_default=True, help="Probability below "
+              "which a segment is 'unknown'.")
+@click.option("--folds", type=int, default=_TS.folds, show_default=True, help="Cross-validation folds.")
 @click.option("--exclude", multiple=True, help="A label to leave out of training (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print the training report as JSON.")
 def train_terrain(folder: Path, config: str | None, out_dir: Path, channels: tuple[str, ...], rate_hz: float,
@@ -326,15 +329,13 @@ def train_terrain(folder: Path, config: str | None, out_dir: Path, channels: tup
                   exclude: tuple[str, ...], as_json: bool) -> None:
     """Train a terrain classifier on the logs of FOLDER and its labels.csv
     (file,t_start,t_end,label; seconds since each log's first frame)."""
-    from .terrain.training import TrainSettings, train_terrain as train
+    from .terrain.training import train_terrain as train
 
     if not 0 <= overlap < 0.95:
         raise ConfigError("--overlap must be in [0, 0.95)")
     if folds < 2:
         raise ConfigError("--folds must be >= 2")
     cfg = _load(config)
-    from .terrain.training import WHEELS
-
     ts = TrainSettings(list(channels) or list(WHEELS), rate_hz, segment_m, overlap, max_speed_mps=max_speed_mps, impulses=not no_impulses,
                        threshold=threshold, folds=folds, exclude=list(exclude))
     with _progress("reading logs", True) as p_logs, _progress("grid search", True) as p_fit:
@@ -374,15 +375,15 @@ def _print_training(r: dict) -> None:
 def classify(log_file: Path, model_dir: Path, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None,
              as_json: bool) -> None:
     """Classify the terrain along LOG: OUTDIR/terrain.csv and OUTDIR/impulses.csv."""
+    from .jobs.classify import classify_log
     from .report.outputs import write_terrain
-    from .terrain.step import TerrainStep, run_terrain
 
     cfg = _load(config)
     out_dir = out_dir or Path("out") / log_file.name.split(".")[0]
     with _status() as status:
         if status is not None:
             status("classifying terrain")
-        res = run_terrain(log_file, cfg, TerrainStep(model=str(model_dir)), None, list(dbc))
+        res = classify_log(log_file, model_dir, cfg, list(dbc))
     files = write_terrain(out_dir, res)
     if as_json:
         click.echo(json.dumps(res.summary, indent=2))

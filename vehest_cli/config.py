@@ -2,15 +2,22 @@
 
 Layout (``../shared/docs/DESIGN.md`` section 2)::
 
-    vehicle:   free-form vehicle parameters (validated by the steps that use them)
+    vehicle:   vehicle parameters, typed (``vehicles.py``): a preset merged under your values
     sources:   dbc files, MCAP time base, bus filter, J1939 matching
     channels:  canonical name -> {signal: MSG.SIG [, bus: N]} | {topic: /t, field: a.b.z}
     resample:  rate_hz, max_gap_s
     pipeline:  ordered steps (used by ``vehest estimate``)
     outputs:   writer options
 
-Paths inside the file are relative to the file.  Errors name the key path, e.g.
-``resample.rate_hz: Input should be greater than 0``.  Unknown keys are errors (typos).
+Paths inside the file are relative to the file, resolved once at load (``sources.dbc`` here;
+the model folders of pipeline steps when the pipeline is parsed, against ``Config.base_dir``).
+Errors name the key path, e.g. ``resample.rate_hz: Input should be greater than 0``.  Unknown
+keys are errors naming the closest valid key (typos).  The ``pipeline:`` steps are validated
+by the steps' own option models (``pipeline.parse_pipeline``), which sit above this module:
+``jobs/configs.py`` loads a config and parses its pipeline once, for every command.
+
+A command-line option that stands in for a config value goes through :meth:`Config.with_overrides`,
+so it is validated like the file (``--rate 0`` is refused as ``resample.rate_hz`` would be).
 """
 
 from __future__ import annotations
@@ -19,10 +26,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from .channels import CANONICAL, canonical, unit_conversion
 from .errors import ConfigError
+from .vehicles import VehicleConfig, closest_key
 
 
 class _Strict(BaseModel):
@@ -73,13 +81,14 @@ class Outputs(_Strict):
 
 
 class Config(_Strict):
-    vehicle: dict[str, Any] = Field(default_factory=dict)
+    vehicle: VehicleConfig = Field(default_factory=VehicleConfig)
     sources: Sources = Field(default_factory=Sources)
     channels: dict[str, ChannelMap] = Field(default_factory=dict)
     resample: Resample = Field(default_factory=Resample)
     pipeline: list[dict[str, Any]] | None = None
     outputs: Outputs = Field(default_factory=Outputs)
     path: Path | None = Field(None, exclude=True, description="where the config was loaded from")
+    _planned: Any = PrivateAttr(None)  # the parsed pipeline, set once by pipeline.parse_pipeline
 
     @field_validator("channels")
     @classmethod
@@ -93,12 +102,50 @@ class Config(_Strict):
                 unit_conversion(mapping.unit, ch.unit)
         return value
 
+    @property
+    def base_dir(self) -> Path | None:
+        """The folder relative paths in the file refer to (``None``: built in, or from a dict)."""
+        return self.path.parent if self.path else None
+
+    def with_overrides(self, changes: dict, source: str = "command line") -> "Config":
+        """A new config with ``changes`` (nested sections) merged in and validated again."""
+        raw = _merge(self.model_dump(exclude={"path"}, exclude_unset=True, by_alias=False), changes)
+        try:
+            cfg = Config.model_validate(raw)
+        except ValidationError as exc:
+            raise ConfigError(_format_validation_error(exc, source)) from None
+        cfg.path = self.path
+        return cfg
+
+
+def _merge(base: dict, changes: dict) -> dict:
+    out = dict(base)
+    for k, v in changes.items():
+        out[k] = _merge(out.get(k) or {}, v) if isinstance(v, dict) else v
+    return out
+
+
+def _fields_at(model: type[BaseModel] | None, loc: tuple) -> list[str]:
+    """The field names of the model that ``loc`` (a validation error's path) points into."""
+    for part in loc[:-1]:
+        if model is None or isinstance(part, int):
+            continue
+        f = model.model_fields.get(str(part))
+        if f is None:
+            return []
+        ann = f.annotation
+        args = getattr(ann, "__args__", ()) or ()
+        model = next((a for a in (ann, *args) if isinstance(a, type) and issubclass(a, BaseModel)), None)
+    return list(model.model_fields) if model is not None else []
+
 
 def _format_validation_error(exc: ValidationError, source: str) -> str:
     lines = []
     for err in exc.errors():
         loc = ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in err["loc"]).replace(".[", "[")
         msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden" and err["loc"]:
+            msg = f"unknown key{closest_key(err['loc'][-1], _fields_at(Config, err['loc']))}"
         got = err.get("input")
         got_s = f", got {got!r}" if not isinstance(got, (dict, list)) and err["type"] != "missing" else ""
         lines.append(f"{source}: {loc or '(top level)'}: {msg}{got_s}")
@@ -120,13 +167,6 @@ def config_from_dict(raw: Any, source: str = "config", base_dir: Path | None = N
     for p in cfg.sources.dbc:
         if not p.is_file():
             raise ConfigError(f"{source}: sources.dbc: file not found: {p}")
-    if cfg.pipeline is not None:  # each step against its own schema, now (priors included)
-        from .pipeline import parse_pipeline
-
-        try:
-            parse_pipeline(cfg, [])
-        except ConfigError as exc:
-            raise ConfigError(f"{source}: {exc}") from None
     return cfg
 
 

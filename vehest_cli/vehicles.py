@@ -1,17 +1,26 @@
-"""Vehicle presets: what the estimators know of each vehicle (spec-sheet values; the simulator
-keeps its own in ``sim/vehicle.py``), and the merge of a preset with ``vehicle:`` overrides.
+"""The ``vehicle:`` section, typed: presets (what the estimators know of each vehicle, from
+spec sheets; the simulator keeps its own in ``sim/vehicle.py``) merged under the config's
+values at load, every key validated, every unit in its key's name.
 
 Ride (Pence et al.): spring rates per corner, wheelbase, c.g. position, pitch radius of
 gyration, unsprung mass, sprung-mass and damping priors.  Powertrain (Randon et al.): wheel
 radius, gear ratios, final drive, driveline efficiency, wheel and engine inertia, CdA,
 rolling resistance, nominal total mass (for plausibility checks).  Terrain (Ward and
 Iagnemma): the quarter car of one corner.
+
+A preset is merged key by key (a ``prior:`` or ``quarter_car:`` given in the config replaces
+the preset's whole block).  An unknown key is an error naming the closest valid one.
 """
 
 from __future__ import annotations
 
-from .config import Config
+import difflib
+from typing import Any
+
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
+
 from .errors import ConfigError
+from .models.base_excitation import DEFAULT_PRIOR, Prior, RideGeometry
 
 _SEDAN_POWERTRAIN = {"wheel_radius_m": 0.315, "gear_ratios": [3.58, 2.02, 1.35, 1.03, 0.81, 0.67],
                      "final_drive": 3.91, "driveline_efficiency": 0.92, "wheel_inertia_kgm2": 4.4,
@@ -20,13 +29,15 @@ _SEDAN_POWERTRAIN = {"wheel_radius_m": 0.315, "gear_ratios": [3.58, 2.02, 1.35, 
 VEHICLE_PRESETS = {
     "altima": {"spring_front_npm": 41_800.0, "spring_rear_npm": 31_700.0, "wheelbase_m": 2.59,
                "cg_to_front_m": 2.59 * 0.38, "pitch_gyration_m": 1.2, "unsprung_mass_kg": 164.0,
-               "prior": {"mass_mean": 1400.0, "mass_spread": 700.0, "damping_mean": 8000.0, "damping_spread": 7500.0},
+               "prior": {"mass_mean_kg": 1400.0, "mass_spread_kg": 700.0, "damping_mean_nspm": 8000.0,
+                         "damping_spread_nspm": 7500.0},
                **_SEDAN_POWERTRAIN, "nominal_total_mass_kg": 1460.0,
                "quarter_car": {"sprung_kg": 324.0, "unsprung_kg": 41.0, "spring_npm": 36_750.0,
                                "damper_nspm": 2_850.0, "tyre_npm": 220_000.0, "tyre_damping_nspm": 150.0}},
     "bmw325": {"spring_front_npm": 25_000.0, "spring_rear_npm": 25_000.0, "wheelbase_m": 2.57,
                "cg_to_front_m": 1.25, "pitch_gyration_m": 1.2, "unsprung_mass_kg": 130.0,
-               "prior": {"mass_mean": 1300.0, "mass_spread": 650.0, "damping_mean": 5000.0, "damping_spread": 4500.0},
+               "prior": {"mass_mean_kg": 1300.0, "mass_spread_kg": 650.0, "damping_mean_nspm": 5000.0,
+                         "damping_spread_nspm": 4500.0},
                **_SEDAN_POWERTRAIN, "wheel_radius_m": 0.30, "gear_ratios": [3.83, 2.20, 1.40, 1.00, 0.81],
                "final_drive": 3.73, "nominal_total_mass_kg": 1430.0,
                # Ward and Iagnemma's m_s, m_us, B_t; the paper lost K_s, K_t, B_s (typical values)
@@ -34,8 +45,8 @@ VEHICLE_PRESETS = {
                                "damper_nspm": 1_800.0, "tyre_npm": 200_000.0, "tyre_damping_nspm": 50.0}},
     "light_truck": {"spring_front_npm": 75_000.0, "spring_rear_npm": 110_000.0, "wheelbase_m": 3.45,
                     "cg_to_front_m": 1.6, "pitch_gyration_m": 1.5, "unsprung_mass_kg": 330.0,
-                    "prior": {"mass_mean": 2600.0, "mass_spread": 1300.0, "damping_mean": 12000.0,
-                              "damping_spread": 11000.0},
+                    "prior": {"mass_mean_kg": 2600.0, "mass_spread_kg": 1300.0, "damping_mean_nspm": 12000.0,
+                              "damping_spread_nspm": 11000.0},
                     **_SEDAN_POWERTRAIN, "wheel_radius_m": 0.36, "gear_ratios": [4.7, 2.6, 1.6, 1.15, 0.9, 0.75],
                     "final_drive": 3.9, "cda_m2": 1.9, "rolling_resistance": 0.012, "nominal_total_mass_kg": 2630.0,
                     "quarter_car": {"sprung_kg": 575.0, "unsprung_kg": 82.0, "spring_npm": 92_500.0,
@@ -43,12 +54,125 @@ VEHICLE_PRESETS = {
 }
 
 
-def vehicle_params(cfg: Config) -> dict:
-    """``vehicle:`` merged over its preset (``vehicle.preset``), unvalidated."""
-    v = dict(cfg.vehicle)
-    name = v.pop("preset", None)
-    if name and name not in VEHICLE_PRESETS:
-        raise ConfigError(f"vehicle.preset: unknown '{name}' (known: {', '.join(VEHICLE_PRESETS)})")
-    base = dict(VEHICLE_PRESETS.get(name, {})) if name else {}
-    base.update(v)
-    return base
+def closest_key(name: str, valid) -> str:
+    """`` (did you mean X?)`` for the valid key closest to ``name``, or ``''``."""
+    close = difflib.get_close_matches(str(name), list(valid), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, raw: Any) -> Any:
+        """Unknown keys name the closest valid one (pydantic's own message does not)."""
+        if isinstance(raw, dict):
+            valid = set()
+            for name, f in cls.model_fields.items():
+                valid.add(name)
+                if isinstance(f.validation_alias, AliasChoices):
+                    valid.update(a for a in f.validation_alias.choices if isinstance(a, str))
+            for key in raw:
+                if key not in valid:
+                    raise ValueError(f"unknown key '{key}'{closest_key(key, sorted(cls.model_fields))}")
+        return raw
+
+
+class RidePrior(_Strict):
+    """Uniform prior of the sprung-mass estimators: ``mean +- spread`` (the pre-unit spellings
+    ``mass_mean``, ``mass_spread``, ``damping_mean``, ``damping_spread`` are accepted)."""
+
+    mass_mean_kg: float = Field(validation_alias=AliasChoices("mass_mean_kg", "mass_mean"))
+    mass_spread_kg: float = Field(gt=0, validation_alias=AliasChoices("mass_spread_kg", "mass_spread"))
+    damping_mean_nspm: float = Field(validation_alias=AliasChoices("damping_mean_nspm", "damping_mean"))
+    damping_spread_nspm: float = Field(gt=0, validation_alias=AliasChoices("damping_spread_nspm", "damping_spread"))
+
+    @model_validator(mode="after")
+    def _positive(self):
+        if self.mass_mean_kg - self.mass_spread_kg <= 0:
+            raise ValueError("mass_mean_kg - mass_spread_kg must be > 0 (a lower bound <= 0 makes the PC system "
+                             "unstable)")
+        if self.damping_mean_nspm - self.damping_spread_nspm <= 0:
+            raise ValueError("damping_mean_nspm - damping_spread_nspm must be > 0")
+        return self
+
+    def prior(self) -> Prior:
+        return Prior(self.mass_mean_kg, self.mass_spread_kg, self.damping_mean_nspm, self.damping_spread_nspm)
+
+
+class QuarterCarParams(_Strict):
+    """One corner for the terrain chain's inverse quarter car."""
+
+    sprung_kg: float = Field(gt=0)
+    unsprung_kg: float = Field(gt=0)
+    spring_npm: float = Field(gt=0)
+    damper_nspm: float = Field(gt=0)
+    tyre_npm: float = Field(gt=0)
+    tyre_damping_nspm: float = Field(ge=0)
+
+
+class VehicleConfig(_Strict):
+    """``vehicle:``; every value optional here, each estimator says what it lacks."""
+
+    preset: str | None = Field(None, description="altima | bmw325 | light_truck: spec-sheet values under yours")
+    # ride (Pence et al.)
+    spring_front_npm: float | None = Field(None, gt=0, description="spring rate per front corner")
+    spring_rear_npm: float | None = Field(None, gt=0, description="spring rate per rear corner")
+    wheelbase_m: float | None = Field(None, gt=0)
+    cg_to_front_m: float | None = Field(None, gt=0, description="c.g. behind the front axle")
+    pitch_gyration_m: float = Field(1.2, gt=0, description="pitch radius of gyration")
+    unsprung_mass_kg: float = Field(0.0, ge=0, description="added to the sprung mass for the total")
+    prior: RidePrior | None = None
+    # powertrain (Randon et al.)
+    wheel_radius_m: float | None = Field(None, gt=0)
+    gear_ratios: list[float] | None = None
+    final_drive: float | None = Field(None, gt=0)
+    driveline_efficiency: float | None = Field(None, gt=0, le=1)
+    wheel_inertia_kgm2: float | None = Field(None, ge=0)
+    engine_inertia_kgm2: float | None = Field(None, ge=0)
+    cda_m2: float | None = Field(None, ge=0)
+    rolling_resistance: float | None = Field(None, ge=0)
+    rotating_mass_kg: float | None = Field(None, ge=0)
+    air_density_kgpm3: float | None = Field(None, gt=0, validation_alias=AliasChoices("air_density_kgpm3",
+                                                                                         "air_density"))
+    nominal_total_mass_kg: float | None = Field(None, gt=0)
+    # terrain (Ward and Iagnemma)
+    quarter_car: QuarterCarParams | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _resolve_preset(cls, raw: Any) -> Any:
+        if not isinstance(raw, dict) or not raw.get("preset"):
+            return raw
+        name = raw["preset"]
+        if name not in VEHICLE_PRESETS:
+            raise ValueError(f"preset: unknown '{name}'{closest_key(name, VEHICLE_PRESETS)} "
+                             f"(known: {', '.join(VEHICLE_PRESETS)})")
+        return {**VEHICLE_PRESETS[name], **raw}
+
+    def ride_geometry(self) -> RideGeometry:
+        need = ("spring_front_npm", "spring_rear_npm", "wheelbase_m", "cg_to_front_m")
+        missing = [k for k in need if getattr(self, k) is None]
+        if missing:
+            raise ConfigError(f"vehicle: missing {', '.join(missing)} (or set vehicle.preset: "
+                              f"{' | '.join(VEHICLE_PRESETS)})")
+        return RideGeometry(self.spring_front_npm, self.spring_rear_npm, self.cg_to_front_m, self.wheelbase_m,
+                            self.pitch_gyration_m)
+
+    def ride_prior(self) -> Prior:
+        """The vehicle's prior, else the estimators' default (``models/base_excitation.py``)."""
+        return self.prior.prior() if self.prior is not None else DEFAULT_PRIOR
+
+    def params(self) -> dict:
+        """The values set (preset and overrides) as a plain dict, for the powertrain and
+        terrain builders; ``air_density`` under the force model's own name."""
+        out = self.model_dump(exclude_none=True, exclude={"preset"})
+        if "air_density_kgpm3" in out:
+            out["air_density"] = out.pop("air_density_kgpm3")
+        return out
+
+
+def vehicle_params(cfg) -> dict:
+    """``vehicle:`` (already merged over its preset at load) as a plain dict."""
+    return cfg.vehicle.params()

@@ -37,18 +37,28 @@ def config_hash(cfg) -> str:
     h = hashlib.sha256(cfg.model_dump_json().encode())
     for p in cfg.sources.dbc:
         h.update(Path(p).read_bytes())
-    base = cfg.path.parent if cfg.path else Path.cwd()
-    for step in cfg.pipeline or []:
-        body = step.get("terrain") if isinstance(step, dict) and "terrain" in step else step
-        model = body.get("model") if isinstance(body, dict) else None
-        if model and model != "physical":
-            mj = (base / model / "model.json") if not Path(model).is_absolute() else Path(model) / "model.json"
-            if mj.exists():
-                h.update(mj.read_bytes())
+    for folder in model_folders(cfg):
+        mj = folder / "model.json"
+        if mj.exists():
+            h.update(mj.read_bytes())
     from .. import __version__
 
     h.update(__version__.encode())
     return h.hexdigest()
+
+
+def model_folders(cfg) -> list[Path]:
+    """The model folders the config's pipeline loads (paths resolved when it was parsed)."""
+    from ..pipeline import parse_pipeline
+
+    if cfg.pipeline is None:
+        return []
+    out = []
+    for ps in parse_pipeline(cfg):
+        model = getattr(ps.options, "model", None)
+        if model and model != "physical":
+            out.append(Path(model))
+    return out
 
 
 class Manifest:

@@ -61,9 +61,9 @@ def _warm_imports() -> None:
     import matplotlib.pyplot  # noqa: F401
     import sklearn.svm  # noqa: F401
 
-    from .. import estimate  # noqa: F401
+    from ..jobs import estimate  # noqa: F401
     from ..report import html  # noqa: F401
-    from ..terrain import step  # noqa: F401
+    from ..steps import terrain  # noqa: F401
 
 
 def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]]):
@@ -127,7 +127,7 @@ def _log_hash(job: TripJob, man: Manifest, key: str) -> tuple[str | None, dict, 
 
 def run_batch(inputs: list[str], config_path: str | None, out_dir: Path, opts: BatchOptions, progress=None,
               echo=print) -> BatchReport:
-    from ..cli import _load
+    from ..jobs.configs import load as _load
 
     t0 = time.perf_counter()
     cfg = _load(config_path)  # a bad config stops the run before any trip (exit 2)

@@ -66,9 +66,9 @@ def process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: 
 
 
 def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: str) -> dict:
-    from ..cli import _load
+    from ..jobs.configs import load as _load
     from ..errors import VehestError
-    from ..estimate import estimate_trip
+    from ..jobs.estimate import estimate_trip
 
     t0 = time.perf_counter()
     out_root = Path(out_root)

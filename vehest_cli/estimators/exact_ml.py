@@ -19,8 +19,7 @@ import numpy as np
 
 from ..models.base_excitation import MODELS, RideGeometry
 from ..models.discretize import foh
-from .base import EstimateResult
-from .pc_ml import Prior, _result
+from .base import EstimateResult, Prior, TraceRecorder, sprung_result
 
 
 def _discretize_many(mats, dt: float):
@@ -56,7 +55,7 @@ class ExactMlEstimator:
         n_used = 0
         x = np.zeros((G, ns))
         run_len = 0
-        block = max(1, int(round(self.report_s * fs_hz)))
+        trace = TraceRecorder(fs_hz, self.report_s)
         out_t, out_J, out_n = [], [], []
         AdT = np.transpose(Ad, (0, 2, 1))
         for k in range(len(t)):
@@ -71,7 +70,7 @@ class ExactMlEstimator:
                     n_used += 1
                 x = np.einsum("gi,gij->gj", x, AdT) + Bd @ u[k]
                 run_len += 1
-            if report and (k + 1) % block == 0 and n_used >= 50:
+            if report and trace.due(k) and n_used >= 50:
                 out_t.append(t[k])
                 out_J.append(J.copy())
                 out_n.append(n_used)
@@ -100,11 +99,12 @@ class ExactMlEstimator:
             m, c, sd = _refine(J.reshape(fm.size, fc.size), fm, fc, n_used)
             tr_m[-1], tr_c[-1], tr_sd[-1] = m, c, sd
             notes.append("refined on a 21 x 11 grid")
+        trace = TraceRecorder(fs_hz, self.report_s)
+        for point in zip(tr_t, tr_m, tr_sd, tr_c):
+            trace.add(*point[:3], damping=point[3])
         valid = ~np.isnan(u).any(axis=1)
         excitation = float(np.sqrt(np.nanmean(u[valid, 0] ** 2))) if valid.any() else 0.0
-        return _result(name, np.array(tr_t), np.array(tr_m), np.array(tr_sd), np.array(tr_c), excitation,
-                       self.min_excitation, self.max_relative_std, notes)
-
+        return sprung_result(name, trace, excitation, self.min_excitation, self.max_relative_std, notes)
 
 def _refine(J: np.ndarray, masses: np.ndarray, damps: np.ndarray, n: int) -> tuple[float, float, float]:
     i, j = np.unravel_index(int(np.argmin(J)), J.shape)

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.base_excitation import RideGeometry
-from .base import EstimateResult, converged_flag, time_to_stay_within
+from ..flags import Flag
+from .base import DEFAULT_PRIOR, EstimateResult, TraceRecorder, converged_flag, time_to_stay_within
 
 
 def fx(x, dt, u=(0.0, 0.0)):
@@ -98,12 +99,12 @@ def step(f, kind: str, dt: float, u_prev: float | None, u_k: float, y_k: float |
 class KalmanEstimator:
     geometry: RideGeometry
     kind: str = "ekf"  # or "ukf"
-    mass0: float = 1400.0
-    damping0: float = 6000.0
-    r: float = 0.2  # measurement noise variance [(m/s^2)^2]; model error counts here too
+    mass0_kg: float = DEFAULT_PRIOR.mass_mean
+    damping0_nspm: float = DEFAULT_PRIOR.damping_mean
+    r_m2ps4: float = 0.2  # measurement noise variance [(m/s^2)^2]; model error counts here too
     q_state: float = 1e-6
-    q_param: float = 1e-5  # relative random-walk variance per second
-    p_param: float = 0.02  # initial relative std of the parameters: larger ones diverged on the
+    q_param_rel_per_s: float = 1e-5  # relative random-walk variance of the parameters per second
+    p_param_rel: float = 0.02  # initial relative std of the parameters: larger ones diverged on the
     #                        full car's data (the first innovations drive K/m negative)
     report_s: float = 1.0
     min_excitation: float = 0.05
@@ -112,9 +113,9 @@ class KalmanEstimator:
         from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
         K = self.geometry.K
-        x0 = np.array([0.0, 0.0, K / self.mass0, self.damping0 / self.mass0])
-        P0 = np.diag([1e-4, 1e-2, (self.p_param * x0[2]) ** 2, (self.p_param * x0[3]) ** 2])
-        Q = np.diag([self.q_state, self.q_state, self.q_param * x0[2] ** 2 * dt, self.q_param * x0[3] ** 2 * dt])
+        x0 = np.array([0.0, 0.0, K / self.mass0_kg, self.damping0_nspm / self.mass0_kg])
+        P0 = np.diag([1e-4, 1e-2, (self.p_param_rel * x0[2]) ** 2, (self.p_param_rel * x0[3]) ** 2])
+        Q = np.diag([self.q_state, self.q_state, self.q_param_rel_per_s * x0[2] ** 2 * dt, self.q_param_rel_per_s * x0[3] ** 2 * dt])
         if self.kind == "ekf":
             f = ExtendedKalmanFilter(dim_x=4, dim_z=1)
         else:
@@ -123,15 +124,14 @@ class KalmanEstimator:
         f.x = x0.copy()
         f.P = P0
         f.Q = Q
-        f.R = np.array([[self.r]])
+        f.R = np.array([[self.r_m2ps4]])
         return f, x0, P0
 
     def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float,
             exclude: np.ndarray | None = None) -> EstimateResult:
         dt = 1.0 / fs_hz
         f, x0, P0 = self._filter(dt)
-        block = max(1, int(round(self.report_s * fs_hz)))
-        tr_t, tr_m, tr_c, tr_sd = [], [], [], []
+        trace = TraceRecorder(fs_hz, self.report_s)
         K = self.geometry.K
         n_ok = 0
         u_prev = None  # the previous sample's input; None after a gap
@@ -144,24 +144,29 @@ class KalmanEstimator:
                 step(f, self.kind, dt, u_prev, u[k], None if skip else y[k])
                 u_prev = u[k]
                 n_ok += 1
-            if (k + 1) % block == 0 and n_ok >= 50:
+            if trace.due(k) and n_ok >= 50:
                 p1, p2 = f.x[2], f.x[3]
                 m = K / p1 if p1 > 0 else np.nan
-                tr_t.append(t[k])
-                tr_m.append(m)
-                tr_c.append(p2 * m)
-                tr_sd.append(abs(K / p1 ** 2) * np.sqrt(max(f.P[2, 2], 0.0)) if p1 > 0 else np.nan)
-        t_arr, m_arr, sd_arr, c_arr = map(np.array, (tr_t, tr_m, tr_sd, tr_c))
+                trace.add(t[k], m, abs(K / p1 ** 2) * np.sqrt(max(f.P[2, 2], 0.0)) if p1 > 0 else np.nan,
+                          damping=p2 * m)
+        t_arr, m_arr, sd_arr, ex = trace.arrays()
+        c_arr = ex.get("damping", np.empty(0))
         excitation = float(np.sqrt(np.nanmean(np.asarray(u) ** 2))) if np.isfinite(u).any() else 0.0
-        notes = [f"{self.kind.upper()} (filterpy): r = {self.r:g}, q_param = {self.q_param:g}"]
-        diverged = m_arr.size > 0 and not (0.2 * self.mass0 < m_arr[-1] < 5.0 * self.mass0)
+        notes = [f"{self.kind.upper()} (filterpy): r = {self.r_m2ps4:g}, q_param = {self.q_param_rel_per_s:g}"]
+        res = EstimateResult(name=self.kind, quantity="sprung_mass", trace_t=t_arr, trace_value=m_arr,
+                             trace_std=sd_arr, excitation=excitation, notes=notes)
+        diverged = m_arr.size > 0 and not (0.2 * self.mass0_kg < m_arr[-1] < 5.0 * self.mass0_kg)
         if diverged:
-            notes.append(f"diverged (final {m_arr[-1]:.3g} kg, outside 0.2-5 x the initial {self.mass0:g} kg): "
-                         "tune r and q_param")
+            res.flag(Flag.DIVERGED, f"diverged (final {m_arr[-1]:.3g} kg, outside 0.2-5 x the initial "
+                     f"{self.mass0_kg:g} kg): tune r and q_param")
         if m_arr.size == 0 or not np.isfinite(m_arr[-1]) or excitation < self.min_excitation or diverged:
-            return EstimateResult(self.kind, "sprung_mass", t_arr, m_arr, sd_arr, None, None, False, None,
-                                  excitation, True, notes=notes + ["insufficient excitation or diverged: no estimate"])
+            res.insufficient_excitation = True
+            if not diverged:
+                res.flag(Flag.INSUFFICIENT_EXCITATION)
+            res.notes.append("insufficient excitation or diverged: no estimate")
+            return res
         value = float(m_arr[-1])
-        return EstimateResult(self.kind, "sprung_mass", t_arr, m_arr, sd_arr, value, float(sd_arr[-1]),
-                              converged_flag(t_arr, m_arr), time_to_stay_within(t_arr, m_arr, value), excitation,
-                              extras={"damping": c_arr}, final_extras={"damping_nspm": float(c_arr[-1])}, notes=notes)
+        res.value, res.std = value, float(sd_arr[-1])
+        res.converged, res.time_to_converge_s = converged_flag(t_arr, m_arr), time_to_stay_within(t_arr, m_arr, value)
+        res.extras, res.final_extras = {"damping": c_arr}, {"damping_nspm": float(c_arr[-1])}
+        return res

@@ -36,22 +36,7 @@ from numpy.polynomial import legendre
 from ..errors import ConfigError
 from ..models.base_excitation import MODELS, RideGeometry
 from ..models.discretize import foh
-from .base import EstimateResult, converged_flag, time_to_stay_within
-
-
-@dataclass(frozen=True)
-class Prior:
-    mass_mean: float = 1400.0
-    mass_spread: float = 700.0  # half-width of the uniform prior
-    damping_mean: float = 6000.0
-    damping_spread: float = 5500.0
-
-    def check(self) -> None:
-        if self.mass_mean - self.mass_spread <= 0 or self.damping_mean - self.damping_spread <= 0:
-            raise ConfigError("prior lower bounds must be > 0 (mass_mean - mass_spread and "
-                              "damping_mean - damping_spread): the expanded system may be unstable")
-        if self.mass_spread <= 0 or self.damping_spread <= 0:
-            raise ConfigError("prior spreads must be > 0")
+from .base import EstimateResult, Prior, TraceRecorder, sprung_result
 
 
 def multi_indices(p: int) -> list[tuple[int, int]]:
@@ -202,30 +187,30 @@ class PcMlEstimator:
         if exclude is not None:
             use &= ~exclude
         grid = CostGrid(self.p)
-        # recursive sums, reported every report_s
-        block = max(1, int(round(self.report_s * fs_hz)))
+        # recursive sums, reported every report_s (and at the last sample)
+        trace = TraceRecorder(fs_hz, self.report_s)
         r, s, S, n_used = 0.0, np.zeros(N), np.zeros((N, N)), 0
-        tr_t, tr_m, tr_c, tr_sd = [], [], [], []
         prior = self.prior
-        for k0 in range(0, len(t), block):
-            sel = use[k0:k0 + block]
+        k0 = 0
+        for k_end in trace.ends(len(t), partial=True) + 1:
+            sel = use[k0:k_end]
             if sel.any():
-                cb = c[k0:k0 + block][sel]
-                yb = y[k0:k0 + block][sel]
+                cb = c[k0:k_end][sel]
+                yb = y[k0:k_end][sel]
                 r += float(yb @ yb)
                 s += cb.T @ yb
                 S += cb.T @ cb
                 n_used += int(sel.sum())
+            k0 = k_end
             if n_used < 50:
                 continue
             x1, x2, jmin = grid.argmin(r, s, S)
-            tr_t.append(t[min(k0 + block, len(t)) - 1])
-            tr_m.append(prior.mass_mean + prior.mass_spread * x1)
-            tr_c.append(prior.damping_mean + prior.damping_spread * x2)
-            tr_sd.append(self._std(grid, r, s, S, x1, x2, jmin, n_used))
+            trace.add(t[k_end - 1], prior.mass_mean + prior.mass_spread * x1,
+                      self._std(grid, r, s, S, x1, x2, jmin, n_used),
+                      damping=prior.damping_mean + prior.damping_spread * x2)
         excitation = float(np.sqrt(np.nanmean(u[use, 0] ** 2))) if use.any() else 0.0
-        return _result(name, np.array(tr_t), np.array(tr_m), np.array(tr_sd), np.array(tr_c), excitation,
-                       self.min_excitation, self.max_relative_std, [f"PC order p={self.p}, model order {self.order}"])
+        return sprung_result(name, trace, excitation, self.min_excitation, self.max_relative_std,
+                             [f"PC order p={self.p}, model order {self.order}"])
 
     def _std(self, grid, r, s, S, x1, x2, jmin, n):
         try:
@@ -237,17 +222,3 @@ class PcMlEstimator:
             return float("nan")
 
 
-def _result(name, t, m, sd, c, excitation, min_excitation, max_rel_std, notes) -> EstimateResult:
-    if m.size == 0:
-        return EstimateResult(name, "sprung_mass", t, m, sd, None, None, False, None, excitation, True,
-                              notes=notes + ["insufficient excitation: no usable data"])
-    value, std = float(m[-1]), float(sd[-1])
-    poor = excitation < min_excitation or not np.isfinite(std) or std > max_rel_std * abs(value)
-    if poor:
-        notes = notes + [f"insufficient excitation (input rms {excitation:.3f} m/s^2, "
-                         f"relative std {std / abs(value) if value else float('inf'):.2f}): no estimate"]
-    return EstimateResult(
-        name, "sprung_mass", t, m, sd, None if poor else value, None if poor else std,
-        converged=(not poor) and converged_flag(t, m), time_to_converge_s=None if poor else time_to_stay_within(t, m, value),
-        excitation=excitation, insufficient_excitation=poor, extras={"damping": c},
-        final_extras={"damping_nspm": float(c[-1])} if c.size else {}, notes=notes)

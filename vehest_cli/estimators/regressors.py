@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.base_excitation import RideGeometry
-from .base import EstimateResult, converged_flag, time_to_stay_within
+from ..flags import Flag
+from .base import DEFAULT_PRIOR, EstimateResult, TraceRecorder, converged_flag, time_to_stay_within
 
 
 def lambda_filters(fs_hz: float, w: float, zeta: float):
@@ -122,12 +123,12 @@ def rtls_vectorized(phi: np.ndarray, y: np.ndarray, lam: float, scale: np.ndarra
 @dataclass
 class RegressorEstimator:
     geometry: RideGeometry
-    method: str = "rls"  # or "rtls"
-    w: float = 9.0  # rad/s
+    kind: str = "rls"  # or "rtls"
+    w_radps: float = 9.0  # the Lambda filter's natural frequency
     zeta: float = 0.7
     forgetting: float = 1.0
-    mass0: float = 1400.0
-    damping0: float = 6000.0
+    mass0_kg: float = DEFAULT_PRIOR.mass_mean
+    damping0_nspm: float = DEFAULT_PRIOR.damping_mean
     p0: float = 1e6
     report_s: float = 1.0
     scale_s: float = 10.0
@@ -135,12 +136,12 @@ class RegressorEstimator:
 
     def run(self, t: np.ndarray, a_u: np.ndarray, a_s: np.ndarray, fs_hz: float,
             exclude: np.ndarray | None = None) -> EstimateResult:
-        phi, y = regressors(a_s, a_u, self.geometry.K, fs_hz, self.w, self.zeta)
+        phi, y = regressors(a_s, a_u, self.geometry.K, fs_hz, self.w_radps, self.zeta)
         if exclude is not None:  # filtered through, left out of the sums
             phi[exclude] = np.nan
             y[exclude] = np.nan
-        if self.method == "rls":
-            th, cov, n_ok = rls_vectorized(phi, y, self.forgetting, np.array([self.mass0, self.damping0]), self.p0)
+        if self.kind == "rls":
+            th, cov, n_ok = rls_vectorized(phi, y, self.forgetting, np.array([self.mass0_kg, self.damping0_nspm]), self.p0)
         else:
             z = np.column_stack([phi, y])
             first = z[~np.isnan(z).any(axis=1)][: int(self.scale_s * fs_hz)]  # the first valid seconds
@@ -148,20 +149,22 @@ class RegressorEstimator:
             scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
             th, n_ok = rtls_vectorized(phi, y, self.forgetting, scale)
             cov = None
-        block = max(1, int(round(self.report_s * fs_hz)))
-        idx = np.arange(block - 1, len(t), block)
+        idx = TraceRecorder(fs_hz, self.report_s).ends(len(t))
         idx = idx[n_ok[idx] >= 50]
         m, c = th[idx, 0], th[idx, 1]
         resid = y - np.einsum("ij,ij->i", phi, th)
         sigma2 = np.nanmean(resid ** 2) if np.isfinite(resid).any() else np.nan
         sd = np.sqrt(np.abs(cov[idx, 0]) * sigma2) if cov is not None else np.full(idx.size, np.nan)
         excitation = float(np.sqrt(np.nanmean(a_u ** 2))) if np.isfinite(a_u).any() else 0.0
-        notes = [f"Lambda: w = {self.w:g} rad/s, zeta = {self.zeta:g}; forgetting {self.forgetting:g}"]
+        notes = [f"Lambda: w = {self.w_radps:g} rad/s, zeta = {self.zeta:g}; forgetting {self.forgetting:g}"]
+        res = EstimateResult(name=self.kind, quantity="sprung_mass", trace_t=t[idx], trace_value=m, trace_std=sd,
+                             excitation=excitation, notes=notes)
         if m.size == 0 or excitation < self.min_excitation:
-            return EstimateResult(self.method, "sprung_mass", t[idx], m, sd, None, None, False, None, excitation, True,
-                                  notes=notes + ["insufficient excitation: no estimate"])
+            res.insufficient_excitation = True
+            res.flag(Flag.INSUFFICIENT_EXCITATION, "insufficient excitation: no estimate")
+            return res
         value = float(m[-1])
-        return EstimateResult(self.method, "sprung_mass", t[idx], m, sd, value,
-                              float(sd[-1]) if np.isfinite(sd[-1]) else None, converged_flag(t[idx], m),
-                              time_to_stay_within(t[idx], m, value), excitation, extras={"damping": c},
-                              final_extras={"damping_nspm": float(c[-1])}, notes=notes)
+        res.value, res.std = value, float(sd[-1]) if np.isfinite(sd[-1]) else None
+        res.converged, res.time_to_converge_s = converged_flag(t[idx], m), time_to_stay_within(t[idx], m, value)
+        res.extras, res.final_extras = {"damping": c}, {"damping_nspm": float(c[-1])}
+        return res

@@ -249,3 +249,28 @@ def ingest_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), pro
         "mapped": not all_signals,
     }
     return TripTable(table, meta)
+
+
+def read_channels(path: Path, cfg: Config, channels: list[str], rate_hz: float, extra_dbc=()):
+    """``(columns, table rate, slowest source rate of the channels)`` of ``channels`` and
+    ``speed`` only, aligned at ``rate_hz`` (a parquet trip table: as it is).  What a step asks
+    ``context.read`` for (the terrain step reads the wheel accelerometers at 500 Hz)."""
+    from .tripfile import read_trip
+
+    path = Path(path)
+    wanted = list(dict.fromkeys([*channels, "speed"]))
+    if path.suffix.lower() == ".parquet":
+        trip = read_trip(path)
+    else:
+        missing = [c for c in wanted if c not in cfg.channels]
+        if missing:
+            raise MissingChannelError(f"the config maps no {' or '.join(missing)}; add it under channels:")
+        narrow = cfg.model_copy(update={
+            "channels": {c: cfg.channels[c].model_copy(update={"required": True}) for c in wanted},
+            "resample": cfg.resample.model_copy(update={"rate_hz": rate_hz})})
+        trip = ingest_log(path, narrow, list(extra_dbc))
+    lacking = [c for c in wanted if c not in trip.columns]
+    if lacking:
+        raise MissingChannelError(f"{path.name} has no {' or '.join(lacking)}")
+    rates = [r for r in (trip.channel_rate_hz(c) for c in channels) if r]
+    return trip.columns, trip.rate_hz, (min(rates) if rates else None)

@@ -39,6 +39,19 @@ class TripTable:
         return int(self.columns["t"].size) if "t" in self.columns else 0
 
     @property
+    def rate_hz(self) -> float:
+        """The grid rate: from the metadata, else from the first two time stamps."""
+        rate = self.meta.get("rate_hz")
+        if rate:
+            return float(rate)
+        t = self.columns["t"]
+        return float(1.0 / (t[1] - t[0])) if len(t) > 1 else 1.0
+
+    def channel_rate_hz(self, name: str) -> float | None:
+        """The source rate of one channel, when the reader measured it."""
+        return (self.meta.get("channels", {}).get(name) or {}).get("rate_hz")
+
+    @property
     def data(self):
         """The table as a pandas DataFrame (built on first use)."""
         if getattr(self, "_df", None) is None:

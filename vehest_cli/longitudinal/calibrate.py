@@ -114,10 +114,10 @@ def _with_network(tr: CalibrationTrip, net) -> np.ndarray:
 
 
 def estimate_with(tr: CalibrationTrip, model: ForceModel, estimator_kw: dict):
-    from ..estimators.longitudinal import LongitudinalEstimator
+    from .estimator import LongitudinalEstimator
 
     z = _with_network(tr, model.network) if model.network is not None else tr.z
-    return LongitudinalEstimator(model, **estimator_kw).run(tr.t, z, tr.keep, tr.fs_hz)
+    return LongitudinalEstimator(model, **estimator_kw).run(tr.t, z, tr.fs_hz, exclude=~tr.keep)
 
 
 def calibrate(trips: list[CalibrationTrip], hybrid: bool = True, hidden: tuple[int, ...] = (10, 5, 2),

@@ -5,7 +5,7 @@ longitudinal accelerations"; the paper kept about 1 % of its samples).
 Each rule marks the samples where the force model does not hold; every marked stretch is
 grown by ``margin_s`` on both sides (the filters' memory and CAN delays smear an event over
 its neighbours).  A rule whose channel the trip lacks is reported as not applied, except
-braking: without a ``brake`` channel, deceleration beyond ``decel_without_brake`` with no
+braking: without a ``brake`` channel, deceleration beyond ``decel_without_brake_mps2`` with no
 positive wheel torque is taken as braking.
 """
 
@@ -23,12 +23,12 @@ class SelectionRules:
     min_speed_mps: float | None = 5.0
     max_speed_mps: float | None = 40.0
     max_accel_mps2: float | None = 1.5  # |x''|: moderate acceleration (also bounds the pitch error)
-    max_yaw_rate: float | None = 0.04  # rad/s: straight driving
+    max_yaw_rate_radps: float | None = 0.04  # rad/s: straight driving
     max_steering_rad: float | None = 0.5  # used when there is no yaw rate (steering-wheel angle)
     max_grade_rad: float | None = 0.09
-    max_grade_rate: float | None = 0.004  # rad/s: stabilised grade
+    max_grade_rate_radps: float | None = 0.004  # rad/s: stabilised grade
     min_wheel_torque_nm: float | None = 0.0  # traction only (engine-braking torque is poorly known)
-    decel_without_brake: float = 0.6  # m/s^2, see the module docstring
+    decel_without_brake_mps2: float = 0.6  # m/s^2, see the module docstring
     margin_s: float = 1.0
 
 
@@ -79,7 +79,7 @@ def select(sig: LongSignals, rules: SelectionRules) -> Selection:
         if "brake" in raw:
             marks["braking"] = raw["brake"] > 0.5
         else:
-            marks["braking"] = (sig.accel < -rules.decel_without_brake) & ~(sig.wheel_torque > 0)
+            marks["braking"] = (sig.accel < -rules.decel_without_brake_mps2) & ~(sig.wheel_torque > 0)
             skipped.append("braking (no brake channel: inferred from deceleration without torque)")
         shift = np.zeros(n, bool)
         if "clutch" in raw:
@@ -91,8 +91,8 @@ def select(sig: LongSignals, rules: SelectionRules) -> Selection:
         if "clutch" not in raw and "gear" not in raw:
             skipped.append("clutch/shift (no clutch or gear channel)")
         marks["clutch_or_shift"] = shift
-        if "yaw_rate" in raw and rules.max_yaw_rate is not None:
-            marks["not_straight"] = raw["yaw_rate"] > rules.max_yaw_rate
+        if "yaw_rate" in raw and rules.max_yaw_rate_radps is not None:
+            marks["not_straight"] = raw["yaw_rate"] > rules.max_yaw_rate_radps
         elif "steering_angle" in raw and rules.max_steering_rad is not None:
             marks["not_straight"] = raw["steering_angle"] > rules.max_steering_rad
         else:
@@ -100,9 +100,9 @@ def select(sig: LongSignals, rules: SelectionRules) -> Selection:
         gr = np.zeros(n, bool)
         if rules.max_grade_rad is not None:
             gr |= np.abs(sig.grade) > rules.max_grade_rad
-        if rules.max_grade_rate is not None and n > 2:
+        if rules.max_grade_rate_radps is not None and n > 2:
             rate = np.abs(np.gradient(sig.grade, 1.0 / sig.fs_hz))
-            gr |= rate > rules.max_grade_rate
+            gr |= rate > rules.max_grade_rate_radps
         marks["grade_unstable"] = gr
         if rules.min_wheel_torque_nm is not None:
             marks["low_torque"] = ~(sig.wheel_torque > rules.min_wheel_torque_nm)

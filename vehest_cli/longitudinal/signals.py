@@ -27,7 +27,7 @@ import numpy as np
 
 from ..channels import G0
 from ..dsp.filters import lowpass
-from ..errors import MissingChannelError
+from ..errors import ConfigError, MissingChannelError
 
 
 @dataclass(frozen=True)
@@ -156,3 +156,19 @@ def _window_max(x: np.ndarray, factor: int) -> np.ndarray:
         out = np.nanmax(np.where(np.isnan(w), -np.inf, w), axis=1)
     out[np.isneginf(out)] = np.nan
     return out
+
+
+def powertrain(params: dict) -> Powertrain:
+    """The force model's vehicle values from the merged ``vehicle:`` parameters."""
+    if "wheel_radius_m" not in params:
+        raise ConfigError("vehicle: longitudinal estimation needs wheel_radius_m (and gear_ratios, final_drive, "
+                          "cda_m2, rolling_resistance ...), or vehicle.preset: altima | bmw325 | light_truck")
+    keys = ("driveline_efficiency", "final_drive", "wheel_inertia_kgm2", "engine_inertia_kgm2", "cda_m2",
+            "rolling_resistance", "rotating_mass_kg", "air_density")
+    kw = {k: params[k] for k in keys if k in params and params[k] is not None}
+    try:
+        return Powertrain(float(params["wheel_radius_m"]), gear_ratios=tuple(float(g) for g in
+                                                                              params.get("gear_ratios") or ()),
+                          **{k: float(v) for k, v in kw.items()})
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"vehicle: powertrain values must be numbers ({exc})") from None

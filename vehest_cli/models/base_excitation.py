@@ -32,6 +32,32 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Prior:
+    """Uniform prior of the sprung mass [kg] and damping [N s/m]: ``mean +- spread``.
+
+    The one place the sprung estimators' default prior lives; a vehicle's ``prior:`` (its
+    preset's, or the config's) replaces it.  The recursive estimators (RLS, RTLS, EKF, UKF)
+    start from its means."""
+
+    mass_mean: float = 1400.0
+    mass_spread: float = 700.0  # half-width of the uniform prior
+    damping_mean: float = 6000.0
+    damping_spread: float = 5500.0
+
+    def check(self) -> None:
+        if self.mass_mean - self.mass_spread <= 0 or self.damping_mean - self.damping_spread <= 0:
+            raise ConfigError("prior lower bounds must be > 0 (mass_mean - mass_spread and "
+                              "damping_mean - damping_spread): the expanded system may be unstable")
+        if self.mass_spread <= 0 or self.damping_spread <= 0:
+            raise ConfigError("prior spreads must be > 0")
+
+
+DEFAULT_PRIOR = Prior()
+
 
 @dataclass(frozen=True)
 class RideGeometry:

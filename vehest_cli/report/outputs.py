@@ -52,13 +52,16 @@ def trip_info(cols: dict, meta: dict) -> dict:
             "duration_s": float(t[-1] - t[0]) if t.size else 0.0, "distance_m": dist}
 
 
-def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], unsprung_kg: float,
-            warnings: list[str], terrain: dict | None = None) -> dict:
-    from .fusion import fuse
-
+def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], warnings: list[str],
+            terrain: dict | None = None, mass: dict | None = None) -> dict:
+    """summary.json's content; ``mass``: the fusion step's section (``None``: no fusion ran)."""
     estimates = {k: r.summary() for k, r in results.items()}
     return {"schema": SCHEMA, "trip": trip_info(cols, meta), "estimates": estimates,
-            "mass": fuse(estimates, unsprung_kg), "terrain": terrain, "warnings": list(warnings)}
+            "mass": mass if mass is not None else NO_FUSION, "terrain": terrain, "warnings": list(warnings)}
+
+
+NO_FUSION = {"total_kg": None, "std_kg": None, "interval_95_kg": None, "method": "none: no fusion step ran",
+             "methods": [], "consistency": None, "flags": []}
 
 
 TERRAIN_COLUMNS = ["t_start", "t_end", "x_start_m", "x_end_m", "label", "probability", "reason"]

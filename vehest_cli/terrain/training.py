@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -10,42 +9,21 @@ import numpy as np
 from ..errors import ConfigError
 from .features import band_for
 from .labels import check_counts, label_of, read_labels
-
-WHEELS = ("accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr")
-
-
-@dataclass
-class TrainSettings:
-    channels: list[str] = field(default_factory=lambda: list(WHEELS))
-    rate_hz: float = 500.0
-    segment_m: float = 8.0
-    overlap: float = 0.0
-    n_bins: int = 12
-    max_speed_mps: float = 33.0
-    min_speed_mps: float = 2.0
-    impulses: bool = True
-    threshold: float = 0.65
-    n_components: int = 10
-    folds: int = 5
-    min_segments: int = 10
-    novelty_quantile: float | None = 0.999
-    exclude: list[str] = field(default_factory=list)
-
+from .settings import WHEELS, TrainSettings  # noqa: F401 - the settings train-terrain takes
 
 def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
     """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats)``."""
-    from ..vehicles import vehicle_params
+    from ..io.ingest import read_channels
     from .features import FeatureSettings
     from .model import usable_hz
-    from .step import read_for_terrain
     from .trip import ImpulseSettings, analyse, quarter_car
 
     rows = read_labels(folder)
-    qc = quarter_car(vehicle_params(cfg))
+    qc = quarter_car(cfg.vehicle)
     X, y, groups, speeds, per_log = [], [], [], [], []
     settings = None
     for i, (name, rs) in enumerate(sorted(rows.items())):
-        cols, rate, source = read_for_terrain(Path(folder) / name, cfg, ts.channels, ts.rate_hz)
+        cols, rate, source = read_channels(Path(folder) / name, cfg, ts.channels, ts.rate_hz)
         if settings is None:
             lo, hi = band_for(usable_hz(rate, source, 0.35), ts.max_speed_mps, ts.segment_m)
             settings = FeatureSettings(ts.segment_m, ts.overlap, 0.02, ts.n_bins, lo, hi, ts.min_speed_mps,

@@ -32,15 +32,13 @@ class TripTerrain:
     info: list[tuple]  # (t_start, t_end, x_start_m, x_end_m, speed, reason)
 
 
-def quarter_car(params: dict) -> QuarterCar:
-    qc = params.get("quarter_car")
-    if not qc:
+def quarter_car(vehicle) -> QuarterCar:
+    """The vehicle's quarter car (``vehicle.quarter_car``, validated at load)."""
+    qc = vehicle.quarter_car
+    if qc is None:
         raise ConfigError("vehicle: terrain classification needs vehicle.quarter_car {sprung_kg, unsprung_kg, "
                           "spring_npm, damper_nspm, tyre_npm, tyre_damping_nspm} (or vehicle.preset)")
-    try:
-        return QuarterCar(**{k: float(v) for k, v in qc.items()})
-    except TypeError as exc:
-        raise ConfigError(f"vehicle.quarter_car: {exc}") from None
+    return QuarterCar(**qc.model_dump())
 
 
 def _map(fn, items):

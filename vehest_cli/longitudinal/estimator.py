@@ -30,8 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..longitudinal.force_model import ForceModel, mass_from_sums
-from .base import EstimateResult, converged_flag, time_to_stay_within
+from .force_model import ForceModel, mass_from_sums
+from ..flags import Flag
+from ..estimators.base import EstimateResult, TraceRecorder, converged_flag, time_to_stay_within
 
 
 @dataclass
@@ -46,19 +47,22 @@ class LongitudinalEstimator:
     drift_sigma: float = 3.0
     name: str = "longitudinal"
 
-    def run(self, t: np.ndarray, z: np.ndarray, keep: np.ndarray, fs_hz: float) -> EstimateResult:
-        keep = keep & np.isfinite(z).all(axis=1)
+    def run(self, t: np.ndarray, z: np.ndarray, fs_hz: float, exclude: np.ndarray | None = None) -> EstimateResult:
+        """``z``: force-model components (n, k) on the selected samples' grid; ``exclude``:
+        samples the selection rules leave out (the same argument as the sprung estimators')."""
+        keep = np.isfinite(z).all(axis=1)
+        if exclude is not None:
+            keep &= ~exclude
         idx = np.flatnonzero(keep)
         lam = 1.0 if self.memory_s is None else 1.0 - 1.0 / (self.memory_s * fs_hz)
         p_a, p_f = self.model.coefficients()
         notes = [f"force model: {self.model.kind} ({self.model.source})"] + list(self.model.notes)
-        block = max(1, int(round(self.report_s * fs_hz)))
+        trace = TraceRecorder(fs_hz, self.report_s)
         M = np.zeros((z.shape[1],) * 2)
         M2 = np.zeros_like(M)
         W1 = 0.0
-        tr_t, tr_m, tr_sd = [], [], []
         zs = z[idx]
-        ends = np.minimum(np.arange(block, t.size + block, block), t.size)
+        ends = trace.ends(t.size, partial=True) + 1
         bounds = np.searchsorted(idx, ends)
         start = 0
         infl = 1.0
@@ -75,21 +79,20 @@ class LongitudinalEstimator:
             if start == 0 or start / fs_hz < min(self.min_selected_s, 30.0):
                 continue
             m = mass_from_sums(M, p_a, p_f)
-            if len(tr_t) % 6 == 0:  # the autocorrelation inflation every 6th report (30 s)
+            if len(trace) % 6 == 0:  # the autocorrelation inflation every 6th report (30 s)
                 infl = self._inflation(zs[:start], idx[:start], m, p_a, p_f, fs_hz, lam)
             sd = np.sqrt(self._noise_var(M, M2, W1, m, p_a, p_f) * infl + self._model_var(M, m))
-            tr_t.append(t[k_end - 1])
-            tr_m.append(m)
-            tr_sd.append(sd)
-        tr_t, tr_m, tr_sd = map(np.array, (tr_t, tr_m, tr_sd))
+            trace.add(t[k_end - 1], m, sd)
+        tr_t, tr_m, tr_sd, _ = trace.arrays()
         sel_s = idx.size / fs_hz
-        details: dict = {"flags": [], "selected_s": sel_s}
+        details: dict = {"selected_s": sel_s}
+        res = EstimateResult(name=self.name, quantity="total_mass", trace_t=tr_t, trace_value=tr_m, trace_std=tr_sd,
+                             notes=notes, details=details)
         if idx.size == 0 or sel_s < self.min_selected_s:
-            notes.append(f"too little valid driving: {sel_s:.0f} s selected, needs {self.min_selected_s:g} s "
-                         "(min_selected_s); no estimate")
-            details["flags"].append("too_little_data")
-            return EstimateResult(self.name, "total_mass", tr_t, tr_m, tr_sd, None, None, False, None, 0.0, True,
-                                  notes=notes, details=details)
+            res.insufficient_excitation = True
+            res.flag(Flag.TOO_LITTLE_DATA, f"too little valid driving: {sel_s:.0f} s selected, needs "
+                     f"{self.min_selected_s:g} s (min_selected_s); no estimate")
+            return res
         m = mass_from_sums(M, p_a, p_f)
         infl = self._inflation(zs, idx, m, p_a, p_f, fs_hz, lam)
         noise_var = self._noise_var(M, M2, W1, m, p_a, p_f) * infl
@@ -109,8 +112,8 @@ class LongitudinalEstimator:
         if self.model.expected_residual_ratio is not None:
             limit = max(limit, 2.0 * self.model.expected_residual_ratio)
         if ratio > limit:
-            details["flags"].append("model_mismatch")
-            notes.append(f"data and model disagree: residual rms is {ratio:.2f} of m rms(a) (limit {limit:.2f})")
+            res.flag(Flag.MODEL_MISMATCH, f"data and model disagree: residual rms is {ratio:.2f} of m rms(a) "
+                     f"(limit {limit:.2f})")
         half = idx.size // 2
         if half >= 10 * fs_hz:
             m1, v1 = self._batch(zs[:half], idx[:half], p_a, p_f, fs_hz)
@@ -118,22 +121,18 @@ class LongitudinalEstimator:
             zscore = abs(m1 - m2) / np.sqrt(v1 + v2) if v1 + v2 > 0 else 0.0
             details["halves_kg"] = [m1, m2]
             if zscore > self.drift_sigma and abs(m1 - m2) > 0.03 * abs(m):
-                details["flags"].append("drift")
-                notes.append(f"the estimate drifts across the trip: {m1:.0f} kg on the first half of the selected "
+                res.flag(Flag.DRIFT, f"the estimate drifts across the trip: {m1:.0f} kg on the first half of the selected "
                              f"data, {m2:.0f} kg on the second ({zscore:.1f} sigma)")
         poor = not np.isfinite(std) or std > self.max_relative_std * abs(m)
         if poor:
-            details["flags"].append("interval_too_wide")
-            notes.append(f"relative std {std / abs(m):.2f} beyond {self.max_relative_std:g}: no estimate")
-        value = None if poor else m
-        return EstimateResult(
-            self.name, "total_mass", tr_t, tr_m, tr_sd, value, None if poor else std,
-            converged=(not poor) and converged_flag(tr_t, tr_m),
-            time_to_converge_s=None if poor else time_to_stay_within(tr_t, tr_m, m),
-            excitation=excitation, insufficient_excitation=poor,
-            final_extras={"interval_low_kg": m - 1.96 * std, "interval_high_kg": m + 1.96 * std,
-                          "selected_s": sel_s},
-            notes=notes, details=details)
+            res.flag(Flag.INTERVAL_TOO_WIDE, f"relative std {std / abs(m):.2f} beyond {self.max_relative_std:g}: "
+                     "no estimate")
+        res.value, res.std = (None, None) if poor else (m, std)
+        res.converged = (not poor) and converged_flag(tr_t, tr_m)
+        res.time_to_converge_s = None if poor else time_to_stay_within(tr_t, tr_m, m)
+        res.excitation, res.insufficient_excitation = excitation, poor
+        res.final_extras = {"interval_low_kg": m - 1.96 * std, "interval_high_kg": m + 1.96 * std, "selected_s": sel_s}
+        return res
 
     # -- variance parts --------------------------------------------------------------------
     @staticmethod

@@ -1,5 +1,5 @@
-"""Read trips of known mass, calibrate, write the model folder (the I/O around
-``calibrate.py``).
+"""``vehest calibrate-longitudinal``: read trips of known mass, calibrate, write the model
+folder (the I/O around ``longitudinal/calibrate.py``).
 
 ``masses.csv``: columns ``file,total_mass_kg`` (``file`` as given on the command line, or
 just its name); every trip needs a row.
@@ -13,11 +13,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from ..errors import ConfigError
-from .artifact import save_model
-from .calibrate import calibrate, trip_for_calibration
-from .selection import select
-from .signals import derive
-from .step import LongitudinalStep, powertrain
+from ..longitudinal.artifact import save_model
+from ..longitudinal.calibrate import calibrate, trip_for_calibration
+from ..longitudinal.selection import select
+from ..longitudinal.signals import derive, powertrain
+from ..pipeline import parse_pipeline
+from ..steps.longitudinal import LongitudinalOptions
+from .estimate import load_trip
 
 
 def read_masses(path: Path) -> dict[str, float]:
@@ -45,37 +47,30 @@ def _mass_for(path: Path, masses: dict[str, float]) -> float:
     raise ConfigError(f"--masses: no row for {path} (add `{path.name},<total mass kg>`)")
 
 
-def longitudinal_step(cfg) -> LongitudinalStep:
-    """The config's longitudinal step (its signal settings and rules), else the defaults."""
-    from ..pipeline import parse_pipeline
-
+def longitudinal_step(cfg) -> LongitudinalOptions:
+    """The config's longitudinal step options (its signal settings and rules), else the defaults."""
     if cfg.pipeline is not None:
-        _, steps = parse_pipeline(cfg, [])
-        for st in steps:
-            if isinstance(st, LongitudinalStep):
-                return st
-    return LongitudinalStep(estimator="longitudinal")
+        for ps in parse_pipeline(cfg):
+            if ps.step.name == "longitudinal":
+                return ps.options
+    return LongitudinalOptions()
 
 
 def calibrate_logs(paths: list[Path], masses_csv: Path, cfg, out_dir: Path, hybrid: bool = True,
                    hidden: tuple[int, ...] = (10, 5, 2), progress=None, status=None) -> dict:
-    from ..estimate import load_trip
-    from ..vehicles import vehicle_params
-
     if len(paths) < 3:
         raise ConfigError(f"calibrate-longitudinal: needs at least 3 trips of known mass (got {len(paths)}); "
                           "cross-validation holds each one out in turn")
     masses = read_masses(masses_csv)
     wanted = {p: _mass_for(p, masses) for p in paths}
     st = longitudinal_step(cfg)
-    pt = powertrain(vehicle_params(cfg))
+    pt = powertrain(cfg.vehicle.params())
     trips, stats = [], []
     for i, (p, mass) in enumerate(wanted.items()):
         if status:
             status(f"reading {p.name} ({i + 1}/{len(wanted)})")
         trip = load_trip(p, cfg, [])
-        cols = trip.columns
-        rate = float(trip.meta.get("rate_hz") or 1.0 / (cols["t"][1] - cols["t"][0]))
+        cols, rate = trip.columns, trip.rate_hz
         sig = derive(cols, rate, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat)
         sel = select(sig, st.rules())
         trips.append(trip_for_calibration(p.name, mass, sig, sel))

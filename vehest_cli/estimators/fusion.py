@@ -3,9 +3,10 @@
 Two independent measurement principles can say what a vehicle weighs: the suspension
 (sprung-mass estimators on the ride model, plus the configured unsprung mass) and the
 powertrain (longitudinal dynamics).  Several sprung estimators share one data set, so they are
-not independent: the best-supported one represents the suspension (4th-order PC-ML, then
-2nd-order PC-ML, exact ML, EKF, UKF, RTLS, RLS), the hybrid or calibrated or physical
-longitudinal model the powertrain.
+not independent: the best-supported one represents the suspension, the hybrid or calibrated
+or physical longitudinal model the powertrain.  Which is best-supported each step says by its
+rank (``steps/``: 4th-order PC-ML, then 2nd-order PC-ML, exact ML, EKF, UKF, RTLS, RLS); the
+``fusion`` step (``steps/fusion.py``) passes the candidates of each group in rank order.
 
 Each method's variance is its own estimate's plus a model-error floor measured on the
 benchmarks (``docs/benchmarks.md``): a sprung estimate's curvature std assumes white
@@ -27,6 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..flags import Flag
+
+# the default candidates in rank order, for callers without a pipeline (the steps' ranks give the same)
 SPRUNG_ORDER = ("pc_ml_pitch", "pc_ml", "exact_ml_pitch", "exact_ml", "ekf", "ukf", "rtls", "rls")
 LONG_ORDER = ("longitudinal_hybrid", "longitudinal")
 
@@ -46,15 +50,17 @@ def _pick(estimates: dict, order) -> tuple[str, dict] | tuple[None, None]:
     return None, None
 
 
-def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSettings()) -> dict:
-    """The ``mass`` section of summary.json from its ``estimates``."""
+def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSettings(),
+         sprung_order=SPRUNG_ORDER, long_order=LONG_ORDER) -> dict:
+    """The ``mass`` section of summary.json from its ``estimates`` (key -> summary dict);
+    ``sprung_order``, ``long_order``: the candidate keys of each group, best first."""
     methods = []
-    name, e = _pick(estimates, SPRUNG_ORDER)
+    name, e = _pick(estimates, sprung_order)
     if name:
         sd = float(np.sqrt(e["std_kg"] ** 2 + (fs.sprung_model_rel_sd * e["value_kg"]) ** 2 + fs.unsprung_sd_kg ** 2))
         methods.append({"method": "suspension", "estimator": name, "total_kg": e["value_kg"] + unsprung_kg,
                         "std_kg": sd, "note": f"{name} sprung mass + {unsprung_kg:g} kg configured unsprung mass"})
-    name, e = _pick(estimates, LONG_ORDER)
+    name, e = _pick(estimates, long_order)
     if name:
         methods.append({"method": "longitudinal", "estimator": name, "total_kg": e["value_kg"], "std_kg": e["std_kg"],
                         "note": f"{name} (longitudinal dynamics)"})
@@ -62,7 +68,7 @@ def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSetting
            "consistency": None, "flags": []}
     if not methods:
         out["method"] = "none: no estimator produced a value"
-        out["flags"].append("no_estimate")
+        out["flags"].append(Flag.NO_ESTIMATE.value)
         return out
     if len(methods) == 1:
         m = methods[0]
@@ -73,7 +79,7 @@ def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSetting
         z = abs(diff) / np.sqrt(a["std_kg"] ** 2 + b["std_kg"] ** 2)
         out["consistency"] = {"difference_kg": float(diff), "z": float(z), "limit_z": fs.z}
         if z > fs.z:
-            out["flags"].append("methods_disagree")
+            out["flags"].append(Flag.METHODS_DISAGREE.value)
             out["method"] = (f"none: {a['estimator']} ({a['total_kg']:.0f} kg) and {b['estimator']} "
                              f"({b['total_kg']:.0f} kg) disagree by {z:.1f} sigma; not averaged")
             return out

@@ -1,0 +1,61 @@
+"""``vehest estimate``: a log (or trip table) in, estimates and their traces out."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..config import Config
+from ..io.ingest import ingest_log, read_channels
+from ..io.tripfile import read_trip
+from ..pipeline import run_config
+from ..report.outputs import rounded, summary, write_outputs
+from ..report.quality import data_quality, overview
+
+NO_ESTIMATOR = ("no estimator could run: the trip lacks the suspension accelerometers "
+                "(accel_z_body, accel_z_fl ... accel_z_rr) and the longitudinal channels "
+                "(speed, accel_x, wheel_torque or engine_torque + gear)")
+
+
+def load_trip(path: Path, cfg: Config, extra_dbc: list[Path], progress=None):
+    if Path(path).suffix.lower() == ".parquet":
+        return read_trip(path)
+    return ingest_log(path, cfg, extra_dbc, progress)
+
+
+def _truth_beside(log: Path) -> str | None:
+    """A simulator's truth file next to the log (``truth.json`` or ``<name>.truth.json``)."""
+    for cand in (log.with_name(log.name.split(".")[0] + ".truth.json"), log.parent / "truth.json"):
+        if cand.is_file():
+            return str(cand.resolve())
+    return None
+
+
+def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,
+                  source_name: str | None = None):
+    """Read the trip, run the pipeline, write the outputs: ``(summary, files)``.
+    ``source_name``: what to call the log in the outputs (a URL the file was copied from)."""
+    path = Path(path)
+    trip = load_trip(path, cfg, extra_dbc, progress)
+    if source_name:
+        trip.meta["source"] = source_name
+    res = run_config(trip, cfg, status=status,
+                     reader=lambda channels, rate_hz: read_channels(path, cfg, channels, rate_hz, extra_dbc))
+    warnings = list(trip.meta.get("warnings", [])) + res.warnings
+    results = res.results
+    if not results:
+        warnings.append(NO_ESTIMATOR)
+    cols = trip.columns
+    terrain = res.terrain
+    summ = summary(cols, trip.meta, results, warnings, terrain.summary if terrain else None, res.mass)
+    summ["data_quality"] = data_quality(cols, trip.meta)
+    summ["trip"]["truth"] = _truth_beside(path)
+    over = overview(cols)
+    for name, r in results.items():
+        if "selected" in r.series:
+            ts, keep = r.series["selected"]
+            over[f"{name}_selected"] = np.interp(over["t"], ts, keep)
+    summ = rounded(summ)
+    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation, terrain, over)
+    return summ, files

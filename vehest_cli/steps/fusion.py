@@ -1,0 +1,37 @@
+"""``fusion``: one total mass from the estimates of the steps before it, with a consistency
+test (``estimators/fusion.py``).  The pipeline appends it last when the config does not place
+it; placed explicitly, it fuses what ran before it.
+
+    - fusion: {sprung_model_rel_sd: 0.03, unsprung_sd_kg: 10, z: 2.58}
+"""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from ..estimators.fusion import FusionSettings, fuse
+from .base import Step, StepOptions, StepResult
+
+
+class FusionOptions(StepOptions):
+    sprung_model_rel_sd: float = Field(0.03, ge=0, description="model-error floor of a sprung estimate (relative)")
+    unsprung_sd_kg: float = Field(10.0, ge=0, description="uncertainty of the configured unsprung mass")
+    z: float = Field(2.58, gt=0, description="consistency limit in sigma (2.58: 99 %)")
+
+
+class FusionStep(Step):
+    name = "fusion"
+    Options = FusionOptions
+
+    def default(self, channels):
+        return [FusionOptions()]
+
+    def run(self, trip, st: FusionOptions, context) -> StepResult:
+        def order(group):
+            keys = [(e.rank, i, k) for i, (k, e) in enumerate(context.estimates.items()) if e.group == group]
+            return tuple(k for _, _, k in sorted(keys))
+
+        summaries = {k: e.result.summary() for k, e in context.estimates.items()}
+        settings = FusionSettings(st.sprung_model_rel_sd, st.unsprung_sd_kg, st.z)
+        mass = fuse(summaries, context.vehicle.unsprung_mass_kg, settings, order("suspension"), order("powertrain"))
+        return StepResult(mass=mass)

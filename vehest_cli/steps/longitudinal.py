@@ -1,0 +1,147 @@
+"""``longitudinal``: total mass from longitudinal dynamics (Randon et al.): derived signals ->
+validity selection -> force model -> RLS with forgetting and a self-aware interval
+(``longitudinal/``, ``longitudinal/estimator.py``).
+
+    - longitudinal:
+        model: physical            # or the folder written by `vehest calibrate-longitudinal`
+        hybrid: true               # with a calibrated folder: also `longitudinal_hybrid`
+        lowpass_hz: 0.5            # every signal, before selection (Randon: 3 Hz then 0.3 Hz)
+        grade_lowpass_hz: 0.2
+        rate_hz: 10                # estimation rate (the paper's CAN rate)
+        memory_s: 600              # RLS forgetting: memory in seconds of selected driving (null: none)
+        assume_flat: false         # no accel_x: take the grade as zero
+        selection: {min_speed_mps: 5, max_accel_mps2: 1.5, max_yaw_rate_radps: 0.04, ...}
+        uncertainty: {torque_gain: 0.05, rotating_mass: 0.2, cda: 0.1, rolling_resistance: 0.2}
+        min_selected_s: 60         # less selected driving: no number, and the summary says why
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field
+
+from ..artifacts import ArtifactError
+from ..longitudinal.estimator import LongitudinalEstimator
+from ..errors import MissingChannelError
+from ..flags import Flag
+from ..longitudinal.artifact import load_model
+from ..longitudinal.force_model import Uncertainty, components, physical_model
+from ..longitudinal.selection import SelectionRules, select
+from ..longitudinal.signals import derive, powertrain
+from .base import Estimate, Step, StepOptions, StepResult, StepUnavailable
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class SelectionOptions(_Strict):
+    """The validity rules (``longitudinal/selection.py``); null switches a rule off."""
+
+    min_speed_mps: float | None = 5.0
+    max_speed_mps: float | None = 40.0
+    max_accel_mps2: float | None = 1.5
+    max_yaw_rate_radps: float | None = Field(0.04, validation_alias=AliasChoices("max_yaw_rate_radps",
+                                                                                "max_yaw_rate"))
+    max_steering_rad: float | None = 0.5
+    max_grade_rad: float | None = 0.09
+    max_grade_rate_radps: float | None = Field(0.004, validation_alias=AliasChoices("max_grade_rate_radps",
+                                                                                   "max_grade_rate"))
+    min_wheel_torque_nm: float | None = 0.0
+    decel_without_brake_mps2: float = Field(0.6, validation_alias=AliasChoices("decel_without_brake_mps2",
+                                                                              "decel_without_brake"))
+    margin_s: float = Field(1.0, ge=0)
+
+
+class UncertaintyOptions(_Strict):
+    """Relative spreads of the physical force model's parameters (1 sigma)."""
+
+    torque_gain: float = Field(0.05, ge=0)
+    rotating_mass: float = Field(0.2, ge=0)
+    cda: float = Field(0.1, ge=0)
+    rolling_resistance: float = Field(0.2, ge=0)
+    constant_n: float = Field(30.0, ge=0)
+
+
+LONGITUDINAL_CHANNELS = ("speed", "accel_x")
+
+
+class LongitudinalOptions(StepOptions):
+    model: str = Field("physical", description="'physical', or a model folder from calibrate-longitudinal "
+                       "(relative to the config file; resolved at load)")
+    hybrid: bool = True
+    lowpass_hz: float = Field(0.5, gt=0)
+    grade_lowpass_hz: float = Field(0.2, gt=0)
+    rate_hz: float = Field(10.0, gt=0, le=1000)
+    memory_s: float | None = Field(600.0, gt=0)
+    assume_flat: bool = False
+    selection: SelectionOptions = SelectionOptions()
+    uncertainty: UncertaintyOptions = UncertaintyOptions()
+    min_selected_s: float = Field(60.0, ge=0)
+    max_relative_std: float = Field(0.25, gt=0)
+    max_residual_ratio: float = Field(0.6, gt=0)
+    hac_lag_s: float = Field(10.0, ge=0)
+    report_s: float = Field(5.0, gt=0)
+
+    def signal_settings(self) -> dict:
+        """What a calibrated model must have been trained with."""
+        return {"lowpass_hz": self.lowpass_hz, "grade_lowpass_hz": self.grade_lowpass_hz, "rate_hz": self.rate_hz}
+
+    def rules(self) -> SelectionRules:
+        return SelectionRules(**self.selection.model_dump())
+
+
+def has_longitudinal_channels(channels) -> bool:
+    """Speed, the IMU's accel_x and a torque: what the default pipeline's longitudinal step needs."""
+    return ("speed" in channels and "accel_x" in channels
+            and ("wheel_torque" in channels or ("engine_torque" in channels and "gear" in channels)))
+
+
+RANKS = {"longitudinal_hybrid": 0, "longitudinal": 1}
+
+
+class LongitudinalStep(Step):
+    name = "longitudinal"
+    Options = LongitudinalOptions
+
+    def needs(self, options) -> tuple[str, ...]:
+        return ("speed",) if options.assume_flat else LONGITUDINAL_CHANNELS
+
+    def default(self, channels):
+        return [LongitudinalOptions()] if has_longitudinal_channels(channels) else []
+
+    def run(self, trip, st: LongitudinalOptions, context) -> StepResult:
+        try:
+            return StepResult(estimates={k: Estimate(r, "powertrain", RANKS.get(k, 5))
+                                         for k, r in run_longitudinal(trip.columns, trip.rate_hz, context.vehicle,
+                                                                      st).items()})
+        except (MissingChannelError, ArtifactError) as exc:
+            raise StepUnavailable(exc) from None
+
+
+def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions) -> dict:
+    """``{"longitudinal": result[, "longitudinal_hybrid": result]}`` for one trip."""
+    params = vehicle.params()
+    pt = powertrain(params)
+    sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat)
+    sel = select(sig, st.rules())
+    if st.model == "physical":
+        models = {"longitudinal": physical_model(pt, Uncertainty(**st.uncertainty.model_dump()), "gear" in cols)}
+    else:
+        models = load_model(Path(st.model), pt, st.signal_settings(), hybrid=st.hybrid)
+    out = {}
+    for key, fm in models.items():
+        est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
+                                    st.max_relative_std, st.max_residual_ratio, name=key)
+        res = est.run(sig.t, components(sig, fm), sig.fs_hz, exclude=~sel.keep)
+        res.details["selection"] = sel.report()
+        res.series["selected"] = (sig.t, sel.keep.astype(float))
+        res.notes[1:1] = sig.notes
+        if sel.not_applied:
+            res.notes.append("rules not applied: " + "; ".join(sel.not_applied))
+        nominal = params.get("nominal_total_mass_kg")
+        if res.value is not None and nominal and not 0.6 * nominal < res.value < 2.0 * nominal:
+            res.flag(Flag.IMPLAUSIBLE, f"{res.value:.0f} kg is implausible for this vehicle (nominal {nominal:g} kg)")
+        out[key] = res
+    return out

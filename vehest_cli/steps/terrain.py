@@ -1,0 +1,55 @@
+"""``terrain``: the terrain along the trip from the wheel accelerometers (Ward and Iagnemma;
+``terrain/``), read again at the model's rate.
+
+    - terrain: {model: terrain-model/, channels: [accel_z_fl], rate_hz: 500, optional: true}
+
+The trip table is usually 100 Hz, which resolves road wavelengths only down to about 3 m at
+30 m/s; the terrain chain needs the accelerometer near its sensor rate (0.5-7 cycles/m at 30
+m/s is 15-175 Hz).  So the step asks ``context.read`` for just the accelerometers and the
+speed at ``rate_hz`` (default: the model's); a trip table given as parquet is used as it is,
+and segments faster than its rate supports are ``unknown`` with the reason.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+
+from ..artifacts import ArtifactError
+from ..errors import MissingChannelError
+from ..terrain.run import TerrainResult, classify_columns, load_for_vehicle
+from .base import Step, StepOptions, StepResult, StepUnavailable
+
+
+class TerrainOptions(StepOptions):
+    model: str = Field(description="terrain model folder (relative to the config file; resolved at load)")
+    channels: list[str] | None = Field(None, description="wheel accelerometers; default: the model's")
+    rate_hz: float | None = Field(None, gt=0, le=20_000, description="read rate; default: the model's")
+    threshold: float | None = Field(None, gt=0, lt=1, description="probability below which a segment is unknown")
+
+
+class TerrainStep(Step):
+    name = "terrain"
+    Options = TerrainOptions
+
+    def needs(self, options) -> tuple[str, ...]:
+        return ("speed",)
+
+    def run(self, trip, st: TerrainOptions, context) -> StepResult:
+        context.say("classifying terrain")
+        try:
+            res = classify_with(lambda ch, rate: context.read(ch, rate), Path(st.model), context.vehicle, st)
+        except (MissingChannelError, ArtifactError) as exc:
+            raise StepUnavailable(exc) from None
+        return StepResult(terrain=res, warnings=list(res.notes))
+
+
+def classify_with(read, model_path: Path, vehicle, st: TerrainOptions) -> TerrainResult:
+    """Load the model, read its channels with ``read(channels, rate_hz)``, classify."""
+    model = load_for_vehicle(model_path, vehicle)
+    if st.threshold is not None:
+        model.threshold = st.threshold
+    channels = st.channels or model.channels
+    cols, rate, source = read(list(channels), st.rate_hz or model.rate_hz)
+    return classify_columns(model, model_path, cols, rate, source, channels)

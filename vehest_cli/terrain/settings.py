@@ -1,0 +1,26 @@
+"""The settings of ``vehest train-terrain``, and their defaults (the one place they live: the
+command's options default to these).  Standard library only, so the CLI imports it cheaply."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+WHEELS = ("accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr")
+
+
+@dataclass
+class TrainSettings:
+    channels: list[str] = field(default_factory=lambda: list(WHEELS))
+    rate_hz: float = 500.0
+    segment_m: float = 8.0
+    overlap: float = 0.0
+    n_bins: int = 12
+    max_speed_mps: float = 33.0
+    min_speed_mps: float = 2.0
+    impulses: bool = True
+    threshold: float = 0.65
+    n_components: int = 10
+    folds: int = 5
+    min_segments: int = 10
+    novelty_quantile: float | None = 0.999
+    exclude: list[str] = field(default_factory=list)
