@@ -36,6 +36,26 @@ def _load(config: str | None):
     return load(config)
 
 
+class _LogArg(click.ParamType):
+    """A log: a local path (a ``Path``) or an fsspec URL such as ``s3://b/trip.blf`` or
+    ``memory://x.mcap`` (kept as the string; the readers open it without a local copy)."""
+
+    name = "LOG"
+
+    def convert(self, value, param, ctx):
+        text = str(value)
+        if "://" in text and not text.startswith("file://"):
+            return text
+        return Path(text.removeprefix("file://"))
+
+
+LOG = _LogArg()
+
+
+def _name(log) -> str:
+    return str(log).rstrip("/").split("/")[-1]
+
+
 @contextmanager
 def _progress(label: str, enabled: bool):
     """A byte-based progress bar on stderr; silent when not a TTY or with --quiet."""
@@ -87,7 +107,7 @@ def cli(debug: bool, quiet: bool) -> None:
 
 
 @cli.command()
-@click.argument("log_file", metavar="LOG", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("log_file", metavar="LOG", type=LOG)
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (channels, sources, resample).")
 @click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path),
               help="DBC/KCD/ARXML file (repeatable); with no channel mapping, every signal becomes a column.")
@@ -96,7 +116,7 @@ def cli(debug: bool, quiet: bool) -> None:
 @click.option("--rate", type=float, help="Grid rate in Hz (overrides resample.rate_hz).")
 @click.option("--all-signals", is_flag=True, help="Decode every DBC signal even when the config maps channels.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary instead of text.")
-def ingest(log_file: Path, config: str | None, dbc: tuple[Path, ...], output: Path, rate: float | None,
+def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, rate: float | None,
            all_signals: bool, as_json: bool) -> None:
     """Decode LOG into a time-aligned parquet trip table."""
     from .io.ingest import ingest_log
@@ -105,9 +125,9 @@ def ingest(log_file: Path, config: str | None, dbc: tuple[Path, ...], output: Pa
     cfg = _load(config)
     if rate is not None:  # validated like the file's resample.rate_hz (> 0, at most 100 kHz)
         cfg = cfg.with_overrides({"resample": {"rate_hz": rate}}, source="--rate")
-    if not cfg.sources.dbc and not dbc and log_file.suffix.lower() != ".mcap":
+    if not cfg.sources.dbc and not dbc and not _name(log_file).lower().endswith(".mcap"):
         raise click.UsageError("CAN logs need a DBC: pass --dbc FILE or set sources.dbc in the config")
-    with _progress(f"reading {log_file.name}", True) as progress:
+    with _progress(f"reading {_name(log_file)}", True) as progress:
         trip = ingest_log(log_file, cfg, list(dbc), progress, all_signals=True if all_signals else None)
     write_trip(trip, output)
     rep = trip.meta["reader"]
@@ -124,18 +144,18 @@ def ingest(log_file: Path, config: str | None, dbc: tuple[Path, ...], output: Pa
 
 
 @cli.command()
-@click.argument("log_file", metavar="LOG", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("log_file", metavar="LOG", type=LOG)
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (for its DBC files).")
 @click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path),
               help="DBC file (repeatable): name the ids and count what it decodes.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (duration_s, data_frames, error_frames, "
               "remote_frames, ids[], topics[], dbc{}).")
-def info(log_file: Path, config: str | None, dbc: tuple[Path, ...], as_json: bool) -> None:
+def info(log_file, config: str | None, dbc: tuple[Path, ...], as_json: bool) -> None:
     """Show what LOG holds: duration, ids/topics with counts and rates, DBC coverage."""
     from .io.info import log_info
 
     cfg = _load(config)
-    with _progress(f"reading {log_file.name}", True) as progress:
+    with _progress(f"reading {_name(log_file)}", True) as progress:
         out = log_info(log_file, cfg, list(dbc), progress)
     if as_json:
         click.echo(json.dumps(out, indent=2))
@@ -145,19 +165,19 @@ def info(log_file: Path, config: str | None, dbc: tuple[Path, ...], as_json: boo
 
 
 @cli.command()
-@click.argument("log_file", metavar="LOG|TRIP.parquet", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("log_file", metavar="LOG|TRIP.parquet", type=LOG)
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (vehicle, channels, pipeline).")
 @click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path), help="Extra DBC files.")
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Output folder (default: out/<log name>).")
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json instead of the table.")
-def estimate(log_file: Path, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None, as_json: bool) -> None:
+def estimate(log_file, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None, as_json: bool) -> None:
     """Estimate mass from LOG (or a trip table): summary.json and traces.csv in OUTDIR."""
     from .jobs.estimate import estimate_trip
 
     cfg = _load(config)
-    out_dir = out_dir or Path("out") / log_file.name.split(".")[0]
-    with _progress(f"reading {log_file.name}", True) as progress, _status() as status:
+    out_dir = out_dir or Path("out") / _name(log_file).split(".")[0]
+    with _progress(f"reading {_name(log_file)}", True) as progress, _status() as status:
         summ, files = estimate_trip(log_file, cfg, list(dbc), out_dir, progress, status)
     if as_json:
         click.echo(json.dumps(summ, indent=2))
@@ -365,21 +385,21 @@ def _print_training(r: dict) -> None:
 
 
 @cli.command()
-@click.argument("log_file", metavar="LOG|TRIP.parquet", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("log_file", metavar="LOG|TRIP.parquet", type=LOG)
 @click.option("--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Terrain model folder.")
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (channels, vehicle).")
 @click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path), help="Extra DBC files.")
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Output folder (default: out/<log name>).")
 @click.option("--json", "as_json", is_flag=True, help="Print the terrain summary as JSON.")
-def classify(log_file: Path, model_dir: Path, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None,
+def classify(log_file, model_dir: Path, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None,
              as_json: bool) -> None:
     """Classify the terrain along LOG: OUTDIR/terrain.csv and OUTDIR/impulses.csv."""
     from .jobs.classify import classify_log
     from .report.outputs import write_terrain
 
     cfg = _load(config)
-    out_dir = out_dir or Path("out") / log_file.name.split(".")[0]
+    out_dir = out_dir or Path("out") / _name(log_file).split(".")[0]
     with _status() as status:
         if status is not None:
             status("classifying terrain")

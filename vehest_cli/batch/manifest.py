@@ -20,15 +20,11 @@ from ..io.tripfile import atomic_write_bytes
 SCHEMA = "vehest.batch-manifest/1"
 
 
-def file_sha256(path: Path, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while True:
-            b = fh.read(chunk)
-            if not b:
-                break
-            h.update(b)
-    return h.hexdigest()
+def file_sha256(path, chunk: int = 1 << 20) -> str:
+    """The log's sha256 (``io/sources.py``: one hash for the trip metadata and the manifest)."""
+    from ..io.sources import sha256_of
+
+    return sha256_of(path, chunk)
 
 
 def config_hash(cfg) -> str:

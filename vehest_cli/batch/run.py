@@ -106,15 +106,7 @@ def _log_hash(job: TripJob, man: Manifest, key: str) -> tuple[str | None, dict, 
 
     try:
         if job.is_url:
-            import hashlib
-
-            import fsspec
-
-            h = hashlib.sha256()
-            with fsspec.open(job.source, "rb") as fh:
-                for b in iter(lambda: fh.read(1 << 20), b""):
-                    h.update(b)
-            return h.hexdigest(), {}, None
+            return file_sha256(job.source), {}, None
         p = Path(job.source.removeprefix("file://"))
         st = p.stat()
         if not os.access(p, os.R_OK):

@@ -14,16 +14,6 @@ import uuid
 from pathlib import Path
 
 
-def _local_copy(source: str, tmp_dir: Path) -> Path:
-    import fsspec
-
-    name = source.rstrip("/").split("/")[-1]
-    dst = tmp_dir / f"{uuid.uuid4().hex}_{name}"
-    with fsspec.open(source, "rb") as src, open(dst, "wb") as out:
-        shutil.copyfileobj(src, out, 1 << 20)
-    return dst
-
-
 def _swap_in(new: Path, final: Path, tmp_dir: Path) -> None:
     final.parent.mkdir(parents=True, exist_ok=True)
     old = None
@@ -66,8 +56,8 @@ def process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: 
 
 
 def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: str) -> dict:
-    from ..jobs.configs import load as _load
     from ..errors import VehestError
+    from ..jobs.configs import load as _load
     from ..jobs.estimate import estimate_trip
 
     t0 = time.perf_counter()
@@ -76,16 +66,10 @@ def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256:
     tmp_dir.mkdir(parents=True, exist_ok=True)
     base = {"vehicle": job["vehicle"], "trip": job["trip"], "source": job["source"], "log_sha256": log_sha256}
     work = tmp_dir / f"{job['vehicle']}__{job['trip']}__{uuid.uuid4().hex}"
-    local = None
     try:
-        src = job["source"]
-        if "://" in src and not src.startswith("file://"):
-            local = _local_copy(src, tmp_dir)
-            path = local
-        else:
-            path = Path(src.removeprefix("file://"))
+        src = job["source"]  # a path or an fsspec URL: the readers open either, no local copy
         cfg = _load(config_path)
-        summ, _ = estimate_trip(path, cfg, [], work, source_name=src if local is not None else None)
+        summ, _ = estimate_trip(src, cfg, [], work)
         _swap_in(work, out_root / job["vehicle"] / job["trip"], tmp_dir)
         return {**base, "status": "ok", "error": None, **row_from_summary(summ),
                 "seconds": time.perf_counter() - t0}
@@ -99,5 +83,3 @@ def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256:
                 "error": f"internal error: {type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"}
     finally:
         shutil.rmtree(work, ignore_errors=True)
-        if local is not None:
-            local.unlink(missing_ok=True)

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .frames import FrameBatch, ReadReport
+from .frames import FrameBatch
+from .reader import Reader
 
 BATCH = 65536
 
@@ -33,6 +34,24 @@ class _CountingText(io.TextIOWrapper):
         return line
 
 
+class _KeepOpen(io.RawIOBase):
+    """A raw stream over ``f`` whose ``close`` does not close ``f``."""
+
+    def __init__(self, f):
+        self._f = f
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, b) -> int:
+        data = self._f.read(len(b))
+        b[: len(data)] = data
+        return len(data)
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+
 def _start_ns(reader) -> int:
     """Absolute start from the ASC ``date`` line (millisecond resolution), 0 when absent."""
     date = getattr(reader, "date", None)
@@ -44,56 +63,63 @@ def _start_ns(reader) -> int:
         return 0
 
 
-class AscReader:
+class AscReader(Reader):
     format = "asc"
+    suffixes = (".asc", ".asc.gz")
 
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
-        self.report = ReadReport(path=str(path), format="asc")
-        self.bytes_total = self.path.stat().st_size
-        self.bytes_done = 0
-
-    def _open(self):
-        raw = gzip.open(self.path, "rb") if self.path.suffix == ".gz" else open(self.path, "rb")
-        return _CountingText(raw, encoding="utf-8", errors="replace")
+    @staticmethod
+    def sniff(head: bytes) -> bool:
+        if head.startswith(b"\x1f\x8b"):
+            return True  # gzip: only .asc.gz is supported
+        text = head.lstrip(b"\xef\xbb\xbf").lstrip()
+        return text[:4].lower() in (b"date", b"base", b"begi", b"// v", b"inte", b"no i") or text[:2] == b"//"
 
     def __iter__(self) -> Iterator[FrameBatch]:
+        with self.src.open() as raw:
+            gz = gzip.GzipFile(fileobj=raw, mode="rb") if self.src.suffix == ".gz" else None
+            # python-can closes the text stream when it finishes: through _KeepOpen that leaves
+            # the source open for its owner (a caller's file object)
+            text = _CountingText(io.BufferedReader(_KeepOpen(gz or raw)), encoding="utf-8", errors="replace")
+            try:
+                yield from self._read(text)
+            finally:
+                text.close()
+                if gz is not None:
+                    gz.close()
+        self.bytes_done = self.bytes_total
+
+    def _read(self, text) -> Iterator[FrameBatch]:
         import can
 
         logging.getLogger("can.io.asc").setLevel(logging.ERROR)
-        text = self._open()
-        try:
-            reader = can.ASCReader(text)  # relative seconds: small floats keep microseconds exactly
-            rows: list = []
-            it = iter(reader)
-            while True:
-                try:
-                    msg = next(it)
-                except StopIteration:
-                    break
-                except Exception as exc:  # python-can raises bare ValueError etc. on damaged lines
-                    self.report.truncated = True
-                    self.report.warnings.append(
-                        f"{self.path.name}: reading stopped at line {text.lineno}: {exc}; frames before it were kept")
-                    break
-                if self.report.start_ns is None:
-                    self.report.start_ns = _start_ns(reader)
-                if msg.is_error_frame:
-                    self.report.error_frames += 1
-                    continue
-                if msg.is_remote_frame:
-                    self.report.remote_frames += 1
-                    continue
-                rows.append(msg)
-                if len(rows) >= BATCH:
-                    yield self._batch(rows)
-                    rows = []
-                    self.bytes_done = text.buffer.tell() if hasattr(text.buffer, "tell") else 0
-            if rows:
+        reader = can.ASCReader(text)  # relative seconds: small floats keep microseconds exactly
+        rows: list = []
+        it = iter(reader)
+        while True:
+            try:
+                msg = next(it)
+            except StopIteration:
+                break
+            except Exception as exc:  # python-can raises bare ValueError etc. on damaged lines
+                self.report.truncated = True
+                self.report.warnings.append(
+                    f"{self.path.name}: reading stopped at line {text.lineno}: {exc}; frames before it were kept")
+                break
+            if self.report.start_ns is None:
+                self.report.start_ns = _start_ns(reader)
+            if msg.is_error_frame:
+                self.report.error_frames += 1
+                continue
+            if msg.is_remote_frame:
+                self.report.remote_frames += 1
+                continue
+            rows.append(msg)
+            if len(rows) >= BATCH:
                 yield self._batch(rows)
-        finally:
-            text.close()
-        self.bytes_done = self.bytes_total
+                rows = []
+                self.bytes_done = text.buffer.tell() if hasattr(text.buffer, "tell") else 0
+        if rows:
+            yield self._batch(rows)
 
     def _batch(self, msgs: list) -> FrameBatch:
         n = len(msgs)

@@ -28,7 +28,9 @@ from typing import BinaryIO
 
 import numpy as np
 
-from .frames import FrameBatch, ReadReport
+from .frames import FrameBatch
+from .reader import Reader, ReaderOptions
+from .sources import Source
 
 MAGIC = b"LOGG"
 FILE_HEADER = struct.Struct("<4sLBBBBBBBBQQLL8H8H")
@@ -154,7 +156,7 @@ def _walk(b: np.ndarray, cand: np.ndarray) -> tuple[np.ndarray, int]:
             raise BlfDamage(end)
 
 
-class BlfReader:
+class BlfReader(Reader):
     """Iterate a BLF file as :class:`FrameBatch` es; counts land in ``self.report``.
 
     A damaged or truncated file yields every intact frame before the damage and records
@@ -162,13 +164,15 @@ class BlfReader:
     """
 
     format = "blf"
+    suffixes = (".blf",)
 
-    def __init__(self, path: str | Path, accelerated: bool | None = None):
-        self.path = Path(path)
+    def __init__(self, source: Source, options: ReaderOptions | None = None, accelerated: bool | None = None):
+        super().__init__(source, options)
         self.use_c = ACCELERATED if accelerated is None else (accelerated and ACCELERATED)
-        self.report = ReadReport(path=str(path), format="blf")
-        self.bytes_total = self.path.stat().st_size
-        self.bytes_done = 0
+
+    @staticmethod
+    def sniff(head: bytes) -> bool:
+        return head.startswith(MAGIC)
 
     # -- outer level: file header and containers -------------------------------------------
     def _header(self, f: BinaryIO) -> None:
@@ -230,7 +234,7 @@ class BlfReader:
 
     # -- inner level: objects to frames ------------------------------------------------------
     def __iter__(self) -> Iterator[FrameBatch]:
-        with open(self.path, "rb") as f:
+        with self.src.open() as f:
             self._header(f)
             start = self.report.start_ns or 0
             tail = b""

@@ -1,66 +1,61 @@
-"""Log formats: a registry from suffix to reader, checked against the file's magic bytes."""
+"""Log formats: the reader registry, found by suffix and confirmed by the file's magic bytes
+(as python-can's ``LogReader`` does); a file with no known suffix is recognised by its bytes.
+
+Adding a reader: a :class:`~.reader.Reader` subclass with ``format``, ``suffixes`` and
+``sniff``, and one entry in ``READERS`` (``docs/architecture.md``, "How to add a reader").
+"""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 from ..errors import LogFormatError
 from .asc import AscReader
 from .blf import BlfReader
 from .mcap_log import McapLog
+from .reader import Reader, ReaderOptions
+from .sources import LogSource, Source
 
-READERS = {"blf": BlfReader, "asc": AscReader, "mcap": McapLog}
-SUFFIXES = {".blf": "blf", ".asc": "asc", ".asc.gz": "asc", ".mcap": "mcap"}
+READERS: dict[str, type[Reader]] = {r.format: r for r in (BlfReader, AscReader, McapLog)}
+SUFFIXES = {suf: fmt for fmt, r in READERS.items() for suf in r.suffixes}
+# formats whose magic bytes are mandatory (text formats have none worth insisting on)
+STRICT_MAGIC = {"blf", "mcap"}
 
 
 def _sniff(head: bytes) -> str | None:
-    if head.startswith(b"LOGG"):
-        return "blf"
-    if head.startswith(b"\x89MCAP"):
-        return "mcap"
-    if head.startswith(b"\x1f\x8b"):
-        return "asc"  # gzip: only .asc.gz is supported
-    text = head.lstrip(b"\xef\xbb\xbf").lstrip()
-    if text[:4].lower() in (b"date", b"base", b"begi", b"// v", b"inte", b"no i") or text[:2] == b"//":
-        return "asc"
-    return None
+    return next((fmt for fmt, r in READERS.items() if r.sniff(head)), None)
 
 
-def detect_format(path: str | Path) -> str:
-    """Format name of ``path`` from its suffix, confirmed by its first bytes.
+def detect_format(source: Source) -> str:
+    """Format name of ``source`` from its suffix, confirmed by its first bytes.
 
     Raises ``LogFormatError`` (exit 3) for a missing, empty or unrecognised file.
     """
-    p = Path(path)
-    if not p.exists():
-        raise LogFormatError(f"{p}: no such file")
-    if p.is_dir():
-        raise LogFormatError(f"{p}: is a folder, expected a log file (.blf, .asc, .mcap)")
+    src = LogSource(source)
     try:
-        with open(p, "rb") as f:
-            head = f.read(64)
+        if not src.exists():
+            raise LogFormatError(f"{src}: no such file")
+        if src.is_dir():
+            raise LogFormatError(f"{src}: is a folder, expected a log file ({', '.join(sorted(SUFFIXES))})")
+        head = src.head(64)
     except OSError as exc:
-        raise LogFormatError(f"{p}: cannot read: {exc.strerror}") from None
+        raise LogFormatError(f"{src}: cannot read: {exc.strerror or exc}") from None
     if not head:
-        raise LogFormatError(f"{p}: file is empty")
-    name = p.name.lower()
-    by_suffix = next((fmt for suf, fmt in SUFFIXES.items() if name.endswith(suf)), None)
+        raise LogFormatError(f"{src}: file is empty")
+    name = src.name.lower()
+    by_suffix = next((fmt for suf, fmt in sorted(SUFFIXES.items(), key=lambda kv: -len(kv[0]))
+                      if name.endswith(suf)), None)
     sniffed = _sniff(head)
     if by_suffix and sniffed and by_suffix != sniffed:
-        raise LogFormatError(f"{p}: suffix says {by_suffix} but the content looks like {sniffed}; rename the file")
+        raise LogFormatError(f"{src}: suffix says {by_suffix} but the content looks like {sniffed}; rename the file")
     fmt = by_suffix or sniffed
     if fmt is None:
         raise LogFormatError(
-            f"{p}: unknown log format (supported: {', '.join(sorted(SUFFIXES))}); "
+            f"{src}: unknown log format (supported: {', '.join(sorted(SUFFIXES))}); "
             "pass a Vector BLF/ASC or an MCAP file")
-    if fmt in ("blf", "mcap") and sniffed != fmt:
-        raise LogFormatError(f"{p}: not a valid {fmt.upper()} file (wrong magic bytes; damaged or renamed?)")
+    if fmt in STRICT_MAGIC and sniffed != fmt:
+        raise LogFormatError(f"{src}: not a valid {fmt.upper()} file (wrong magic bytes; damaged or renamed?)")
     return fmt
 
 
-def open_reader(path: str | Path, **options):
-    fmt = detect_format(path)
-    cls = READERS[fmt]
-    if fmt == "mcap":
-        return cls(path, **{k: v for k, v in options.items() if k in ("time_base", "topics", "fields")})
-    return cls(path)
+def open_reader(source: Source, options: ReaderOptions | None = None) -> Reader:
+    """The registered reader for ``source`` (a path, an fsspec URL or a binary file object)."""
+    return READERS[detect_format(source)](source, options)

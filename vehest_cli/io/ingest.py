@@ -26,7 +26,8 @@ from ..channels import CANONICAL, UNITS, unit_conversion
 from ..config import ChannelMap, Config
 from ..errors import ConfigError, LogFormatError, MissingChannelError
 from .align import ChannelSpec, Grid, GroupAligner, assemble
-from .read import Progress, decoder_stats, read_log, sha256_of
+from .read import Progress, decoder_stats, read_log
+from .sources import LogSource, Source, sha256_of
 from .tripfile import TripTable
 
 
@@ -203,10 +204,11 @@ class TripBuilder:
         return out_cols, out_stats, n
 
 
-def ingest_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), progress: Progress | None = None,
+def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress: Progress | None = None,
                all_signals: bool | None = None) -> TripTable:
-    """Read ``path`` and return its TripTable (see the module docstring for the columns)."""
-    path = Path(path)
+    """Read ``path`` (a local path, an fsspec URL or a binary file object) and return its
+    TripTable (see the module docstring for the columns)."""
+    path = LogSource(path)
     if all_signals is None:
         all_signals = not config.channels
     if not all_signals and not config.sources.dbc and not extra_dbc and any(
@@ -251,16 +253,16 @@ def ingest_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), pro
     return TripTable(table, meta)
 
 
-def read_channels(path: Path, cfg: Config, channels: list[str], rate_hz: float, extra_dbc=()):
+def read_channels(path: Source, cfg: Config, channels: list[str], rate_hz: float, extra_dbc=()):
     """``(columns, table rate, slowest source rate of the channels)`` of ``channels`` and
     ``speed`` only, aligned at ``rate_hz`` (a parquet trip table: as it is).  What a step asks
     ``context.read`` for (the terrain step reads the wheel accelerometers at 500 Hz)."""
     from .tripfile import read_trip
 
-    path = Path(path)
+    path = LogSource(path)
     wanted = list(dict.fromkeys([*channels, "speed"]))
-    if path.suffix.lower() == ".parquet":
-        trip = read_trip(path)
+    if path.suffix == ".parquet":
+        trip = read_trip(path.local or str(path))
     else:
         missing = [c for c in wanted if c not in cfg.channels]
         if missing:

@@ -29,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .frames import FrameBatch, ReadReport
+from .frames import FrameBatch
+from .reader import Reader, ReaderOptions
+from .sources import Source
 
 log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"
@@ -131,31 +133,45 @@ def _header_stamp(fields: dict[str, np.ndarray]) -> np.ndarray | None:
     return None
 
 
-class McapLog:
-    """Read an MCAP file: ``topics`` (sensor data) and CAN ``frames``; counts in ``report``."""
+class McapLog(Reader):
+    """Read an MCAP file: ``topics`` (sensor data) and CAN ``frames``; counts in ``report``.
+    The whole file is read by :meth:`prepare` (topics are decoded at once, per channel)."""
 
     format = "mcap"
+    suffixes = (".mcap",)
 
-    def __init__(self, path: str | Path, time_base: str = "log_time", topics: set[str] | None = None,
-                 fields: dict[str, set[str]] | None = None):
-        """``fields``: per topic, the only field paths needed (JSON topics then parse only those)."""
-        self.path = Path(path)
-        self.time_base = time_base
-        self.wanted = topics
-        self.fields = fields or {}
-        self.report = ReadReport(path=str(path), format="mcap")
-        self.topics: dict[str, TopicData] = {}
+    def __init__(self, source: Source, options: ReaderOptions | None = None, *, time_base: str | None = None,
+                 topics: set[str] | None = None, fields: dict[str, set[str]] | None = None):
+        """``time_base``, ``topics``, ``fields``: as in :class:`ReaderOptions` (given here, they win)."""
+        super().__init__(source, options)
+        o = self.options
+        self.time_base = time_base or o.time_base
+        self.wanted = topics if topics is not None else o.topics
+        self.fields = fields if fields is not None else (o.fields or {})
         self.frames: list[FrameBatch] = []
         self.channel_counts: dict[str, int] = {}
-        self.bytes_total = self.path.stat().st_size
-        self.bytes_done = 0
+        self._read_done = False
+
+    @staticmethod
+    def sniff(head: bytes) -> bool:
+        return head.startswith(b"\x89MCAP")
+
+    def prepare(self, progress=None) -> int | None:
+        """Read the file; the earliest time of any frame or topic message [ns] (None: empty)."""
+        self.read(progress=(lambda d: progress(self.bytes_done, self.bytes_total)) if progress else None)
+        firsts = [int(b.t_ns.min()) for b in self.frames if len(b)]
+        firsts += [int(td.t_ns.min()) for td in self.topics.values() if td.t_ns.size]
+        return min(firsts) if firsts else None
 
     def read(self, progress=None) -> "McapLog":
+        if self._read_done:
+            return self
+        self._read_done = True
         from mcap.records import Schema
 
         from .mcap_chunks import chunk_contents, top_records
 
-        with open(self.path, "rb") as f:
+        with self.src.open() as f:
             head = f.read(8)
             if head != MAGIC:
                 from ..errors import LogFormatError
@@ -352,6 +368,7 @@ class McapLog:
                                       length[keep] > 8, np.ascontiguousarray(data[keep, :width])))
 
     def __iter__(self) -> Iterator[FrameBatch]:
+        self.read()
         yield from self.frames
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -11,26 +10,20 @@ from ..errors import MissingChannelError
 from .dbc import DbcDecoder, load_databases
 from .formats import open_reader
 from .prefetch import prefetch
+from .reader import ReaderOptions
+from .sources import LogSource, Source, sha256_of  # noqa: F401 - sha256_of: the one hash, used from here
 
 Progress = Callable[[int, int], None]  # (bytes_done, bytes_total)
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 class LogContent:
     """What reading one log left behind: the decoder's counts, MCAP topics, reader counts."""
 
-    def __init__(self, path: Path, reader, decoder: DbcDecoder | None, t0_ns: int | None):
+    def __init__(self, path, reader, decoder: DbcDecoder | None, t0_ns: int | None):
         self.path = path
         self.reader = reader
         self.decoder = decoder
-        self.topics = getattr(reader, "topics", {})
+        self.topics = reader.topics
         self.report = reader.report
         self.t0_ns = t0_ns
 
@@ -48,7 +41,7 @@ def check_mapping_against_dbc(config: Config, decoder: DbcDecoder) -> None:
             raise MissingChannelError(f"channels.{name}: signal '{m.signal}' is not in the DBC files{hint}")
 
 
-def read_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), progress: Progress | None = None,
+def read_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress: Progress | None = None,
              frame_hook: Callable | None = None, sink=None, on_start: Callable[[int], None] | None = None,
              keep: bool = False, all_fields: bool = True) -> LogContent:
     """Read a log, streaming CAN frames through the DBC decoder into ``sink``.
@@ -57,7 +50,7 @@ def read_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
     mapped fields.  ``on_start(t0_ns)`` is called once, before the first frame reaches the sink, with the
     earliest time of the first batch (CAN logs) or of the whole file (MCAP, read at once).
     """
-    path = Path(path)
+    path = LogSource(path)
     dbc_paths = list(config.sources.dbc) + [Path(p) for p in extra_dbc]
     decoder = None
     if dbc_paths:
@@ -68,17 +61,12 @@ def read_log(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
     for m in config.channels.values():
         if m.topic is not None:
             fields.setdefault(m.topic, set()).add(m.field)
-    reader = open_reader(path, time_base=config.sources.mcap_time, fields=fields if not all_fields else None)
-    total = getattr(reader, "bytes_total", 0)
-    t0 = None
-    if hasattr(reader, "read"):  # MCAP: whole-file read, then frames
-        reader.read(progress=(lambda d: progress(reader.bytes_done, total)) if progress else None)
-        firsts = [int(b.t_ns.min()) for b in reader.frames if len(b)]
-        firsts += [int(td.t_ns.min()) for td in reader.topics.values() if td.t_ns.size]
-        if firsts:
-            t0 = min(firsts)
-            if on_start:
-                on_start(t0)
+    reader = open_reader(path, ReaderOptions(time_base=config.sources.mcap_time,
+                                             fields=fields if not all_fields else None))
+    total = reader.bytes_total
+    t0 = reader.prepare(progress)  # whole-file formats read now and know their earliest time
+    if t0 is not None and on_start:
+        on_start(t0)
     for batch in prefetch(reader):
         if t0 is None and len(batch):
             t0 = int(batch.t_ns.min())

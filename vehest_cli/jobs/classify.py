@@ -11,5 +11,5 @@ from ..terrain.run import TerrainResult
 
 
 def classify_log(path: Path, model_dir: Path, cfg: Config, extra_dbc=()) -> TerrainResult:
-    return classify_with(lambda ch, rate: read_channels(Path(path), cfg, ch, rate, list(extra_dbc)),
+    return classify_with(lambda ch, rate: read_channels(path, cfg, ch, rate, list(extra_dbc)),
                          Path(model_dir), cfg.vehicle, TerrainOptions(model=str(model_dir)))

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..config import Config
 from ..io.ingest import ingest_log, read_channels
+from ..io.sources import LogSource, Source
 from ..io.tripfile import read_trip
 from ..pipeline import run_config
 from ..report.outputs import rounded, summary, write_outputs
@@ -18,10 +19,11 @@ NO_ESTIMATOR = ("no estimator could run: the trip lacks the suspension accelerom
                 "(speed, accel_x, wheel_torque or engine_torque + gear)")
 
 
-def load_trip(path: Path, cfg: Config, extra_dbc: list[Path], progress=None):
-    if Path(path).suffix.lower() == ".parquet":
-        return read_trip(path)
-    return ingest_log(path, cfg, extra_dbc, progress)
+def load_trip(path: Source, cfg: Config, extra_dbc: list[Path], progress=None):
+    src = LogSource(path)
+    if src.suffix == ".parquet":
+        return read_trip(src.local or str(src))
+    return ingest_log(src, cfg, extra_dbc, progress)
 
 
 def _truth_beside(log: Path) -> str | None:
@@ -32,11 +34,12 @@ def _truth_beside(log: Path) -> str | None:
     return None
 
 
-def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,
+def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,
                   source_name: str | None = None):
     """Read the trip, run the pipeline, write the outputs: ``(summary, files)``.
-    ``source_name``: what to call the log in the outputs (a URL the file was copied from)."""
-    path = Path(path)
+    ``path``: a local path, an fsspec URL or a binary file object; ``source_name``: what to
+    call the log in the outputs (default: the path or URL)."""
+    path = LogSource(path)
     trip = load_trip(path, cfg, extra_dbc, progress)
     if source_name:
         trip.meta["source"] = source_name
@@ -50,7 +53,7 @@ def estimate_trip(path: Path, cfg: Config, extra_dbc: list[Path], out_dir: Path,
     terrain = res.terrain
     summ = summary(cols, trip.meta, results, warnings, terrain.summary if terrain else None, res.mass)
     summ["data_quality"] = data_quality(cols, trip.meta)
-    summ["trip"]["truth"] = _truth_beside(path)
+    summ["trip"]["truth"] = _truth_beside(path.local) if path.local is not None else None
     over = overview(cols)
     for name, r in results.items():
         if "selected" in r.series:
