@@ -139,13 +139,15 @@ def _fields_at(model: type[BaseModel] | None, loc: tuple) -> list[str]:
     return list(model.model_fields) if model is not None else []
 
 
-def _format_validation_error(exc: ValidationError, source: str) -> str:
+def _format_validation_error(exc: ValidationError, source: str, model: type[BaseModel] | None = None) -> str:
+    """One line per error: ``source: key.path: message``; an unknown key names the closest
+    valid one of the model it sits in (``model``: the validated model, default ``Config``)."""
     lines = []
     for err in exc.errors():
         loc = ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in err["loc"]).replace(".[", "[")
         msg = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden" and err["loc"]:
-            msg = f"unknown key{closest_key(err['loc'][-1], _fields_at(Config, err['loc']))}"
+            msg = f"unknown key{closest_key(err['loc'][-1], _fields_at(model or Config, err['loc']))}"
         got = err.get("input")
         got_s = f", got {got!r}" if not isinstance(got, (dict, list)) and err["type"] != "missing" else ""
         lines.append(f"{source}: {loc or '(top level)'}: {msg}{got_s}")

@@ -105,7 +105,7 @@ def parse_step(item, where: str, base_dir: Path | None = None) -> PlannedStep:
     try:
         options = step.Options.model_validate(_resolve_paths(raw, base_dir))
     except ValidationError as exc:
-        raise ConfigError(_format_validation_error(exc, f"{where}.{name}").replace(f"{where}.{name}: ",
+        raise ConfigError(_format_validation_error(exc, f"{where}.{name}", step.Options).replace(f"{where}.{name}: ",
                                                                                     f"{where}.{name}.", 1)) from None
     return PlannedStep(step, options, where)
 

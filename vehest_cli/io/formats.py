@@ -20,6 +20,18 @@ SUFFIXES = {suf: fmt for fmt, r in READERS.items() for suf in r.suffixes}
 STRICT_MAGIC = {"blf", "mcap"}
 
 
+def register_reader(cls: type[Reader]) -> type[Reader]:
+    """Add a reader (a plug-in, or a test's toy format) under its ``format`` and ``suffixes``."""
+    if cls.format in READERS:
+        raise ValueError(f"a reader for '{cls.format}' is registered already")
+    clash = [s for s in cls.suffixes if s in SUFFIXES]
+    if clash:
+        raise ValueError(f"suffixes {', '.join(clash)} belong to another reader")
+    READERS[cls.format] = cls
+    SUFFIXES.update({s: cls.format for s in cls.suffixes})
+    return cls
+
+
 def _sniff(head: bytes) -> str | None:
     return next((fmt for fmt, r in READERS.items() if r.sniff(head)), None)
 
