@@ -90,11 +90,10 @@ class RidePrior(_Strict):
 
     @model_validator(mode="after")
     def _positive(self):
-        if self.mass_mean_kg - self.mass_spread_kg <= 0:
-            raise ValueError("mass_mean_kg - mass_spread_kg must be > 0 (a lower bound <= 0 makes the PC system "
-                             "unstable)")
-        if self.damping_mean_nspm - self.damping_spread_nspm <= 0:
-            raise ValueError("damping_mean_nspm - damping_spread_nspm must be > 0")
+        try:  # the one rule, Prior.check's
+            self.prior().check()
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
         return self
 
     def prior(self) -> Prior:

@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .runs import true_runs
+
 
 def _runs(x: np.ndarray):
     ok = ~np.isnan(x)
     if not ok.any():
         return
-    edges = np.flatnonzero(np.diff(np.r_[False, ok, False].astype(np.int8)))
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in true_runs(ok):
         yield a, b
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import legendre
 
+from ..dsp.runs import true_runs
 from ..errors import ConfigError
 from ..models.base_excitation import MODELS, RideGeometry
 from ..models.discretize import foh
@@ -175,8 +176,7 @@ class PcMlEstimator:
         valid = ~np.isnan(y) & ~np.isnan(u).any(axis=1)
         c = np.full((len(t), N), np.nan)
         settle = int(self.settle_s * fs_hz)
-        edges = np.flatnonzero(np.diff(np.r_[False, valid, False].astype(np.int8)))
-        for a, b in zip(edges[::2], edges[1::2]):
+        for a, b in true_runs(valid):
             if b - a <= settle:
                 continue
             X = run_filter(Ad, Bd, u[a:b], G1)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..dsp.runs import true_runs
 from ..models.base_excitation import RideGeometry
 from ..flags import Flag
 from .base import DEFAULT_PRIOR, EstimateResult, TraceRecorder, converged_flag, time_to_stay_within
@@ -53,8 +54,7 @@ def regressors(a_s: np.ndarray, a_u: np.ndarray, K: float, fs_hz: float, w: floa
     phi = np.full((n, 2), np.nan)
     y = np.full(n, np.nan)
     valid = ~np.isnan(a_s) & ~np.isnan(a_u)
-    edges = np.flatnonzero(np.diff(np.r_[False, valid, False].astype(np.int8)))
-    for s, e in zip(edges[::2], edges[1::2]):
+    for s, e in true_runs(valid):
         d = a_u[s:e] - a_s[s:e]
         phi[s:e, 0] = lfilter(b2, a, a_s[s:e])
         phi[s:e, 1] = -lfilter(b1, a, d)

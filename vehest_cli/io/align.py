@@ -230,14 +230,6 @@ class TimePlan:
         return self.linear(v)
 
 
-def resample_chunk(t: np.ndarray, v: np.ndarray, grid: Grid, k0: int, k1: int, kind: str, src_hz: float,
-                   gap_ns: int) -> np.ndarray:
-    """Values at grid points ``k0..k1-1`` from sorted, de-duplicated samples ``t, v``."""
-    if t.size == 0:
-        return np.full(k1 - k0, np.nan)
-    return TimePlan(t, grid, k0, k1, gap_ns).values(v, kind, src_hz)
-
-
 def _arrivals(nt: np.ndarray, last_t: int | None, gap_ns: int):
     """Arrival statistics of new sample times ``nt`` (arrival order) after ``last_t``:
     (out of order, gaps, gap seconds, longest gap seconds, latest time)."""

@@ -13,7 +13,6 @@ import gzip
 import io
 import logging
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 

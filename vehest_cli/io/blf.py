@@ -23,7 +23,6 @@ import struct
 import zlib
 from collections.abc import Iterator
 from datetime import datetime, timezone
-from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np

@@ -169,13 +169,3 @@ def _verified_layout(schema_text: str, first: bytes, reference):
                                         for k in ref):
             return None
     return fields, prefixes, head
-
-
-def decode_columns(schema_text: str, payloads: list[bytes], reference=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """:func:`decode_blocks` for a list of payloads (grouped by length here)."""
-    lengths = np.fromiter((len(p) for p in payloads), np.int64, len(payloads))
-    blocks = []
-    for width in np.unique(lengths):
-        idx = np.flatnonzero(lengths == width)
-        blocks.append((idx, np.frombuffer(b"".join(payloads[i] for i in idx), np.uint8).reshape(idx.size, int(width))))
-    return decode_blocks(schema_text, blocks, len(payloads), reference)

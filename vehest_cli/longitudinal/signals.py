@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..dsp.runs import true_runs
 from ..channels import G0
 from ..dsp.filters import lowpass
 from ..errors import ConfigError, MissingChannelError
@@ -136,8 +137,7 @@ def _derivative(x: np.ndarray, fs_hz: float) -> np.ndarray:
     """Central differences within each NaN-free run."""
     out = np.full(x.shape, np.nan)
     ok = np.isfinite(x)
-    edges = np.flatnonzero(np.diff(np.r_[False, ok, False].astype(np.int8)))
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in true_runs(ok):
         if b - a >= 2:
             out[a:b] = np.gradient(x[a:b], 1.0 / fs_hz)
     return out

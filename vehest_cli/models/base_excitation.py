@@ -50,8 +50,8 @@ class Prior:
 
     def check(self) -> None:
         if self.mass_mean - self.mass_spread <= 0 or self.damping_mean - self.damping_spread <= 0:
-            raise ConfigError("prior lower bounds must be > 0 (mass_mean - mass_spread and "
-                              "damping_mean - damping_spread): the expanded system may be unstable")
+            raise ConfigError("prior lower bounds must be > 0 (mass_mean_kg - mass_spread_kg and "
+                              "damping_mean_nspm - damping_spread_nspm): the expanded PC system may be unstable")
         if self.mass_spread <= 0 or self.damping_spread <= 0:
             raise ConfigError("prior spreads must be > 0")
 

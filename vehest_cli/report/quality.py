@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..dsp.runs import true_runs
+
 
 def saturated_fraction(x: np.ndarray, min_run: int = 5) -> float:
     """Share of samples equal to the column's max or min in runs of at least ``min_run``."""
@@ -20,8 +22,8 @@ def saturated_fraction(x: np.ndarray, min_run: int = 5) -> float:
     total = 0
     for v in (hi, lo):
         at = ok & (x == v)
-        edges = np.flatnonzero(np.diff(np.r_[False, at, False].astype(np.int8)))
-        runs = edges[1::2] - edges[::2]
+        r = true_runs(at)
+        runs = r[:, 1] - r[:, 0]
         total += int(runs[runs >= min_run].sum())
     return float(total / ok.sum())
 

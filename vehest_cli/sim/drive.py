@@ -49,10 +49,6 @@ class DriveResult:
     def yaw_rate(self) -> np.ndarray:
         return self.v * self.curvature
 
-    @property
-    def lateral_accel(self) -> np.ndarray:
-        return self.v ** 2 * self.curvature
-
 
 def full_load_torque(v: Vehicle, rpm: float) -> float:
     """Full-load curve: 70 % at idle, peak at ``engine_peak_rpm``, 80 % at redline."""

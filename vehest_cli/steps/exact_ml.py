@@ -13,9 +13,9 @@ from .sprung import OrderOptions, SprungStep
 
 
 class ExactMlOptions(OrderOptions):
-    n_mass: int = Field(41, ge=5, le=401, description="grid points in mass (the filter runs n_mass x n_damping "
+    n_mass: int = Field(ExactMlEstimator.n_mass, ge=5, le=401, description="grid points in mass (the filter runs n_mass x n_damping "
                         "models at once)")
-    n_damping: int = Field(21, ge=5, le=201, description="grid points in damping")
+    n_damping: int = Field(ExactMlEstimator.n_damping, ge=5, le=201, description="grid points in damping")
 
 
 class ExactMlStep(SprungStep):

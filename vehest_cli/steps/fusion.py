@@ -14,9 +14,9 @@ from .base import Step, StepOptions, StepResult
 
 
 class FusionOptions(StepOptions):
-    sprung_model_rel_sd: float = Field(0.03, ge=0, description="model-error floor of a sprung estimate (relative)")
-    unsprung_sd_kg: float = Field(10.0, ge=0, description="uncertainty of the configured unsprung mass")
-    z: float = Field(2.58, gt=0, description="consistency limit in sigma (2.58: 99 %)")
+    sprung_model_rel_sd: float = Field(FusionSettings.sprung_model_rel_sd, ge=0, description="model-error floor of a sprung estimate (relative)")
+    unsprung_sd_kg: float = Field(FusionSettings.unsprung_sd_kg, ge=0, description="uncertainty of the configured unsprung mass")
+    z: float = Field(FusionSettings.z, gt=0, description="consistency limit in sigma (2.58: 99 %)")
 
 
 class FusionStep(Step):

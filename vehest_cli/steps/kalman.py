@@ -13,11 +13,11 @@ from .sprung import SprungOptions, SprungStep
 
 
 class KalmanOptions(SprungOptions):
-    r_m2ps4: float = Field(0.2, gt=0, validation_alias=AliasChoices("r_m2ps4", "r"),
+    r_m2ps4: float = Field(KalmanEstimator.r_m2ps4, gt=0, validation_alias=AliasChoices("r_m2ps4", "r"),
                            description="measurement noise variance [(m/s^2)^2]; model error counts here too")
-    q_param_rel_per_s: float = Field(1e-5, ge=0, validation_alias=AliasChoices("q_param_rel_per_s", "q_param"),
+    q_param_rel_per_s: float = Field(KalmanEstimator.q_param_rel_per_s, ge=0, validation_alias=AliasChoices("q_param_rel_per_s", "q_param"),
                                      description="relative random-walk variance of the parameters per second")
-    p_param_rel: float = Field(0.02, gt=0, validation_alias=AliasChoices("p_param_rel", "p_param"),
+    p_param_rel: float = Field(KalmanEstimator.p_param_rel, gt=0, validation_alias=AliasChoices("p_param_rel", "p_param"),
                                description="initial relative std of the parameters")
 
 

@@ -37,31 +37,33 @@ class _Strict(BaseModel):
 
 
 class SelectionOptions(_Strict):
-    """The validity rules (``longitudinal/selection.py``); null switches a rule off."""
+    """The validity rules (``longitudinal/selection.py``, whose ``SelectionRules`` holds the
+    defaults and their units); null switches a rule off."""
 
-    min_speed_mps: float | None = 5.0
-    max_speed_mps: float | None = 40.0
-    max_accel_mps2: float | None = 1.5
-    max_yaw_rate_radps: float | None = Field(0.04, validation_alias=AliasChoices("max_yaw_rate_radps",
-                                                                                "max_yaw_rate"))
-    max_steering_rad: float | None = 0.5
-    max_grade_rad: float | None = 0.09
-    max_grade_rate_radps: float | None = Field(0.004, validation_alias=AliasChoices("max_grade_rate_radps",
-                                                                                   "max_grade_rate"))
-    min_wheel_torque_nm: float | None = 0.0
-    decel_without_brake_mps2: float = Field(0.6, validation_alias=AliasChoices("decel_without_brake_mps2",
-                                                                              "decel_without_brake"))
-    margin_s: float = Field(1.0, ge=0)
+    min_speed_mps: float | None = SelectionRules.min_speed_mps
+    max_speed_mps: float | None = SelectionRules.max_speed_mps
+    max_accel_mps2: float | None = SelectionRules.max_accel_mps2
+    max_yaw_rate_radps: float | None = Field(SelectionRules.max_yaw_rate_radps,
+                                             validation_alias=AliasChoices("max_yaw_rate_radps", "max_yaw_rate"))
+    max_steering_rad: float | None = SelectionRules.max_steering_rad
+    max_grade_rad: float | None = SelectionRules.max_grade_rad
+    max_grade_rate_radps: float | None = Field(SelectionRules.max_grade_rate_radps, validation_alias=AliasChoices(
+        "max_grade_rate_radps", "max_grade_rate"))
+    min_wheel_torque_nm: float | None = SelectionRules.min_wheel_torque_nm
+    decel_without_brake_mps2: float = Field(SelectionRules.decel_without_brake_mps2, validation_alias=AliasChoices(
+        "decel_without_brake_mps2", "decel_without_brake"))
+    margin_s: float = Field(SelectionRules.margin_s, ge=0)
 
 
 class UncertaintyOptions(_Strict):
-    """Relative spreads of the physical force model's parameters (1 sigma)."""
+    """Spreads of the physical force model's parameters, 1 sigma (``force_model.Uncertainty``
+    holds the defaults): relative, ``constant_n`` in N."""
 
-    torque_gain: float = Field(0.05, ge=0)
-    rotating_mass: float = Field(0.2, ge=0)
-    cda: float = Field(0.1, ge=0)
-    rolling_resistance: float = Field(0.2, ge=0)
-    constant_n: float = Field(30.0, ge=0)
+    torque_gain: float = Field(Uncertainty.torque_gain, ge=0)
+    rotating_mass: float = Field(Uncertainty.rotating_mass, ge=0)
+    cda: float = Field(Uncertainty.cda, ge=0)
+    rolling_resistance: float = Field(Uncertainty.rolling_resistance, ge=0)
+    constant_n: float = Field(Uncertainty.constant_n, ge=0)
 
 
 LONGITUDINAL_CHANNELS = ("speed", "accel_x")
@@ -74,15 +76,15 @@ class LongitudinalOptions(StepOptions):
     lowpass_hz: float = Field(0.5, gt=0)
     grade_lowpass_hz: float = Field(0.2, gt=0)
     rate_hz: float = Field(10.0, gt=0, le=1000)
-    memory_s: float | None = Field(600.0, gt=0)
+    memory_s: float | None = Field(LongitudinalEstimator.memory_s, gt=0)
     assume_flat: bool = False
     selection: SelectionOptions = SelectionOptions()
     uncertainty: UncertaintyOptions = UncertaintyOptions()
-    min_selected_s: float = Field(60.0, ge=0)
-    max_relative_std: float = Field(0.25, gt=0)
-    max_residual_ratio: float = Field(0.6, gt=0)
-    hac_lag_s: float = Field(10.0, ge=0)
-    report_s: float = Field(5.0, gt=0)
+    min_selected_s: float = Field(LongitudinalEstimator.min_selected_s, ge=0)
+    max_relative_std: float = Field(LongitudinalEstimator.max_relative_std, gt=0)
+    max_residual_ratio: float = Field(LongitudinalEstimator.max_residual_ratio, gt=0)
+    hac_lag_s: float = Field(LongitudinalEstimator.hac_lag_s, ge=0)
+    report_s: float = Field(LongitudinalEstimator.report_s, gt=0)
 
     def signal_settings(self) -> dict:
         """What a calibrated model must have been trained with."""

@@ -13,10 +13,10 @@ from .sprung import SprungOptions, SprungStep
 
 
 class RegressorOptions(SprungOptions):
-    w_radps: float = Field(9.0, gt=0, validation_alias=AliasChoices("w_radps", "w"),
+    w_radps: float = Field(RegressorEstimator.w_radps, gt=0, validation_alias=AliasChoices("w_radps", "w"),
                            description="natural frequency of the Lambda filter")
-    zeta: float = Field(0.7, gt=0, description="damping ratio of the Lambda filter")
-    forgetting: float = Field(1.0, gt=0, le=1, description="forgetting factor per sample (1: none)")
+    zeta: float = Field(RegressorEstimator.zeta, gt=0, description="damping ratio of the Lambda filter")
+    forgetting: float = Field(RegressorEstimator.forgetting, gt=0, le=1, description="forgetting factor per sample (1: none)")
 
 
 class RegressorStep(SprungStep):

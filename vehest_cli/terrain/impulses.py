@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..dsp.runs import true_runs
+
 
 @dataclass
 class Impulse:
@@ -64,13 +66,12 @@ def events(mask: np.ndarray, z: np.ndarray, ratio: np.ndarray, x: np.ndarray, t:
     m = mask.copy()
     if merge_m > 0 and m.any() and x.size > 1:
         gap = int(round(merge_m / (x[1] - x[0])))
-        edges = np.flatnonzero(np.diff(np.r_[False, m, False].astype(np.int8)))
-        for b, a in zip(edges[1:-1:2], edges[2::2]):  # end of one stretch, start of the next
+        r = true_runs(m)
+        for b, a in zip(r[:-1, 1], r[1:, 0]):  # end of one stretch, start of the next
             if a - b <= gap:
                 m[b:a] = True
-    edges = np.flatnonzero(np.diff(np.r_[False, m, False].astype(np.int8)))
     out = []
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in true_runs(m):
         seg = z[a:b]
         ptp = float(np.nanmax(seg) - np.nanmin(seg)) if np.isfinite(seg).any() else float("nan")
         out.append(Impulse(float(x[a]), float(x[b - 1]), float(t[a]), float(t[b - 1]), ptp,

@@ -30,6 +30,8 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
+
+from ..dsp.runs import true_runs
 from scipy import fft as sfft
 
 
@@ -44,17 +46,6 @@ class QuarterCar:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-    def state_space(self):
-        """(A, B, C, D): states ``[z_s, z_s', z_u, z_u']``, inputs ``[y, y']``, output ``z_u''``."""
-        ms, mu, ks, bs, kt, bt = (self.sprung_kg, self.unsprung_kg, self.spring_npm, self.damper_nspm,
-                                  self.tyre_npm, self.tyre_damping_nspm)
-        A = np.array([[0, 1, 0, 0],
-                      [-ks / ms, -bs / ms, ks / ms, bs / ms],
-                      [0, 0, 0, 1],
-                      [ks / mu, bs / mu, -(ks + kt) / mu, -(bs + bt) / mu]])
-        B = np.array([[0, 0], [0, 0], [0, 0], [kt / mu, bt / mu]])
-        return A, B, A[3:4], B[3:4]
 
     def inverse_response(self, f_hz: np.ndarray) -> np.ndarray:
         """``Y / A_u`` at frequencies ``f_hz`` (complex; inf at 0)."""
@@ -76,9 +67,8 @@ def road_profile(accel: np.ndarray, fs_hz: float, qc: QuarterCar, highpass_hz: f
     a = np.asarray(accel, float)
     out = np.full(a.shape, np.nan)
     ok = np.isfinite(a)
-    edges = np.flatnonzero(np.diff(np.r_[False, ok, False].astype(np.int8)))
     cut = int(round(taper_s * fs_hz))
-    for s0, s1 in zip(edges[::2], edges[1::2]):
+    for s0, s1 in true_runs(ok):
         n = s1 - s0
         if n <= 2 * cut + 8:
             continue
