@@ -23,7 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from . import __version__
 from .errors import ConfigError
+from .io.tripfile import atomic_write_bytes
 
 
 class ArtifactError(ConfigError):
@@ -36,8 +38,6 @@ def library_versions() -> dict:
     import scipy
     import sklearn
 
-    from . import __version__
-
     return {"vehest": __version__, "python": platform.python_version(), "numpy": np.__version__,
             "scipy": scipy.__version__, "scikit-learn": sklearn.__version__}
 
@@ -49,8 +49,6 @@ def _outputs(estimator, X: np.ndarray) -> np.ndarray:
 
 def save(out_dir: Path, schema: str, meta: dict, estimator=None, probe_X: np.ndarray | None = None) -> Path:
     """Write the folder (each file atomically; model.json last: it marks the folder complete)."""
-    from .io.tripfile import atomic_write_bytes
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     meta = {"schema": schema, "libraries": library_versions(), **meta}

@@ -3,6 +3,11 @@
 Exit codes: 0 success, 1 a trip failed, 2 usage or config error, 3 unreadable or corrupt
 input with nothing usable.  User errors print one or two lines; ``--debug`` shows the
 traceback.
+
+Each command imports its job (``jobs/``, ``io/``, ``batch/``) inside its function: the
+pipeline and its libraries cost 0.3-0.5 s to import, which ``vehest --help`` (0.06 s) and
+``vehest info`` (0.3 s) would otherwise pay.  These are the package's only local imports
+besides the optional C scanner and heavy third-party libraries.
 """
 
 from __future__ import annotations
@@ -27,10 +32,15 @@ class State:
     quiet = False
 
 
-def _load(config: str | None):
-    """The config for a command (``jobs/configs.py``).  Imported here, not at the top: the
-    pipeline's imports (scipy, scikit-learn, pydantic models) cost about 0.4 s that
-    ``vehest --help`` and ``vehest info`` do not need."""
+def _load(config: str | None, pipeline: bool = True):
+    """The config for a command (``jobs/configs.py``), its pipeline parsed when the command
+    runs one.  Imported here, not at the top: pydantic and the pipeline's imports (scipy,
+    filterpy, the step models) cost 0.1 s and 0.3 s that ``vehest --help`` and ``vehest
+    info`` / ``ingest`` (``pipeline=False``) do not need."""
+    if not pipeline:
+        from .config import config_from_dict, load_config
+
+        return load_config(config) if config else config_from_dict({}, source="(no config)")
     from .jobs.configs import load
 
     return load(config)
@@ -62,8 +72,8 @@ def _progress(label: str, enabled: bool):
     if not enabled or State.quiet or not sys.stderr.isatty():
         yield None
         return
-    from rich.progress import BarColumn, DownloadColumn, Progress, TimeRemainingColumn, TransferSpeedColumn
     from rich.console import Console
+    from rich.progress import BarColumn, DownloadColumn, Progress, TimeRemainingColumn, TransferSpeedColumn
 
     with Progress("[progress.description]{task.description}", BarColumn(), DownloadColumn(),
                   TransferSpeedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
@@ -122,7 +132,7 @@ def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, ra
     from .io.ingest import ingest_log
     from .io.tripfile import write_trip
 
-    cfg = _load(config)
+    cfg = _load(config, pipeline=False)
     if rate is not None:  # validated like the file's resample.rate_hz (> 0, at most 100 kHz)
         cfg = cfg.with_overrides({"resample": {"rate_hz": rate}}, source="--rate")
     if not cfg.sources.dbc and not dbc and not _name(log_file).lower().endswith(".mcap"):
@@ -154,7 +164,7 @@ def info(log_file, config: str | None, dbc: tuple[Path, ...], as_json: bool) -> 
     """Show what LOG holds: duration, ids/topics with counts and rates, DBC coverage."""
     from .io.info import log_info
 
-    cfg = _load(config)
+    cfg = _load(config, pipeline=False)
     with _progress(f"reading {_name(log_file)}", True) as progress:
         out = log_info(log_file, cfg, list(dbc), progress)
     if as_json:

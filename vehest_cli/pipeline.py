@@ -34,6 +34,7 @@ from .config import Config, _format_validation_error
 from .errors import ConfigError
 from .steps import STEPS
 from .steps.base import Estimate, Step, StepContext, StepOptions, StepUnavailable
+from .vehicles import closest_key
 
 PATH_OPTIONS = ("model",)  # options that name a file or folder, relative to the config file
 
@@ -74,7 +75,6 @@ def _normalise(item, where: str) -> tuple[str, dict]:
     names = [k for k in item if k in STEPS]
     if len(names) != 1:
         unknown = [k for k in item if k != "optional"]
-        from .vehicles import closest_key
 
         hint = closest_key(unknown[0], STEPS) if unknown else ""
         raise ConfigError(f"{where}: expected one step name{(' (got ' + ', '.join(map(str, unknown)) + ')') if unknown else ''}"
@@ -99,8 +99,6 @@ def parse_step(item, where: str, base_dir: Path | None = None) -> PlannedStep:
     name, raw = _normalise(item, where)
     step = STEPS.get(name)
     if step is None:
-        from .vehicles import closest_key
-
         raise ConfigError(f"{where}: unknown step '{name}'{closest_key(name, STEPS)} (known: {', '.join(STEPS)})")
     try:
         options = step.Options.model_validate(_resolve_paths(raw, base_dir))

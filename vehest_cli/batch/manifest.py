@@ -15,15 +15,16 @@ import hashlib
 import json
 from pathlib import Path
 
+from .. import __version__
+from ..io.sources import sha256_of
 from ..io.tripfile import atomic_write_bytes
+from ..pipeline import parse_pipeline
 
 SCHEMA = "vehest.batch-manifest/1"
 
 
 def file_sha256(path, chunk: int = 1 << 20) -> str:
     """The log's sha256 (``io/sources.py``: one hash for the trip metadata and the manifest)."""
-    from ..io.sources import sha256_of
-
     return sha256_of(path, chunk)
 
 
@@ -37,7 +38,6 @@ def config_hash(cfg) -> str:
         mj = folder / "model.json"
         if mj.exists():
             h.update(mj.read_bytes())
-    from .. import __version__
 
     h.update(__version__.encode())
     return h.hexdigest()
@@ -45,8 +45,6 @@ def config_hash(cfg) -> str:
 
 def model_folders(cfg) -> list[Path]:
     """The model folders the config's pipeline loads (paths resolved when it was parsed)."""
-    from ..pipeline import parse_pipeline
-
     if cfg.pipeline is None:
         return []
     out = []

@@ -14,10 +14,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..jobs.configs import load as _load
 from .discover import TripJob, discover
 from .fleet import write_fleet
 from .lock import OutputLock
-from .manifest import Manifest, config_hash
+from .manifest import Manifest, config_hash, file_sha256
 from .worker import process_trip
 
 
@@ -102,8 +103,6 @@ def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]]):
 
 def _log_hash(job: TripJob, man: Manifest, key: str) -> tuple[str | None, dict, str | None]:
     """``(sha256, stat fields, error)`` of a log."""
-    from .manifest import file_sha256
-
     try:
         if job.is_url:
             return file_sha256(job.source), {}, None
@@ -119,8 +118,6 @@ def _log_hash(job: TripJob, man: Manifest, key: str) -> tuple[str | None, dict, 
 
 def run_batch(inputs: list[str], config_path: str | None, out_dir: Path, opts: BatchOptions, progress=None,
               echo=print) -> BatchReport:
-    from ..jobs.configs import load as _load
-
     t0 = time.perf_counter()
     cfg = _load(config_path)  # a bad config stops the run before any trip (exit 2)
     cfg_sha = config_hash(cfg)

@@ -13,6 +13,10 @@ import traceback
 import uuid
 from pathlib import Path
 
+from ..errors import VehestError
+from ..jobs.configs import load as _load
+from ..jobs.estimate import estimate_trip
+
 
 def _swap_in(new: Path, final: Path, tmp_dir: Path) -> None:
     final.parent.mkdir(parents=True, exist_ok=True)
@@ -56,10 +60,6 @@ def process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: 
 
 
 def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: str) -> dict:
-    from ..errors import VehestError
-    from ..jobs.configs import load as _load
-    from ..jobs.estimate import estimate_trip
-
     t0 = time.perf_counter()
     out_root = Path(out_root)
     tmp_dir = out_root / ".tmp"

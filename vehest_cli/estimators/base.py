@@ -10,8 +10,6 @@ from ..flags import Flag
 from ..models.base_excitation import DEFAULT_PRIOR, Prior  # noqa: F401 - the estimators' prior
 
 
-
-
 @dataclass(kw_only=True)
 class EstimateResult:
     """An estimator's trace and final value (built by keyword only).

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dsp.runs import true_runs
-from ..models.base_excitation import RideGeometry
 from ..flags import Flag
+from ..models.base_excitation import RideGeometry
 from .base import DEFAULT_PRIOR, EstimateResult, TraceRecorder, converged_flag, time_to_stay_within
 
 

@@ -27,6 +27,7 @@ from typing import BinaryIO
 
 import numpy as np
 
+from ..errors import LogFormatError
 from .frames import FrameBatch
 from .reader import Reader, ReaderOptions
 from .sources import Source
@@ -177,8 +178,6 @@ class BlfReader(Reader):
     def _header(self, f: BinaryIO) -> None:
         raw = f.read(FILE_HEADER.size)
         if len(raw) < FILE_HEADER.size or raw[:4] != MAGIC:
-            from ..errors import LogFormatError
-
             raise LogFormatError(f"{self.path}: not a BLF file (no 'LOGG' header)")
         header = FILE_HEADER.unpack(raw)
         self.header_size = header[1]

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Config
+from .dbc import pgn_of
 from .frames import FrameBatch
 from .read import read_log
 
@@ -55,8 +56,6 @@ def log_info(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
     for (fid, ext, bus), (c, a, b) in sorted(counter.stats.items()):
         key = fid
         if content.decoder is not None and content.decoder.j1939 and ext:
-            from .dbc import pgn_of
-
             key = int(pgn_of(fid))
         ids.append({"id": f"0x{fid:X}", "extended": ext, "bus": bus, "count": c,
                     "rate_hz": round(_rate(c, a, b), 3), "message": names.get((key, ext))})

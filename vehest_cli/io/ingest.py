@@ -28,7 +28,7 @@ from ..errors import ConfigError, LogFormatError, MissingChannelError
 from .align import ChannelSpec, Grid, GroupAligner, assemble
 from .read import Progress, decoder_stats, read_log
 from .sources import LogSource, Source, sha256_of
-from .tripfile import TripTable
+from .tripfile import TripTable, read_trip
 
 
 def conversion(m: ChannelMap, source_unit: str, channel: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -257,8 +257,6 @@ def read_channels(path: Source, cfg: Config, channels: list[str], rate_hz: float
     """``(columns, table rate, slowest source rate of the channels)`` of ``channels`` and
     ``speed`` only, aligned at ``rate_hz`` (a parquet trip table: as it is).  What a step asks
     ``context.read`` for (the terrain step reads the wheel accelerometers at 500 Hz)."""
-    from .tripfile import read_trip
-
     path = LogSource(path)
     wanted = list(dict.fromkeys([*channels, "speed"]))
     if path.suffix == ".parquet":

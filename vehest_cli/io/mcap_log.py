@@ -28,7 +28,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import LogFormatError
+from .cdr_columns import decode_blocks
 from .frames import FrameBatch
+from .mcap_chunks import chunk_contents, top_records
 from .reader import Reader, ReaderOptions
 from .sources import Source
 
@@ -168,13 +171,9 @@ class McapLog(Reader):
         self._read_done = True
         from mcap.records import Schema
 
-        from .mcap_chunks import chunk_contents, top_records
-
         with self.src.open() as f:
             head = f.read(8)
             if head != MAGIC:
-                from ..errors import LogFormatError
-
                 raise LogFormatError(f"{self.path}: not an MCAP file (bad magic bytes)")
             schemas: dict[int, object] = {}
             channels: dict[int, object] = {}
@@ -294,8 +293,6 @@ class McapLog(Reader):
 
     def _decode_cdr(self, schema, p: _Pending) -> dict[str, np.ndarray]:
         """ROS 2 CDR: columnar where the layout repeats (see ``cdr_columns``), else per message."""
-        from .cdr_columns import decode_blocks
-
         decoder = self._decoder("cdr", schema)
         text = schema.data.decode("utf-8", "replace")
         n = p.count

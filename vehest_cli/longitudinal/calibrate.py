@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .force_model import COMPONENTS, THETA, ForceModel, components, hybrid_features
+from .estimator import LongitudinalEstimator
+from .force_model import COMPONENTS, HYBRID_FEATURES, THETA, ForceModel, components, hybrid_features
 
 
 @dataclass
@@ -87,14 +88,13 @@ def residual_target(trips: list[CalibrationTrip], theta: np.ndarray):
 
 
 def fit_network(X: np.ndarray, r: np.ndarray, hidden: tuple[int, ...], seed: int = 0):
+    import warnings
+
     from sklearn.compose import TransformedTargetRegressor
+    from sklearn.exceptions import ConvergenceWarning
     from sklearn.neural_network import MLPRegressor
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
-
-    import warnings
-
-    from sklearn.exceptions import ConvergenceWarning
 
     mlp = MLPRegressor(hidden_layer_sizes=hidden, activation="relu", alpha=1e-3, early_stopping=True,
                        max_iter=1000, random_state=seed, n_iter_no_change=20)
@@ -114,8 +114,6 @@ def _with_network(tr: CalibrationTrip, net) -> np.ndarray:
 
 
 def estimate_with(tr: CalibrationTrip, model: ForceModel, estimator_kw: dict):
-    from .estimator import LongitudinalEstimator
-
     z = _with_network(tr, model.network) if model.network is not None else tr.z
     return LongitudinalEstimator(model, **estimator_kw).run(tr.t, z, tr.fs_hz, exclude=~tr.keep)
 
@@ -173,8 +171,6 @@ def calibrate(trips: list[CalibrationTrip], hybrid: bool = True, hidden: tuple[i
 
 
 def _features():
-    from .force_model import HYBRID_FEATURES
-
     return HYBRID_FEATURES
 
 

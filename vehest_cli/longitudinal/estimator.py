@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .force_model import ForceModel, mass_from_sums
-from ..flags import Flag
 from ..estimators.base import EstimateResult, TraceRecorder, converged_flag, time_to_stay_within
+from ..flags import Flag
+from .force_model import ForceModel, mass_from_sums
 
 
 @dataclass

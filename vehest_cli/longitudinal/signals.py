@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dsp.runs import true_runs
 from ..channels import G0
 from ..dsp.filters import lowpass
+from ..dsp.runs import true_runs
 from ..errors import ConfigError, MissingChannelError
 
 

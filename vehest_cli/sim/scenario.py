@@ -38,7 +38,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..errors import ConfigError
-from .vehicle import G, PRESETS, preset
+from .vehicle import PRESETS, G, preset
 
 DEMO_DBC = Path(__file__).resolve().parents[2] / "configs" / "vehest_demo.dbc"
 

@@ -25,6 +25,7 @@ from typing import Any, Callable, ClassVar, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..errors import MissingChannelError
 from ..estimators.base import EstimateResult
 from ..flags import Flag
 
@@ -100,8 +101,6 @@ class StepContext:
 
     def read(self, channels: list[str], rate_hz: float) -> tuple[dict, float, float | None]:
         if self.reader is None:
-            from ..errors import MissingChannelError
-
             raise MissingChannelError("this trip cannot be read again (no log behind it)")
         return self.reader(list(channels), float(rate_hz))
 

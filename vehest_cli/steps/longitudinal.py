@@ -22,10 +22,10 @@ from pathlib import Path
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field
 
 from ..artifacts import ArtifactError
-from ..longitudinal.estimator import LongitudinalEstimator
 from ..errors import MissingChannelError
 from ..flags import Flag
 from ..longitudinal.artifact import load_model
+from ..longitudinal.estimator import LongitudinalEstimator
 from ..longitudinal.force_model import Uncertainty, components, physical_model
 from ..longitudinal.selection import SelectionRules, select
 from ..longitudinal.signals import derive, powertrain

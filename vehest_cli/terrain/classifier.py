@@ -26,10 +26,10 @@ DEFAULT_GRID = {"svm__estimator__C": [1.0, 10.0, 100.0, 1000.0], "svm__estimator
 
 
 def make_pipeline(n_components: int, n_features: int):
+    from sklearn.calibration import CalibratedClassifierCV
     from sklearn.decomposition import PCA
     from sklearn.pipeline import Pipeline
     from sklearn.preprocessing import MaxAbsScaler
-    from sklearn.calibration import CalibratedClassifierCV
     from sklearn.svm import SVC
 
     svm = CalibratedClassifierCV(SVC(kernel="rbf"), method="sigmoid", ensemble=False, cv=3)

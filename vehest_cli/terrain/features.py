@@ -22,6 +22,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..errors import ConfigError
+
 STAT_NAMES = ("log_rms", "log_slope_rms", "kurtosis", "crest")
 
 
@@ -59,8 +61,6 @@ def band_for(usable_hz: float, max_speed_mps: float, segment_m: float, lo: float
     hi = min(usable_hz / max_speed_mps, 25.0)
     lo = max(2.0 / segment_m, 0.25) if lo is None else lo
     if hi <= lo * 1.5:
-        from ..errors import ConfigError
-
         raise ConfigError(f"terrain: resolving {usable_hz:g} Hz and up to {max_speed_mps:g} m/s the band "
                           f"[{lo:.2f}, {hi:.2f}] cycles/m is too narrow; raise resample.rate_hz, lower "
                           "max_speed_mps or use longer segments")

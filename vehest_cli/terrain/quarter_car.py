@@ -30,9 +30,9 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy import fft as sfft
 
 from ..dsp.runs import true_runs
-from scipy import fft as sfft
 
 
 @dataclass(frozen=True)

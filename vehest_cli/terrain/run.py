@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..errors import MissingChannelError
 from .model import TerrainModel, classify, fractions, load_terrain_model, trip_settings
 from .trip import analyse, quarter_car
 
@@ -27,8 +28,6 @@ def classify_columns(model: TerrainModel, model_path: Path, cols: dict, rate_hz:
                      source_rate_hz: float | None, channels: list[str]) -> TerrainResult:
     lacking = [c for c in (*channels, "speed") if c not in cols]
     if lacking:
-        from ..errors import MissingChannelError
-
         raise MissingChannelError(f"terrain: the trip has no {' or '.join(lacking)}")
     settings, note = trip_settings(model, rate_hz, source_rate_hz)
     tt = analyse(cols, rate_hz, model.quarter_car, settings, model.impulses, channels)

@@ -7,17 +7,17 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from .features import band_for
+from ..io.ingest import read_channels
+from .classifier import label, scores, train
+from .features import FeatureSettings, band_for
 from .labels import check_counts, label_of, read_labels
+from .model import TerrainModel, save_terrain_model, usable_hz
 from .settings import WHEELS, TrainSettings  # noqa: F401 - the settings train-terrain takes
+from .trip import ImpulseSettings, analyse, quarter_car
+
 
 def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
     """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats)``."""
-    from ..io.ingest import read_channels
-    from .features import FeatureSettings
-    from .model import usable_hz
-    from .trip import ImpulseSettings, analyse, quarter_car
-
     rows = read_labels(folder)
     qc = quarter_car(cfg.vehicle)
     X, y, groups, speeds, per_log = [], [], [], [], []
@@ -55,10 +55,6 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
 
 def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_logs=None, progress_fit=None) -> dict:
     from dataclasses import replace
-
-    from .classifier import label, scores, train
-    from .model import TerrainModel, save_terrain_model
-    from .trip import ImpulseSettings
 
     X, y, groups, speeds, settings, qc, per_log = collect(folder, cfg, ts, progress_logs)
     gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
