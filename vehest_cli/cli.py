@@ -204,7 +204,7 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
     tr = summ["trip"]
     dist = f", {tr['distance_m'] / 1000:.1f} km" if tr.get("distance_m") else ""
     con.print(f"[bold]{tr['source']}[/bold]  {tr['duration_s']:.0f} s{dist}")
-    table = Table("estimator", "quantity", "value kg", "95 % interval kg", "converged", "t 5 % s", "flags / notes")
+    table = Table("estimator", "quantity", "value kg", "95 % interval kg", "converged", "t 5 % s", "flags")
     for name, e in summ["estimates"].items():
         val = "-" if e["value_kg"] is None else f"{e['value_kg']:.0f}"
         iv = "-" if e["std_kg"] is None else f"{e['value_kg'] - 1.96 * e['std_kg']:.0f}-{e['value_kg'] + 1.96 * e['std_kg']:.0f}"

@@ -5,9 +5,10 @@ A step is one object in the ``STEPS`` registry (``steps/__init__.py``), under th
 
 * ``Options``: its pydantic options model, the one place that holds its defaults, limits
   (units in the names) and docs; unknown keys are errors;
-* ``needs(options)``: the trip channels it cannot run without (the default pipeline runs a
-  step when the trip has them; a step whose channels are missing is skipped when
-  ``optional: true``, with a warning, and is an error otherwise);
+* ``needs(options)``: the trip channels it cannot run without (a step run without them raises
+  ``StepUnavailable``: skipped with a warning when ``optional: true``, an error otherwise);
+* ``default(channels)``: its options in the default pipeline (no ``pipeline:`` section) on a
+  trip with these channels, or none;
 * ``run(trip, options, context) -> StepResult``.
 
 ``pipeline.run_pipeline`` runs the steps in YAML order, handles ``optional`` in one place and
