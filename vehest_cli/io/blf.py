@@ -64,8 +64,16 @@ class BlfDamage(Exception):
     """Internal: the inner object stream is inconsistent at ``offset`` of the working buffer."""
 
 
+# absolute start times a logger can have written: int64 ns from the epoch holds 1678-2262, and
+# a year outside this range is a damaged or unset header, not a time
+START_YEARS = (1980, 2200)
+
+
 def systemtime_to_ns(st: tuple[int, ...]) -> int | None:
-    """Windows SYSTEMTIME (year, month, weekday, day, h, m, s, ms) -> ns since epoch, UTC."""
+    """Windows SYSTEMTIME (year, month, weekday, day, h, m, s, ms) -> ns since epoch, UTC;
+    ``None`` for an invalid date or a year outside ``START_YEARS``."""
+    if not START_YEARS[0] <= st[0] <= START_YEARS[1]:
+        return None
     try:
         dt = datetime(st[0], st[1], st[3], st[4], st[5], st[6], st[7] * 1000, tzinfo=timezone.utc)
     except ValueError:
@@ -182,6 +190,11 @@ class BlfReader(Reader):
         header = FILE_HEADER.unpack(raw)
         self.header_size = header[1]
         self.report.start_ns = systemtime_to_ns(header[14:22])
+        if self.report.start_ns is None and any(header[14:22]):
+            st = header[14:22]
+            self.report.warnings.append(
+                f"{self.path.name}: the file header's start time ({st[0]:04d}-{st[1]:02d}-{st[3]:02d}) is not a "
+                f"valid date in {START_YEARS[0]}-{START_YEARS[1]}; times are relative to the log start")
         start = max(self.header_size, FILE_HEADER.size)
         if self.bytes_total < start + OBJ_BASE.size:
             self._stop(f"file ends at byte {self.bytes_total}, inside or right after the {start}-byte header")
@@ -202,7 +215,8 @@ class BlfReader(Reader):
                 self._stop(f"corrupt object header at byte {at}")
                 return
             body = f.read(size - OBJ_BASE.size)
-            if len(body) < size - OBJ_BASE.size:
+            short = len(body) < size - OBJ_BASE.size
+            if short and (otype != LOG_CONTAINER or len(body) < CONTAINER.size):
                 self._stop(f"file ends inside an object at byte {at} ({size} bytes claimed, "
                            f"{len(body) + OBJ_BASE.size} present)")
                 return
@@ -211,20 +225,52 @@ class BlfReader(Reader):
             if otype != LOG_CONTAINER:
                 yield base + body + b"\0" * (size % 4)  # a top-level object outside containers
                 continue
-            method, usize = CONTAINER.unpack_from(body)
-            payload = memoryview(body)[CONTAINER.size:]
-            if method == NO_COMPRESSION:
-                yield bytes(payload)
-            elif method == ZLIB_DEFLATE:
-                try:
-                    z = zlib.decompressobj()
-                    data = z.decompress(payload, min(max(usize, 1), MAX_OBJECT_BYTES))
-                except zlib.error as exc:
-                    self._stop(f"corrupt zlib container at byte {at}: {exc}")
-                    return
+            if len(body) < CONTAINER.size:
+                self._stop(f"corrupt container at byte {at}: {size} bytes cannot hold its {CONTAINER.size}-byte header")
+                return
+            data = self._container(body, at, size if short else None)
+            if data is None:
+                return
+            if data:
                 yield data
-            else:
-                self.report.warnings.append(f"unknown container compression {method} at byte {at}; skipped")
+            if short:  # the file ends inside this container: the part present was kept
+                self._stop(f"file ends inside the container at byte {at} ({size} bytes claimed, "
+                           f"{len(body) + OBJ_BASE.size} present; the complete objects of that part were kept)")
+                return
+
+    def _container(self, body: bytes, at: int, claimed: int | None) -> bytes | None:
+        """A container's inner bytes; ``None`` when reading must stop.  The claimed uncompressed
+        size is a hint, not a limit: the inflate is bounded by ``MAX_OBJECT_BYTES`` alone, and a
+        container holding more than it claims keeps all of it, with a warning.  ``claimed``
+        (the object size, for a container the file cuts short): inflate the prefix present."""
+        method, usize = CONTAINER.unpack_from(body)
+        payload = memoryview(body)[CONTAINER.size:]
+        if method == NO_COMPRESSION:
+            return bytes(payload)
+        if method != ZLIB_DEFLATE:
+            self.report.warnings.append(f"unknown container compression {method} at byte {at}; skipped")
+            return b""
+        z = zlib.decompressobj()
+        try:
+            data = z.decompress(payload, MAX_OBJECT_BYTES)
+        except zlib.error as exc:
+            if claimed is None:
+                self._stop(f"corrupt zlib container at byte {at}: {exc}")
+                return None
+            data = b""
+        if claimed is not None:  # a truncated stream: what zlib could inflate of the prefix
+            try:
+                data += z.flush()
+            except zlib.error:
+                pass
+            return data
+        if z.unconsumed_tail:
+            self.report.warnings.append(f"container at byte {at} inflates beyond {MAX_OBJECT_BYTES} bytes; "
+                                        "the rest of it was dropped")
+        if len(data) > usize:
+            self.report.warnings.append(f"container at byte {at} holds {len(data)} bytes but claims {usize}; "
+                                        "all of it was kept")
+        return data
 
     def _stop(self, why: str) -> None:
         self.report.truncated = True
