@@ -23,14 +23,29 @@ BATCH = 65536
 
 
 class _CountingText(io.TextIOWrapper):
-    """Text stream that remembers the line number python-can is reading."""
+    """Text stream that remembers the line number python-can is reading, whether the last
+    line read had its end of line, and the trigger-block markers seen."""
 
     lineno = 0
+    last_complete = True
+    began = False
+    ended = False
 
     def __next__(self) -> str:  # python-can iterates the file line by line
         line = super().__next__()
         self.lineno += 1
+        self.last_complete = line.endswith("\n")
+        head = line.lstrip()[:20].lower()
+        if head.startswith("begin triggerblock"):
+            self.began = True
+        elif head.startswith("end triggerblock"):
+            self.ended = True
         return line
+
+
+MAX_DATA_BYTES = 64  # CAN FD
+MAX_CHANNEL = 65534  # bus numbers are 1-based uint16
+SHOW_LINES = 5  # line numbers named per kind of skipped line
 
 
 class _KeepOpen(io.RawIOBase):
@@ -49,6 +64,19 @@ class _KeepOpen(io.RawIOBase):
 
     def tell(self) -> int:
         return self._f.tell()
+
+
+def _not_a_frame(msg) -> str | None:
+    """Why a parsed line cannot be a CAN frame, or None."""
+    if len(msg.data) > MAX_DATA_BYTES:
+        return f"more than {MAX_DATA_BYTES} data bytes"
+    ch = msg.channel
+    if isinstance(ch, int) and not 0 <= ch <= MAX_CHANNEL:
+        return f"a channel beyond {MAX_CHANNEL + 1}"
+    limit = 1 << (29 if msg.is_extended_id else 11)
+    if not 0 <= msg.arbitration_id < limit:
+        return f"an id beyond {29 if msg.is_extended_id else 11} bits"
+    return None
 
 
 def _start_ns(reader) -> int:
@@ -93,6 +121,8 @@ class AscReader(Reader):
         logging.getLogger("can.io.asc").setLevel(logging.ERROR)
         reader = can.ASCReader(text)  # relative seconds: small floats keep microseconds exactly
         rows: list = []
+        rows_line: list[int] = []
+        skipped: dict[str, list[int]] = {}
         it = iter(reader)
         while True:
             try:
@@ -112,13 +142,30 @@ class AscReader(Reader):
             if msg.is_remote_frame:
                 self.report.remote_frames += 1
                 continue
+            why = _not_a_frame(msg)
+            if why:
+                skipped.setdefault(why, []).append(text.lineno)
+                continue
             rows.append(msg)
-            if len(rows) >= BATCH:
-                yield self._batch(rows)
-                rows = []
+            rows_line.append(text.lineno)
+            if len(rows) > BATCH:  # the newest row stays back: it may be a cut last line
+                yield self._batch(rows[:-1])
+                rows, rows_line = rows[-1:], rows_line[-1:]
                 self.bytes_done = text.buffer.tell() if hasattr(text.buffer, "tell") else 0
+        if rows and not text.last_complete and rows_line[-1] == text.lineno:
+            rows.pop()
+            self.report.truncated = True
+            self.report.warnings.append(f"{self.path.name}: the file ends inside line {text.lineno} (cut while "
+                                        "writing?); that line was dropped, the frames before it were kept")
         if rows:
             yield self._batch(rows)
+        for why, lines in skipped.items():
+            shown = ", ".join(map(str, lines[:SHOW_LINES])) + (" ..." if len(lines) > SHOW_LINES else "")
+            self.report.warnings.append(f"{self.path.name}: {len(lines)} lines skipped, {why} (line {shown})")
+        if text.began and not text.ended and not self.report.truncated:
+            self.report.truncated = True
+            self.report.warnings.append(f"{self.path.name}: no 'End TriggerBlock' after line {text.lineno}: the "
+                                        "file ends early (cut while writing?); the frames before it were kept")
 
     def _batch(self, msgs: list) -> FrameBatch:
         n = len(msgs)
