@@ -22,13 +22,15 @@ so it is validated like the file (``--rate 0`` is refused as ``resample.rate_hz`
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from .channels import CANONICAL, canonical, unit_conversion
+from . import yamlsafe
 from .errors import ConfigError
 from .vehicles import VehicleConfig, closest_key
 
@@ -66,13 +68,13 @@ class ChannelMap(_Strict):
 class Sources(_Strict):
     dbc: list[Path] = Field(default_factory=list)
     mcap_time: Literal["log_time", "header"] = "log_time"
-    buses: list[int] | None = Field(None, description="keep only frames from these bus channels (1-based)")
+    buses: list[int] | None = Field(None, min_length=1, description="keep only frames from these bus channels (1-based)")
     j1939: bool = Field(False, description="match 29-bit ids by PGN, ignoring priority and source address")
 
 
 class Resample(_Strict):
     rate_hz: float = Field(100.0, gt=0, le=100_000)
-    max_gap_s: float = Field(0.5, gt=0)
+    max_gap_s: float = Field(0.5, gt=0, le=3600)
     duplicates: Literal["error", "keep_last", "mean"] = "keep_last"
 
 
@@ -172,21 +174,34 @@ def config_from_dict(raw: Any, source: str = "config", base_dir: Path | None = N
     return cfg
 
 
-def load_config(path: str | Path) -> Config:
-    """Load and validate a YAML config file (``yaml.safe_load`` only)."""
-    path = Path(path)
+MAX_CONFIG_BYTES = 16 << 20  # a config is a few KB; more is not a config
+
+
+def read_small_text(path: Path, what: str = "config", limit: int = MAX_CONFIG_BYTES) -> str:
+    """A regular file of at most ``limit`` bytes, as UTF-8 text (``/dev/zero``, a FIFO or a
+    folder is refused before anything is read)."""
     try:
-        text = path.read_text(encoding="utf-8")
+        st = os.stat(path)
     except FileNotFoundError:
-        raise ConfigError(f"config file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"cannot read config {path}: {exc}") from None
+        raise ConfigError(f"{what} file not found: {path}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(f"{what} {path} is not a regular file")
+    if st.st_size > limit:
+        raise ConfigError(f"{what} {path} is larger than {limit >> 20} MB ({st.st_size} bytes)")
     try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(f"{path}:{where} not valid YAML: {getattr(exc, 'problem', exc)}") from None
+        with open(path, "rb") as f:
+            data = f.read(limit + 1)
+        return data.decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read {what} {path}: {exc}") from None
+
+
+def load_config(path: str | Path) -> Config:
+    """Load and validate a YAML config file (safe YAML with bounds, ``yamlsafe.py``)."""
+    path = Path(path)
+    raw = yamlsafe.load(read_small_text(path), str(path))
     cfg = config_from_dict(raw, source=str(path), base_dir=path.parent)
     cfg.path = path
     return cfg

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ConfigError
 from .runs import true_runs
 
 
@@ -27,7 +28,11 @@ def _runs(x: np.ndarray):
 
 
 def biquad_lowpass(fs_hz: float, cutoff_hz: float, zeta: float) -> tuple[np.ndarray, np.ndarray]:
-    """(b, a) of the bilinear-transformed 2nd-order low-pass, pre-warped at the cut-off."""
+    """(b, a) of the bilinear-transformed 2nd-order low-pass, pre-warped at the cut-off, which
+    must lie below the Nyquist frequency ``fs_hz / 2``."""
+    if not 0 < cutoff_hz < fs_hz / 2:
+        raise ConfigError(f"a low-pass at {cutoff_hz:g} Hz needs a signal sampled above {2 * cutoff_hz:g} Hz; this "
+                          f"one is at {fs_hz:g} Hz (Nyquist {fs_hz / 2:g} Hz): lower the cut-off or raise the rate")
     w = 2 * fs_hz * np.tan(np.pi * cutoff_hz / fs_hz)  # pre-warped rad/s
     k = 2 * fs_hz
     a0 = k * k + 2 * zeta * w * k + w * w

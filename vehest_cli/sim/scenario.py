@@ -37,6 +37,8 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from .. import yamlsafe
+from ..config import read_small_text
 from ..errors import ConfigError
 from .vehicle import PRESETS, G, preset
 
@@ -115,15 +117,8 @@ class Scenario(_Strict):
 
 def load_scenario(path: str | Path) -> list[Trip]:
     """The trips of a scenario file (one, or the ``set:``), validated."""
-    import yaml
-
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"scenario file not found: {path}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    raw = yamlsafe.load(read_small_text(path, "scenario"), str(path))
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: a scenario is a mapping (name, vehicle, route, ...)")
     trips = []
