@@ -6,7 +6,6 @@ warning, tiny or absurd header fields are refused cleanly."""
 from __future__ import annotations
 
 import struct
-import zlib
 
 import numpy as np
 import pytest

@@ -14,8 +14,7 @@ from vehest_cli.dsp.filters import lowpass
 from vehest_cli.longitudinal.estimator import LongitudinalEstimator
 from vehest_cli.longitudinal.force_model import THETA, Uncertainty, physical_model
 from vehest_cli.longitudinal.selection import SelectionRules, select
-from vehest_cli.longitudinal.signals import Powertrain, derive
-from vehest_cli.longitudinal.signals import powertrain
+from vehest_cli.longitudinal.signals import Powertrain, derive, powertrain
 from vehest_cli.vehicles import VEHICLE_PRESETS
 
 from .conftest import DEFAULT_CONFIG, REPO

@@ -29,8 +29,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-from .channels import CANONICAL, canonical, unit_conversion
 from . import yamlsafe
+from .channels import CANONICAL, canonical, unit_conversion
 from .errors import ConfigError
 from .vehicles import VehicleConfig, closest_key
 

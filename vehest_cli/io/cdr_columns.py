@@ -27,6 +27,16 @@ class LayoutError(Exception):
     """The payload does not follow the schema (or uses something this decoder does not cover)."""
 
 
+class BadPayload(LayoutError):
+    """A message no decoder should be given: a sequence of a type that takes no bytes (an
+    empty message type) claiming more than ``EMPTY_ELEMENTS_LIMIT`` elements, which makes a
+    decoder loop for hours over nothing (any other oversized length prefix runs out of bytes
+    and fails fast)."""
+
+
+EMPTY_ELEMENTS_LIMIT = 1_000_000
+
+
 def parse_schema(text: str) -> tuple[str, dict[str, list[tuple[str, str]]]]:
     """``ros2msg`` text -> (top-level key, {type key: [(type, field name)]})."""
     sections = [[]]
@@ -65,6 +75,9 @@ class _Walker:
         self.pos = 4  # after the encapsulation header
         self.fields: list[tuple[str, int, str]] = []  # (path, offset, dtype)
         self.prefixes: list[int] = []  # offsets of uint32 length prefixes
+        # elements a payload can hold: every element takes a byte, but for empty types; the
+        # budget bounds those too, so a length prefix can never make the walk loop for long
+        self.budget = len(payload) + 1024
 
     def align(self, n: int) -> None:
         rel = self.pos - 4
@@ -93,9 +106,17 @@ class _Walker:
                 self.one(base, path)
             else:
                 for i in range(n):
+                    before = self.pos
                     self.one(base, f"{path}[{i}]")
+                    if self.pos == before:  # an element of no bytes: the rest are the same nothing
+                        if n > EMPTY_ELEMENTS_LIMIT:
+                            raise BadPayload(f"{path}: {n} elements of a type that holds nothing")
+                        break
 
     def one(self, base: str, path: str) -> None:
+        self.budget -= 1
+        if self.budget < 0:
+            raise LayoutError(f"{path}: more elements than the payload's {len(self.p)} bytes can hold")
         if base in PRIMITIVES:
             dt, size = PRIMITIVES[base]
             self.align(size)
@@ -106,6 +127,8 @@ class _Walker:
         elif base in ("string", "wstring"):
             n = self.u32()
             self.pos += n * (1 if base == "string" else 4)
+            if self.pos > len(self.p):
+                raise LayoutError(f"{path}: a string of {n} characters past the end of the payload")
         else:
             key = base.split("/")[-1]
             if key not in self.types:
@@ -121,6 +144,18 @@ def layout(schema_text: str, payload: bytes) -> tuple[list[tuple[str, int, str]]
     w = _Walker(types, payload)
     w.walk(top, "")
     return w.fields, w.prefixes
+
+
+def plausible(schema_text: str, payload: bytes) -> bool:
+    """False when the payload cannot be a message of the schema (``BadPayload``); True when it
+    may be (also when this module cannot tell, e.g. a type it does not cover)."""
+    try:
+        layout(schema_text, payload)
+    except BadPayload:
+        return False
+    except (LayoutError, KeyError, ValueError, IndexError):
+        return True
+    return True
 
 
 def decode_blocks(schema_text: str, blocks: list[tuple[np.ndarray, np.ndarray]], n: int,

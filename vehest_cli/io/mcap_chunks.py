@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import io
 import struct
+import zlib
 
 import numpy as np
 
@@ -24,26 +25,50 @@ _MSG = struct.Struct("<HIQQ")
 MIN_RUN = 16
 
 
+# A chunk's records, inflated.  Writers cut chunks at 1-4 MB (the mcap library's default is
+# 1 MB, rosbag2's about 768 KB); 64 MB is headroom, and a bound on what one chunk may cost.
+CHUNK_BYTES_LIMIT = 64 << 20
+
+
 class ChunkError(Exception):
     """A chunk's records do not add up (damaged data)."""
 
 
-def decompress(chunk, limit: int) -> bytes:
-    """Chunk payload, bounded by ``limit`` bytes whatever the chunk claims."""
+def decompress(chunk, limit: int = CHUNK_BYTES_LIMIT) -> bytes:
+    """Chunk payload: at most the size the chunk claims, which must be at most ``limit``, and
+    checked against the chunk's CRC when it has one.  zstd frames that declare their own
+    content size and lz4 frames are read through bounded streams (``max_output_size`` alone
+    does not bound a frame that declares its size)."""
     size = int(chunk.uncompressed_size)
     if size > limit:
-        raise ChunkError(f"chunk claims {size} uncompressed bytes (limit {limit})")
+        raise ChunkError(f"chunk claims {size} uncompressed bytes, more than the {limit}-byte bound")
     if chunk.compression == "zstd":
         import zstandard
 
-        return zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=max(size, 1))
-    if chunk.compression == "lz4":
+        try:
+            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as r:
+                data = r.read(size + 1)
+        except zstandard.ZstdError as exc:
+            raise ChunkError(f"zstd: {exc}") from None
+    elif chunk.compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(chunk.data)
-    if chunk.compression == "":
-        return chunk.data
-    raise ChunkError(f"unsupported chunk compression '{chunk.compression}'")
+        try:
+            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
+        except RuntimeError as exc:
+            raise ChunkError(f"lz4: {exc}") from None
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise ChunkError(f"unsupported chunk compression '{chunk.compression}'")
+    if len(data) > size:
+        raise ChunkError(f"chunk inflates beyond the {size} bytes it claims")
+    if len(data) < size:
+        raise ChunkError(f"chunk inflates to {len(data)} of the {size} bytes it claims")
+    crc = int(getattr(chunk, "crc", 0) or 0)
+    if crc and zlib.crc32(data) != crc:
+        raise ChunkError("chunk CRC mismatch (damaged data)")
+    return data
 
 
 def split_indexed(data: bytes, offsets: np.ndarray):
@@ -158,10 +183,10 @@ _CHUNK_HEAD = struct.Struct("<QQQI")
 class TopChunk:
     """The fields of a Chunk record this reader needs (``decompress`` takes it)."""
 
-    __slots__ = ("uncompressed_size", "compression", "data", "message_offsets", "schema_or_channel")
+    __slots__ = ("uncompressed_size", "compression", "data", "crc", "message_offsets", "schema_or_channel")
 
-    def __init__(self, uncompressed_size: int, compression: str, data: bytes):
-        self.uncompressed_size, self.compression, self.data = uncompressed_size, compression, data
+    def __init__(self, uncompressed_size: int, compression: str, data: bytes, crc: int = 0):
+        self.uncompressed_size, self.compression, self.data, self.crc = uncompressed_size, compression, data, crc
         self.message_offsets: list[np.ndarray] = []  # from the MessageIndex records after it
 
 
@@ -193,14 +218,14 @@ def top_records(f, file_size: int, record_limit: int):
             if len(body) < length:
                 raise ChunkError(f"file ends inside the record at byte {at}")
             if op == OP_CHUNK:
-                _start, _end, usize, _crc = _CHUNK_HEAD.unpack_from(body, 0)
+                _start, _end, usize, crc = _CHUNK_HEAD.unpack_from(body, 0)
                 clen = struct.unpack_from("<I", body, 28)[0]
                 compression = body[32:32 + clen].decode()
                 rlen = struct.unpack_from("<Q", body, 32 + clen)[0]
                 data = body[40 + clen:40 + clen + rlen]
                 if len(data) != rlen:
                     raise ChunkError(f"chunk at byte {at} is shorter than it claims")
-                chunk = TopChunk(usize, compression, data)
+                chunk = TopChunk(usize, compression, data, crc)
                 # MessageIndex records follow their chunk: channel_id u16, then u32 byte
                 # length of (log_time u64, offset u64) pairs
                 while True:
@@ -233,17 +258,19 @@ def _has_meta_records(data: bytes, offsets: np.ndarray) -> bool:
     """Whether the chunk holds records besides the indexed messages (Schema, Channel)."""
     arr = np.frombuffer(data, np.uint8)
     pos = np.unique(offsets.astype(np.int64))
+    if pos.size and (pos[0] < 0 or pos[-1] >= len(data)):
+        raise ChunkError("message index points outside the chunk")
     first = int(pos[0]) if pos.size else len(data)
     return first != 0 or not (arr[pos] == OP_MESSAGE).all()
 
 
-def chunk_contents(chunk: TopChunk, limit: int = 1 << 30):
-    """Records of a chunk: by its message index when it has one and holds only messages,
-    else by walking it."""
+def chunk_contents(chunk: TopChunk, limit: int = CHUNK_BYTES_LIMIT):
+    """Records of a chunk: by its message index when it has one, holds only messages and
+    checks out, else by walking it (a damaged index costs speed, not data)."""
     data = decompress(chunk, limit)
     if chunk.message_offsets:
-        offsets = np.concatenate(chunk.message_offsets)
         try:
+            offsets = np.concatenate(chunk.message_offsets)
             if not _has_meta_records(data, offsets):
                 items = list(split_indexed(data, offsets))
                 # the index must account for every byte: else there are other records too
@@ -251,7 +278,7 @@ def chunk_contents(chunk: TopChunk, limit: int = 1 << 30):
                 if covered == _count_records(data):
                     yield from items
                     return
-        except ChunkError:
+        except (ChunkError, IndexError, ValueError, OverflowError):
             pass
     yield from split_records(data)
 

@@ -29,16 +29,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import LogFormatError
-from .cdr_columns import decode_blocks
+from .cdr_columns import decode_blocks, plausible
 from .frames import FrameBatch
-from .mcap_chunks import chunk_contents, top_records
+from .mcap_chunks import ChunkError, chunk_contents, top_records
 from .reader import Reader, ReaderOptions
 from .sources import Source
 
 log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"
 RECORD_LIMIT = 256 * 1024 * 1024  # bound on a record's claimed size (crafted files)
-CHUNK_LIMIT = 1024 * 1024 * 1024  # bound on a chunk's claimed uncompressed size
 CAN_SCHEMAS = {"can_msgs/msg/Frame", "can_msgs/Frame", "vehest.CanFrame", "foxglove_can/CanFrame"}
 
 
@@ -206,16 +205,28 @@ class McapLog(Reader):
                     channels[rec.id] = rec
                     self.channel_counts.setdefault(rec.topic, 0)
 
+            damaged: list[str] = []  # one line per chunk that was (partly) dropped
             try:
                 f.seek(8)
                 for item in top_records(f, self.bytes_total, RECORD_LIMIT):
                     kind = item[0]
                     if kind == "chunk":
-                        for inner in chunk_contents(item[1]):
+                        at = f.tell()
+                        items, why = [], None
+                        try:  # a damaged chunk costs its own records only
+                            for inner in chunk_contents(item[1]):
+                                items.append(inner)
+                        except Exception as exc:  # noqa: BLE001 - mcap and numpy raise several types
+                            why = f"{type(exc).__name__}: {exc}" if not isinstance(exc, ChunkError) else str(exc)
+                        for inner in items:
                             if inner[0] == "messages":
                                 take(*inner[1:])
                             else:
                                 meta(inner[1])
+                        if why:
+                            kept = sum(it[1].size for it in items if it[0] == "messages")
+                            damaged.append(f"before byte {at}: {why}" + (f" ({kept} messages before it kept)"
+                                                                        if kept else ""))
                     elif kind == "messages":
                         take(*item[1:])
                     else:
@@ -229,6 +240,10 @@ class McapLog(Reader):
                 self.report.warnings.append(
                     f"{self.path.name}: reading stopped near byte {f.tell()}: {type(exc).__name__}: {exc}; "
                     "messages before it were kept")
+        if damaged:
+            self.report.truncated = True
+            self.report.warnings.append(f"{self.path.name}: {len(damaged)} damaged chunks skipped, the rest was "
+                                        f"read (first {damaged[0]})")
         for p in pending.values():
             self._decode(p)
         return self
@@ -238,16 +253,21 @@ class McapLog(Reader):
         ch, schema = p.channel, p.schema
         schema_name = getattr(schema, "name", "") or ""
         enc = ch.message_encoding
+        log_ns = p.log_ns()
         try:
             first = p.parts[0][1][0]
             first = first.tobytes() if isinstance(first, np.ndarray) else first
             if enc == "json" and _looks_like_can_json(first):
-                rows_fields, raw_rows = None, [json.loads(pl) for pl in p.payloads()]
+                raw_rows, ok = self._json_each(ch.topic, p.payloads())
+                rows_fields, log_ns = None, log_ns[ok]
                 schema_name = schema_name or "vehest.CanFrame"
             elif enc == "json":
-                rows_fields, raw_rows = self._decode_json(p, self.fields.get(ch.topic))
+                rows_fields, raw_rows, ok = self._decode_json(p, self.fields.get(ch.topic))
+                if ok is not None:
+                    log_ns = log_ns[ok]
             elif enc == "cdr" and schema_name not in CAN_SCHEMAS:
-                rows_fields, raw_rows = self._decode_cdr(schema, p), None
+                (rows_fields, ok), raw_rows = self._decode_cdr(schema, p), None
+                log_ns = log_ns[ok]
             elif enc in ("cdr", "protobuf"):
                 raw_rows = self._decode_objects(enc, schema, p.payloads())
                 rows_fields = None
@@ -257,7 +277,6 @@ class McapLog(Reader):
         except Exception as exc:
             self.report.warnings.append(f"topic {ch.topic}: cannot decode ({type(exc).__name__}: {exc}); skipped")
             return
-        log_ns = p.log_ns()
         if schema_name in CAN_SCHEMAS:
             self._can_frames(ch.topic, log_ns, raw_rows, rows_fields)
             return
@@ -270,7 +289,7 @@ class McapLog(Reader):
                 self.report.warnings.append(f"topic {ch.topic}: no header stamp; using log_time")
             else:
                 t_ns = stamp
-        self.topics[ch.topic] = TopicData(ch.topic, schema_name, enc, t_ns, rows_fields, p.count)
+        self.topics[ch.topic] = TopicData(ch.topic, schema_name, enc, t_ns, rows_fields, int(t_ns.size))
 
     def _decode_json(self, p: _Pending, only: set[str] | None = None):
         import pyarrow as pa
@@ -286,26 +305,57 @@ class McapLog(Reader):
                                  parse_options=parse)
             if table.num_rows != p.count:
                 raise ValueError("row count mismatch")
-            return _arrow_columns(table), None
-        except Exception:
-            objs = [json.loads(pl) for pl in p.payloads()]
-            return _columns([_flat(o) for o in objs]), objs
+            return _arrow_columns(table), None, None
+        except Exception:  # noqa: BLE001 - pyarrow refuses the block: message by message
+            objs, ok = self._json_each(p.channel.topic, p.payloads())
+            return _columns([_flat(o) for o in objs]), objs, ok
 
-    def _decode_cdr(self, schema, p: _Pending) -> dict[str, np.ndarray]:
-        """ROS 2 CDR: columnar where the layout repeats (see ``cdr_columns``), else per message."""
+    def _json_each(self, topic: str, payloads: list[bytes]) -> tuple[list, np.ndarray]:
+        """Each payload parsed alone: (the objects that parse, a mask of them); the others are
+        counted in one warning (one malformed message never costs its topic)."""
+        objs, ok = [], np.zeros(len(payloads), bool)
+        for i, pl in enumerate(payloads):
+            try:
+                obj = json.loads(pl)
+            except (ValueError, UnicodeDecodeError, RecursionError):
+                continue
+            if isinstance(obj, dict):
+                objs.append(obj)
+                ok[i] = True
+        bad = int((~ok).sum())
+        if bad:
+            first = int(np.flatnonzero(~ok)[0])
+            self.report.warnings.append(f"topic {topic}: {bad} message{'s' if bad > 1 else ''} not valid JSON "
+                                        f"objects, skipped (the first is message {first + 1})")
+        return objs, ok
+
+    def _decode_cdr(self, schema, p: _Pending) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """ROS 2 CDR: columnar where the layout repeats (see ``cdr_columns``), else per message;
+        ``(columns, mask of the messages kept)``: a message that cannot be one of its schema is
+        left out (it could make a decoder loop for hours), with a warning."""
         decoder = self._decoder("cdr", schema)
         text = schema.data.decode("utf-8", "replace")
         n = p.count
         columns, handled = decode_blocks(text, p.blocks(), n, reference=lambda pl: _flat(decoder(pl)))
+        keep = np.ones(n, bool)
         rest = np.flatnonzero(~handled)
         if rest.size:
             payloads = p.payloads()
+            ok = np.array([plausible(text, payloads[i]) for i in rest], bool)
+            if not ok.all():
+                self.report.warnings.append(
+                    f"topic {p.channel.topic}: {int((~ok).sum())} messages with a sequence of millions of empty "
+                    f"elements (damaged or hostile) were left out (the first is message {int(rest[~ok][0]) + 1})")
+                keep[rest[~ok]] = False
+                rest = rest[ok]
             slow = _columns([_flat(decoder(payloads[i])) for i in rest])
             for k, v in slow.items():
                 if k not in columns:
                     columns[k] = np.full(n, np.nan)
                 columns[k][rest] = v
-        return columns
+        if not keep.all():
+            columns = {k: v[keep] for k, v in columns.items()}
+        return columns, keep
 
     def _decoder(self, enc: str, schema):
         import contextlib
@@ -337,27 +387,26 @@ class McapLog(Reader):
         err = np.zeros(n, bool)
         rtr = np.zeros(n, bool)
         bus = np.ones(n, np.uint16)
+        bad = np.zeros(n, bool)
+        why: dict[str, int] = {}
         for i, o in enumerate(objs):
             get = (o.get if isinstance(o, dict) else lambda k, d=None, o=o: getattr(o, k, d))
-            payload = get("data", b"")
-            if isinstance(payload, str):
-                try:
-                    payload = bytes.fromhex(payload)
-                except ValueError:
-                    payload = base64.b64decode(payload)
-            payload = bytes(bytearray(payload))
-            dlc = int(get("dlc", get("len", len(payload))) or 0)
-            k = min(len(payload), dlc if dlc else len(payload), 64)
+            try:
+                fields = _can_fields(get)
+            except (TypeError, ValueError, OverflowError) as exc:
+                bad[i] = True
+                why[str(exc)] = why.get(str(exc), 0) + 1
+                continue
+            payload, k, can_id[i], ext[i], err[i], rtr[i], bus[i] = fields
             data[i, :k] = np.frombuffer(payload[:k], np.uint8)
             length[i] = k
-            can_id[i] = int(get("id", 0)) & 0x1FFFFFFF
-            ext[i] = bool(get("is_extended", get("extended", can_id[i] > 0x7FF)))
-            err[i] = bool(get("is_error", get("error", False)))
-            rtr[i] = bool(get("is_rtr", get("remote", False)))
-            bus[i] = int(get("bus", get("channel", 1)) or 1)
-        self.report.error_frames += int(err.sum())
-        self.report.remote_frames += int((rtr & ~err).sum())
-        keep = ~err & ~rtr
+        if bad.any():
+            reasons = "; ".join(f"{r} ({c})" for r, c in list(why.items())[:3])
+            self.report.warnings.append(f"topic {topic}: {int(bad.sum())} messages are not CAN frames and were "
+                                        f"skipped: {reasons}")
+        self.report.error_frames += int((err & ~bad).sum())
+        self.report.remote_frames += int((rtr & ~err & ~bad).sum())
+        keep = ~err & ~rtr & ~bad
         self.report.data_frames += int(keep.sum())
         width = 64 if length.max(initial=0) > 8 else 8
         self.frames.append(FrameBatch(log_ns[keep], can_id[keep], ext[keep], bus[keep], length[keep],
@@ -366,6 +415,38 @@ class McapLog(Reader):
     def __iter__(self) -> Iterator[FrameBatch]:
         self.read()
         yield from self.frames
+
+
+def _bounded_int(v, lo: int, hi: int, what: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer)) or not float(v).is_integer():
+        raise ValueError(f"{what} {v!r} is not an integer")
+    if not lo <= int(v) <= hi:
+        raise ValueError(f"{what} {int(v)} outside {lo}-{hi}")
+    return int(v)
+
+
+def _can_fields(get) -> tuple:
+    """One CAN-in-JSON (or can_msgs) message's fields, validated: ``(payload, valid length,
+    id, extended, error, remote, bus)``; ``ValueError`` naming what no CAN frame can have."""
+    payload = get("data", b"")
+    if isinstance(payload, str):
+        try:
+            payload = bytes.fromhex(payload)
+        except ValueError:
+            payload = base64.b64decode(payload, validate=True)
+    if isinstance(payload, (list, tuple)):
+        payload = bytes(_bounded_int(b, 0, 255, "data byte") for b in payload[:65])
+    payload = bytes(bytearray(payload))
+    if len(payload) > 64:
+        raise ValueError(f"{len(payload)} data bytes (CAN FD has at most 64)")
+    dlc = _bounded_int(get("dlc", get("len", len(payload))) or 0, 0, 64, "dlc")
+    k = min(len(payload), dlc if dlc else len(payload))
+    ext_given = get("is_extended", get("extended", None))
+    can_id = _bounded_int(get("id", 0), 0, (1 << 29) - 1 if ext_given is not False else (1 << 11) - 1, "id")
+    bus = _bounded_int(get("bus", get("channel", 1)) or 1, 1, 65535, "bus")
+    ext = bool(ext_given) if ext_given is not None else can_id > 0x7FF
+    return payload, k, can_id, ext, bool(get("is_error", get("error", False))), \
+        bool(get("is_rtr", get("remote", False))), bus
 
 
 def _looks_like_can_json(payload: bytes) -> bool:
