@@ -21,8 +21,10 @@ For each channel of a group:
    ``scipy.signal`` alone costs 0.75 s here, more than decoding a million frames;
 4. continuous channels are linearly interpolated at the grid times; discrete ones (gear,
    brake, clutch, value-table signals) hold the last value;
-5. grid points whose surrounding samples are more than ``max_gap_s`` apart, or outside the
-   channel's time span, are NaN: gaps are never bridged silently.
+5. grid points whose surrounding samples are further apart than the channel's gap, or outside
+   the channel's time span, are NaN: gaps are never bridged silently.  A channel's gap is
+   ``max_gap_s`` or ``GAP_PERIODS`` (2.5) of its own median interval, whichever is longer, so a
+   1 Hz message beside 100 Hz ones is interpolated between its frames, not dropped.
 
 Per-channel statistics (source rate, samples, gaps, repairs) go into the TripTable metadata.
 """
@@ -242,6 +244,9 @@ def _arrivals(nt: np.ndarray, last_t: int | None, gap_ns: int):
     return int((d < 0).sum()), int(big.sum()), float(d[big].sum()) / 1e9, longest, int(nt.max())
 
 
+GAP_PERIODS = 2.5  # a channel is missing when this many of its own intervals pass without a sample
+
+
 class GroupAligner:
     """Channels sharing one time base; rows are pushed, grid values come out in chunks.
 
@@ -255,7 +260,8 @@ class GroupAligner:
         self.grid = grid
         self.channels = {s.name: _ChannelState(s) for s in specs}
         self.decode = decode
-        self.gap_ns = int(max_gap_s * 1e9)
+        self.gap_ns = int(max_gap_s * 1e9)  # the floor: a gap is at least this long
+        self.period_ns = 0.0  # the group's median interval, once known
         self.duplicates = duplicates
         self.process_rows = process_rows
         self._t: list[np.ndarray] = []
@@ -263,6 +269,13 @@ class GroupAligner:
         self._n = 0
         self._ctx_t = np.empty(0, np.int64)
         self._ctx_rows: dict | None = None
+
+    def _gap(self, st) -> int:
+        """The gap for one channel [ns]: ``max_gap_s``, or ``GAP_PERIODS`` of the channel's own
+        median interval when that is longer (a 1 Hz message is not missing between its frames;
+        it is when ``GAP_PERIODS`` of them are missed)."""
+        period = 1e9 / st.rate_hz if st.rate_hz else self.period_ns
+        return int(max(self.gap_ns, GAP_PERIODS * period)) if period else self.gap_ns
 
     def push(self, t_ns: np.ndarray, rows: dict) -> None:
         self._t.append(t_ns)
@@ -302,6 +315,10 @@ class GroupAligner:
             t = t[order]
             rows = {k: a[order] for k, a in rows.items()}
             new_idx = np.argsort(order)[n_ctx:]
+        if not self.period_ns and t.size >= 2 and (t.size >= 16 or final):
+            d = np.diff(t)
+            d = d[d > 0]
+            self.period_ns = float(np.median(d)) if d.size else 0.0
         values = self.decode(rows)
         keep_from = None
         plans: dict[tuple, TimePlan] = {}
@@ -314,14 +331,14 @@ class GroupAligner:
             if all_valid:
                 st.samples += int(new_unsorted.size)
                 if st.last_t is None or "arrivals" not in shared:
-                    shared["arrivals"] = _arrivals(new_unsorted, st.last_t, self.gap_ns)
+                    shared["arrivals"] = _arrivals(new_unsorted, st.last_t, self._gap(st))
                 n_sorted, n_gaps, gap_s, longest, last = shared["arrivals"]
             else:
                 new_valid = ~np.isnan(v[new_idx])
                 st.nan_dropped += int((~new_valid).sum())
                 nt = new_unsorted[new_valid]
                 st.samples += int(nt.size)
-                n_sorted, n_gaps, gap_s, longest, last = _arrivals(nt, st.last_t, self.gap_ns)
+                n_sorted, n_gaps, gap_s, longest, last = _arrivals(nt, st.last_t, self._gap(st))
             st.sorted += n_sorted
             st.gaps += n_gaps
             st.gap_s += gap_s
@@ -355,10 +372,11 @@ class GroupAligner:
             k_to = self.grid.floor_index(int(tc[-1])) + 1 if final else self.grid.floor_index(int(tc[-1] - margin)) + 1
             if k_to > k_from:
                 same_times = tc is t  # every row valid, no duplicates: the group's own times
-                key = ("all", k_from, k_to) if same_times else (name,)
+                gap = self._gap(st)
+                key = ("all", k_from, k_to, gap) if same_times else (name,)
                 plan = plans.get(key)
                 if plan is None:
-                    plan = TimePlan(tc, self.grid, k_from, k_to, self.gap_ns)
+                    plan = TimePlan(tc, self.grid, k_from, k_to, gap)
                     if same_times:
                         plans[key] = plan
                 st.put(k_from, plan.values(vc, st.spec.kind, st.rate_hz))

@@ -65,6 +65,7 @@ class TripBuilder:
         self.groups: dict[tuple, GroupAligner | None] = {}
         self.by_message: dict[str, list[tuple[str, str, ChannelMap]]] = {}
         self.warnings: list[str] = []
+        self.dropped: list[str] = []  # channels with no valid sample, named in the metadata
         for name, m in config.channels.items():
             if m.signal is not None:
                 msg, sig = m.signal.split(".")
@@ -156,6 +157,35 @@ class TripBuilder:
             self.groups[("topic", topic)] = group
 
     # -- the table -----------------------------------------------------------------------------
+    MOSTLY_MISSING = 0.5  # a channel missing on more of the grid than this is named in the warnings
+
+    def check_columns(self, columns: dict, stats: dict) -> tuple[dict, dict, list[str]]:
+        """Channels with no valid sample are left out and named (a required mapped one is an
+        error); channels missing on most of the grid are named, with the fraction, in the
+        warnings and in their metadata (``missing_fraction``)."""
+        warnings, empty = [], []
+        for name, v in columns.items():
+            finite = np.isfinite(v)
+            frac = 1.0 - float(finite.mean()) if v.size else 1.0
+            if name in stats:
+                stats[name]["missing_fraction"] = frac
+            if not finite.any():
+                m = self.config.channels.get(name)
+                if m is not None and m.required and not self.all_signals:
+                    raise MissingChannelError(
+                        f"channels.{name}: no valid sample in this log ({stats.get(name, {}).get('samples', 0)} "
+                        f"samples read, all missing or out of range); check the mapping, or set required: false")
+                empty.append(name)
+            elif frac > self.MOSTLY_MISSING:
+                warnings.append(f"channel {name} is missing on {100 * frac:.0f} % of the trip "
+                                f"(longest gap {stats.get(name, {}).get('longest_gap_s', 0):.1f} s)")
+        if empty:
+            shown = ", ".join(empty[:20]) + (f" and {len(empty) - 20} more" if len(empty) > 20 else "")
+            warnings.append(f"{len(empty)} channels have no valid sample and were left out: {shown}")
+            self.dropped.extend(empty)
+        return ({k: v for k, v in columns.items() if k not in empty},
+                {k: v for k, v in stats.items() if k not in empty}, warnings)
+
     def _check_mapped(self) -> None:
         """Every mapped CAN channel has frames, from exactly one bus (optional ones may lack them)."""
         absent: dict[str, list[str]] = {}
@@ -222,7 +252,7 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
     if builder.grid is not None:
         builder.add_topics(content.topics)
         columns, stats, n = builder.finish()
-    columns = {k: v for k, v in columns.items() if np.isfinite(v).any()}
+    columns, stats, missing_warnings = builder.check_columns(columns, stats)
     if not columns:
         if rep.truncated:
             raise LogFormatError(f"{path}: damaged before any usable data: {'; '.join(rep.warnings)}")
@@ -245,7 +275,8 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
         "rate_hz": config.resample.rate_hz, "max_gap_s": config.resample.max_gap_s,
         "units": {k: stats[k]["unit"] for k in columns}, "channels": {k: stats[k] for k in columns},
         "choices": choices, "reader": rep.as_dict(), "decoder": decoder_stats(content.decoder),
-        "warnings": rep.warnings + builder.warnings,
+        "warnings": rep.warnings + builder.warnings + missing_warnings,
+        "dropped_channels": builder.dropped,
         "config": config.model_dump(mode="json", exclude={"path"}),
         "config_path": str(config.path) if config.path else None,
         "mapped": not all_signals,
