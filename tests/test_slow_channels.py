@@ -83,3 +83,38 @@ def test_a_required_channel_that_ends_all_missing_is_an_error(tmp_path):
         b.check_columns({"speed": np.full(100, np.nan)}, {"speed": {}})
     cols, stats, warnings = b.check_columns({"speed": np.r_[np.ones(30), np.full(70, np.nan)]}, {"speed": {}})
     assert any("speed" in w and "70 %" in w for w in warnings)
+
+
+def test_counters_checksums_and_value_tables_are_held_not_interpolated():
+    """In every-signal mode an integer signal (scale 1, offset 0), a value table and a
+    multiplexer hold their last value: interpolating a checksum invents values it never had."""
+    from vehest_cli.io.dbc import SignalPlan
+    from vehest_cli.io.ingest import signal_kind
+
+    def plan(**kw):
+        base = dict(name="S", byte0=0, nbytes=1, shift=0, length=8, big_endian=False, signed=False, is_float=False,
+                    scale=1.0, offset=0.0, mux_signal=None, mux_ids=(), unit="", choices={})
+        base.update(kw)
+        return SignalPlan(**base)
+
+    assert signal_kind(plan()) == "discrete"  # counter / checksum
+    assert signal_kind(plan(choices={0: "off", 1: "on"}, scale=0.5)) == "discrete"
+    assert signal_kind(plan(length=1, scale=2.0)) == "discrete"
+    assert signal_kind(plan(scale=0.01)) == "continuous"  # a physical value
+    assert signal_kind(plan(is_float=True)) == "continuous"
+    assert signal_kind(plan(scale=0.01, is_multiplexer=True)) == "discrete"
+
+
+def test_every_signal_mode_keeps_integers_integer(demo_logs):
+    from vehest_cli.config import config_from_dict
+    from vehest_cli.io.ingest import ingest_log
+
+    from .conftest import DEMO_DBC
+
+    trip = ingest_log(demo_logs["blf"], config_from_dict({"sources": {"dbc": [str(DEMO_DBC)]}}))
+    ints = [c for c in trip.channels if "Counter" in c or "Checksum" in c or c.startswith("TRANSMISSION.Gear")]
+    assert len(ints) >= 5
+    assert ints
+    for c in ints:
+        v = trip.columns[c][np.isfinite(trip.columns[c])]
+        np.testing.assert_array_equal(v, np.round(v))

@@ -51,6 +51,17 @@ def conversion(m: ChannelMap, source_unit: str, channel: str) -> Callable[[np.nd
     return lambda v: v * a + b
 
 
+def signal_kind(s) -> str:
+    """``discrete`` (the last value is held) for what interpolation would falsify: value
+    tables, one-bit flags, multiplexers, and integer signals (scale 1, offset 0: counters,
+    checksums, enums, gear); ``continuous`` for physical values."""
+    if s.choices or s.length == 1 or s.is_multiplexer:
+        return "discrete"
+    if not s.is_float and s.scale == 1.0 and s.offset == 0.0:
+        return "discrete"
+    return "continuous"
+
+
 class TripBuilder:
     """One :class:`GroupAligner` per CAN message (and bus) or MCAP topic, made as data arrives.
 
@@ -89,9 +100,8 @@ class TripBuilder:
 
     def _can_group(self, plan, bus: int) -> GroupAligner | None:
         if self.all_signals:
-            specs = [ChannelSpec(f"{plan.name}.{s.name}@bus{bus}",
-                                 "discrete" if (s.choices or s.length == 1) else "continuous",
-                                 s.unit, f"{plan.name}.{s.name}@bus{bus}") for s in plan.signals]
+            specs = [ChannelSpec(f"{plan.name}.{s.name}@bus{bus}", signal_kind(s), s.unit,
+                                 f"{plan.name}.{s.name}@bus{bus}") for s in plan.signals]
             names = [sp.name for sp in specs]
 
             def decode_all(rows):
