@@ -85,10 +85,20 @@ def write_trip(trip: TripTable, path: str | Path) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    # from_buffers: zero-copy, and (unlike pa.table) never imports pandas (0.2 s)
-    arrays = [pa.Array.from_buffers(pa.float64(), v.size, [None, pa.py_buffer(np.ascontiguousarray(v, np.float64))])
-              for v in trip.columns.values()]
-    table = pa.Table.from_arrays(arrays, names=list(trip.columns))
+    # from_buffers: zero-copy for the values, and (unlike pa.table) never imports pandas (0.2 s).
+    # A gap (NaN) is also NULL in the validity bitmap, so SQL avg() and Polars mean() skip it as
+    # pandas does; each field carries its unit.
+    units = {"t": "s", **(trip.meta.get("units") or {})}
+    arrays, fields = [], []
+    for name, v in trip.columns.items():
+        v = np.ascontiguousarray(v, np.float64)
+        missing = np.isnan(v)
+        valid = pa.py_buffer(np.packbits(~missing, bitorder="little")) if missing.any() else None
+        arrays.append(pa.Array.from_buffers(pa.float64(), v.size, [valid, pa.py_buffer(v)],
+                                            null_count=int(missing.sum())))
+        unit = units.get(name)
+        fields.append(pa.field(name, pa.float64(), metadata={"unit": unit} if unit is not None else None))
+    table = pa.Table.from_arrays(arrays, schema=pa.schema(fields))
     meta = {META_KEY: json.dumps({"schema": SCHEMA, **trip.meta}, default=_json_default).encode()}
     table = table.replace_schema_metadata(meta)
     atomic_write_bytes(Path(path), lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=False,
@@ -106,8 +116,17 @@ def read_trip(path: str | Path) -> TripTable:
     meta = json.loads(raw) if raw else {}
     if "t" not in table.column_names:
         raise LogFormatError(f"{path}: parquet file has no 't' column; write it with 'vehest ingest'")
-    columns = {name: table.column(name).to_numpy() for name in table.column_names}
+    columns = {name: _float_column(table.column(name)) for name in table.column_names}
     return TripTable(columns, meta)
+
+
+def _float_column(col) -> np.ndarray:
+    """A float64 column with its NULLs as NaN (vehest's own gaps)."""
+    import pyarrow.compute as pc
+
+    if col.null_count:
+        col = pc.fill_null(col, float("nan"))
+    return np.asarray(col.to_numpy(), dtype=np.float64)
 
 
 def _json_default(o):
