@@ -5,13 +5,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from ..config import Config
 from ..errors import MissingChannelError
 from .dbc import DbcDecoder, load_databases
 from .formats import open_reader
+from .frames import FrameBatch
 from .prefetch import prefetch
 from .reader import ReaderOptions
 from .sources import LogSource, Source, sha256_of  # noqa: F401 - sha256_of: the one hash, used from here
+from .timeguard import TimeGuard
 
 Progress = Callable[[int, int], None]  # (bytes_done, bytes_total)
 
@@ -64,11 +68,15 @@ def read_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress:
     reader = open_reader(path, ReaderOptions(time_base=config.sources.mcap_time,
                                              fields=fields if not all_fields else None))
     total = reader.bytes_total
-    t0 = reader.prepare(progress)  # whole-file formats read now and know their earliest time
-    if t0 is not None and on_start:
-        on_start(t0)
-    for batch in prefetch(reader):
-        if t0 is None and len(batch):
+    whole = reader.prepare(progress) is not None  # whole-file formats read now
+    t0 = _guard_topics(reader) if whole else None
+    guard = TimeGuard()
+
+    def deliver(batch: FrameBatch) -> None:
+        nonlocal t0
+        if not len(batch):
+            return
+        if t0 is None:
             t0 = int(batch.t_ns.min())
             if on_start:
                 on_start(t0)
@@ -76,11 +84,61 @@ def read_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress:
             frame_hook(batch)
         if decoder is not None:
             decoder.feed(batch)
-        if progress is not None:
-            progress(reader.bytes_done, total)
+
+    batches = prefetch(reader)
+    if whole:  # every frame is read already: guard them first, so the start time is a frame's own
+        batches = list(_guarded(list(batches), guard))
+        firsts = [int(b.t_ns.min()) for b in batches if len(b)]
+        if firsts:
+            t0 = min(firsts) if t0 is None else min(t0, *firsts)
+        if t0 is not None and on_start:
+            on_start(t0)
+        for batch in batches:
+            deliver(batch)
+    else:
+        for batch in _guarded(batches, guard):
+            deliver(batch)
+            if progress is not None:
+                progress(reader.bytes_done, total)
+    reader.report.warnings.extend(guard.warnings(path.name))
     if progress is not None:
         progress(total, total)
     return LogContent(path, reader, decoder, t0)
+
+
+def _guarded(batches, guard: TimeGuard):
+    """The batches with the guard's outliers and post-jump frames taken out (frames it cannot
+    decide yet wait, at most ``MAX_RUN`` of them, for the next batch)."""
+    held = None
+    for batch in batches:
+        if held is not None:
+            batch = FrameBatch.concat([held, batch])
+        keep, hold = guard.keep(batch.t_ns)
+        decided = len(batch) - hold
+        held = batch.take(np.arange(decided, len(batch))) if hold else None
+        yield batch if keep[:decided].all() and not hold else batch.take(np.flatnonzero(keep[:decided]))
+    if held is not None:
+        keep, _ = guard.keep(held.t_ns, final=True)
+        yield held.take(np.flatnonzero(keep))
+
+
+def _guard_topics(reader) -> int | None:
+    """Each topic's messages through a time guard of its own (in file order); the earliest
+    time kept, or None."""
+    first = None
+    for name, td in list(reader.topics.items()):
+        if not td.t_ns.size:
+            continue
+        g = TimeGuard()
+        keep, _ = g.keep(td.t_ns, final=True)
+        if not keep.all():
+            td.t_ns = td.t_ns[keep]
+            td.fields = {k: v[keep] for k, v in td.fields.items()}
+            td.count = int(td.t_ns.size)
+            reader.report.warnings.extend(g.warnings(f"topic {name}"))
+        if td.t_ns.size:
+            first = int(td.t_ns.min()) if first is None else min(first, int(td.t_ns.min()))
+    return first
 
 
 def decoder_stats(decoder: DbcDecoder | None) -> dict:
