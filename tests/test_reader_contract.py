@@ -117,3 +117,19 @@ def test_a_new_reader_takes_one_class_and_one_registry_line(tmp_path, monkeypatc
     assert a.meta["format"] == "toy" and sorted(a.channels) == sorted(b.channels)
     for ch in b.channels:
         np.testing.assert_allclose(a.columns[ch], b.columns[ch], rtol=1e-5, atol=1e-8, err_msg=ch)  # ns stamps truncated by the BLF writer, rounded here
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/zero"), reason="no /dev/zero")
+def test_a_log_that_is_a_device_or_a_fifo_is_refused_before_reading(tmp_path):
+    import os
+
+    from vehest_cli.errors import LogFormatError
+
+    link = tmp_path / "zero.asc"
+    link.symlink_to("/dev/zero")
+    with pytest.raises(LogFormatError, match="not a regular file"):
+        open_reader(link)
+    fifo = tmp_path / "pipe.blf"
+    os.mkfifo(fifo)
+    with pytest.raises(LogFormatError, match="not a regular file"):
+        open_reader(fifo)

@@ -47,6 +47,8 @@ def detect_format(source: Source) -> str:
             raise LogFormatError(f"{src}: no such file")
         if src.is_dir():
             raise LogFormatError(f"{src}: is a folder, expected a log file ({', '.join(sorted(SUFFIXES))})")
+        if not src.is_regular():
+            raise LogFormatError(f"{src}: not a regular file (a device, FIFO or socket); copy the log to a file")
         head = src.head(64)
     except OSError as exc:
         raise LogFormatError(f"{src}: cannot read: {exc.strerror or exc}") from None

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import stat
 from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO, Iterator, Union
@@ -74,6 +75,13 @@ class LogSource:
             fs, p = _fs(self.url)
             return fs.isdir(p)
         return False
+
+    def is_regular(self) -> bool:
+        """A local source must be a regular file (after links): ``/dev/zero``, a FIFO or a socket
+        never ends, and no reader should wait on it.  URLs and file objects count as regular."""
+        if self.local is None:
+            return True
+        return stat.S_ISREG(os.stat(self.local).st_mode)
 
     def size(self) -> int:
         if self.local is not None:
