@@ -10,12 +10,14 @@ scales differently, so the classes may shift): the user may classify another car
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError as PydanticValidationError
 
-from ..artifacts import load_estimator, read_meta, save
+from ..artifacts import ArtifactError, load_estimator, read_meta, save
+from ..vehicles import QuarterCarParams
 from .classifier import UNKNOWN, label
 from .features import FeatureSettings
 from .quarter_car import QuarterCar
@@ -49,8 +51,78 @@ def save_terrain_model(out_dir: Path, model: TerrainModel, training: dict, probe
     return save(out_dir, SCHEMA, meta, model.classifier, probe_X)
 
 
+# bounds on what a model.json may ask for (a hostile one could ask for gigabytes)
+TOP_LIMITS = {"rate_hz": (1.0, 20_000.0), "threshold": (0.0, 1.0)}
+FEATURE_LIMITS = {"n_bins": (1, 256), "segment_m": (0.5, 200.0), "dx": (0.001, 1.0), "overlap": (0.0, 0.95)}
+
+
+def _number(v, where: str, lo=None, hi=None, integer=False) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not float(v).is_integer()):
+        raise ValueError(f"{where}: {v!r} is not a {'whole ' if integer else ''}number")
+    if lo is not None and not lo <= v <= hi:
+        raise ValueError(f"{where}: {v!r} outside {lo:g}-{hi:g}")
+
+
+def _settings(raw, cls, where: str, required: bool, limits: dict | None = None) -> None:
+    """``raw`` has exactly the fields of the dataclass ``cls`` (all of them when ``required``),
+    each of the default's type, numbers within ``limits``."""
+    limits = limits or {}
+    if not isinstance(raw, dict):
+        raise ValueError(f"{where}: expected a mapping, got {type(raw).__name__}")
+    names = {f.name: f for f in fields(cls)}
+    for k in raw:
+        if k not in names:
+            raise ValueError(f"{where}.{k}: unknown key (known: {', '.join(names)})")
+    for name, f in names.items():
+        if name not in raw:
+            if required or f.default is MISSING:
+                raise ValueError(f"{where}.{name}: missing")
+            continue
+        v = raw[name]
+        if isinstance(f.default, bool):
+            if not isinstance(v, bool):
+                raise ValueError(f"{where}.{name}: {v!r} is not true or false")
+        else:
+            _number(v, f"{where}.{name}", *limits.get(name, (None, None)), integer=isinstance(f.default, int))
+            if name not in limits and f.default is not MISSING and isinstance(f.default, (int, float)) \
+                    and f.default > 0 and v <= 0:
+                raise ValueError(f"{where}.{name}: {v!r} must be > 0")
+
+
+def check_meta(meta: dict) -> None:
+    """model.json against what train-terrain writes; ``ValueError`` naming the key."""
+    for key in ("classes", "features", "impulses", "quarter_car"):
+        if key not in meta:
+            raise ValueError(f"{key}: missing")
+    classes = meta["classes"]
+    if not isinstance(classes, list) or not classes or not all(isinstance(c, str) and c for c in classes):
+        raise ValueError("classes: expected a non-empty list of labels")
+    _settings(meta["features"], FeatureSettings, "features", required=True, limits=FEATURE_LIMITS)
+    _settings(meta["impulses"], ImpulseSettings, "impulses", required=False)
+    _settings(meta["quarter_car"], QuarterCar, "quarter_car", required=True)
+    try:  # masses, rates and dampings positive: the vehicle section's own rules
+        QuarterCarParams.model_validate(meta["quarter_car"])
+    except PydanticValidationError as exc:
+        err = exc.errors()[0]
+        raise ValueError(f"quarter_car.{err['loc'][0]}: {err['msg']}") from None
+    ch = meta.get("channels", ["accel_z_fl"])
+    if not isinstance(ch, list) or not 1 <= len(ch) <= 8 or not all(isinstance(c, str) for c in ch):
+        raise ValueError("channels: expected a list of 1-8 channel names")
+    for key in ("rate_hz", "threshold"):
+        if key in meta:
+            _number(meta[key], key, *TOP_LIMITS[key])
+            if key == "rate_hz" and meta[key] <= 0:
+                raise ValueError("rate_hz: must be > 0")
+
+
 def load_terrain_model(path: Path, qc: QuarterCar | None = None) -> TerrainModel:
+    """The model folder at ``path``: model.json checked first (``check_meta``), then its
+    classifier loaded."""
     mj, meta = read_meta(path, SCHEMA, WHAT)
+    try:
+        check_meta(meta)
+    except ValueError as exc:
+        raise ArtifactError(f"{WHAT}: {mj}: {exc}; retrain with vehest train-terrain") from None
     est, notes = load_estimator(mj, meta, WHAT)
     feats = FeatureSettings(**meta["features"])
     mqc = QuarterCar(**meta["quarter_car"])

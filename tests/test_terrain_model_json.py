@@ -1,0 +1,50 @@
+"""A terrain model.json that is not what train-terrain writes (issue 13) is refused with a
+message naming the key, before anything in the folder is loaded."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from vehest_cli.artifacts import ArtifactError
+from vehest_cli.terrain.model import load_terrain_model
+
+from .conftest import REPO
+
+MODEL = REPO / "configs" / "terrain-model"
+
+
+def _variant(tmp_path, change):
+    d = tmp_path / "m"
+    shutil.copytree(MODEL, d)
+    meta = json.loads((d / "model.json").read_text())
+    change(meta)
+    (d / "model.json").write_text(json.dumps(meta))
+    return d
+
+
+def test_the_shipped_model_loads():
+    assert load_terrain_model(MODEL).classes
+
+
+@pytest.mark.parametrize("change, key", [
+    (lambda m: m.pop("features"), "features"),
+    (lambda m: m["features"].update(extra_key=1), "extra_key"),
+    (lambda m: m["quarter_car"].update(spring_npm="36750"), "quarter_car.spring_npm"),
+    (lambda m: m.update(rate_hz=0), "rate_hz"),
+    (lambda m: m.update(rate_hz=1e12), "rate_hz"),
+    (lambda m: m.update(threshold="high"), "threshold"),
+    (lambda m: m.update(classes=[]), "classes"),
+    (lambda m: m["features"].update(n_bins=10**9), "features.n_bins"),
+    (lambda m: m.update(channels="accel_z_fl"), "channels"),
+])
+def test_a_wrong_model_json_is_refused_naming_the_key(tmp_path, change, key):
+    with pytest.raises(ArtifactError, match=key.replace(".", r"\.")):
+        load_terrain_model(_variant(tmp_path, change))
+
+
+def test_a_quarter_car_with_a_zero_mass_is_refused(tmp_path):
+    with pytest.raises(ArtifactError, match="quarter_car.unsprung_kg"):
+        load_terrain_model(_variant(tmp_path, lambda m: m["quarter_car"].update(unsprung_kg=0.0)))
