@@ -228,49 +228,61 @@ class BlfReader(Reader):
             if len(body) < CONTAINER.size:
                 self._stop(f"corrupt container at byte {at}: {size} bytes cannot hold its {CONTAINER.size}-byte header")
                 return
-            data = self._container(body, at, size if short else None)
-            if data is None:
+            ok = yield from self._container(body, at, size if short else None)
+            if not ok:
                 return
-            if data:
-                yield data
             if short:  # the file ends inside this container: the part present was kept
                 self._stop(f"file ends inside the container at byte {at} ({size} bytes claimed, "
                            f"{len(body) + OBJ_BASE.size} present; the complete objects of that part were kept)")
                 return
 
-    def _container(self, body: bytes, at: int, claimed: int | None) -> bytes | None:
-        """A container's inner bytes; ``None`` when reading must stop.  The claimed uncompressed
-        size is a hint, not a limit: the inflate is bounded by ``MAX_OBJECT_BYTES`` alone, and a
-        container holding more than it claims keeps all of it, with a warning.  ``claimed``
-        (the object size, for a container the file cuts short): inflate the prefix present."""
+    def _container(self, body: bytes, at: int, claimed: int | None):
+        """Yield a container's inner bytes in pieces of at most ``WORK_BUFFER_BYTES`` (a 64 MB
+        container, real or a zip bomb, never sits in memory whole); returns False when reading
+        must stop.  The claimed uncompressed size is a hint, not a limit: the inflate is bounded
+        by ``MAX_OBJECT_BYTES`` alone, and a container holding more than it claims keeps all of
+        it, with a warning.  ``claimed`` (the object size, for a container the file cuts short):
+        inflate the prefix present."""
         method, usize = CONTAINER.unpack_from(body)
         payload = memoryview(body)[CONTAINER.size:]
         if method == NO_COMPRESSION:
-            return bytes(payload)
+            yield bytes(payload)
+            return True
         if method != ZLIB_DEFLATE:
             self.report.warnings.append(f"unknown container compression {method} at byte {at}; skipped")
-            return b""
+            return True
         z = zlib.decompressobj()
-        try:
-            data = z.decompress(payload, MAX_OBJECT_BYTES)
-        except zlib.error as exc:
-            if claimed is None:
-                self._stop(f"corrupt zlib container at byte {at}: {exc}")
-                return None
-            data = b""
-        if claimed is not None:  # a truncated stream: what zlib could inflate of the prefix
+        pending, total = payload, 0
+        while pending and not z.eof:
             try:
-                data += z.flush()
+                piece = z.decompress(pending, WORK_BUFFER_BYTES)
+            except zlib.error as exc:
+                if claimed is None:
+                    self._stop(f"corrupt zlib container at byte {at}: {exc}")
+                    return False
+                break  # a truncated stream: what zlib could inflate of the prefix
+            pending = z.unconsumed_tail
+            total += len(piece)
+            if piece:
+                yield piece
+            if total >= MAX_OBJECT_BYTES and pending:
+                self.report.warnings.append(f"container at byte {at} inflates beyond {MAX_OBJECT_BYTES} bytes; "
+                                            "the rest of it was dropped")
+                return True
+            if not piece and pending:  # no progress: damaged
+                break
+        if claimed is not None:
+            try:
+                tail = z.flush()
             except zlib.error:
-                pass
-            return data
-        if z.unconsumed_tail:
-            self.report.warnings.append(f"container at byte {at} inflates beyond {MAX_OBJECT_BYTES} bytes; "
-                                        "the rest of it was dropped")
-        if len(data) > usize:
-            self.report.warnings.append(f"container at byte {at} holds {len(data)} bytes but claims {usize}; "
+                tail = b""
+            if tail:
+                yield tail
+            return True
+        if total > usize:
+            self.report.warnings.append(f"container at byte {at} holds {total} bytes but claims {usize}; "
                                         "all of it was kept")
-        return data
+        return True
 
     def _stop(self, why: str) -> None:
         self.report.truncated = True

@@ -1,0 +1,258 @@
+"""A damage campaign over every reader (issue 13), seeded and property-based (hypothesis,
+derandomised: the same cases on every run): truncation at record boundaries and at random
+offsets, byte flips, hostile length and size fields, wild timestamps.
+
+The oracle, per case:
+
+* no internal error: reading and ingesting either succeed or raise a ``VehestError`` (a
+  documented exit code and a one-line message), never anything else;
+* no hang: each case runs under a 20 s alarm;
+* bounded memory: the peak traced allocation (numpy included) stays under 256 MB for these
+  10-second logs;
+* no data lost on a truncation: vehest's reader returns at least the frames (CAN) or messages
+  per topic (MCAP) that the reference library (python-can, mcap) recovers from the same cut
+  file.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import signal
+import struct
+import tracemalloc
+from contextlib import contextmanager
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from vehest_cli.config import load_config
+from vehest_cli.errors import VehestError
+from vehest_cli.io.formats import open_reader
+from vehest_cli.io.frames import FrameBatch
+from vehest_cli.io.ingest import ingest_log
+
+from .conftest import DEFAULT_CONFIG
+
+MEMORY_BOUND = 256 << 20
+# cases per reader and kind of damage: 15 in CI (about two minutes); VEHEST_CAMPAIGN_CASES=60 for a longer run
+CASES = int(os.environ.get("VEHEST_CAMPAIGN_CASES", "15"))
+TALLY: dict[str, dict] = {}  # reader -> cases, refused cleanly, peak MB, short of the reference
+
+
+@functools.lru_cache(maxsize=1)
+def _logs() -> dict[str, bytes]:
+    """The undamaged logs (a module-level cache, not a fixture: hypothesis would print them)."""
+    import tempfile
+    from pathlib import Path
+
+    from vehest_cli.sim.demo_bus import demo_frames
+    from vehest_cli.sim.writers import write_asc, write_blf, write_mcap, write_mcap_ros2
+
+    frames = demo_frames(duration_s=10.0, seed=7)
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        for name, write in (("blf", write_blf), ("asc", write_asc), ("mcap_json", write_mcap),
+                            ("mcap_ros2", write_mcap_ros2)):
+            p = Path(d) / f"base.{'mcap' if name.startswith('mcap') else name}"
+            write(frames, p)
+            out[name] = p.read_bytes()
+    return out
+
+
+@contextmanager
+def _bounded(seconds: int = 20, tally: dict | None = None):
+    def alarm(*_):
+        raise TimeoutError(f"case ran over {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(seconds)
+    tracemalloc.start()
+    try:
+        yield
+    finally:
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+        if tally is not None:
+            tally["peak_mb"] = max(tally.get("peak_mb", 0.0), peak / 2**20)
+        assert peak < MEMORY_BOUND, f"peak {peak >> 20} MB"
+
+
+def _read(path):
+    r = open_reader(path)
+    r.prepare(None)
+    frames = FrameBatch.concat(list(r))
+    return frames, {t: td.t_ns.size for t, td in r.topics.items()}, r.report
+
+
+def _case(path, blob: bytes, reader: str = "other"):
+    """Read and ingest one damaged file under the oracle; the reader's result, or None when it
+    refused the file cleanly."""
+    path.write_bytes(blob)
+    cfg = load_config(DEFAULT_CONFIG)
+    got = None
+    tally = TALLY.setdefault(reader, {"cases": 0, "refused": 0, "ingest_refused": 0, "peak_mb": 0.0})
+    tally["cases"] += 1
+    with _bounded(tally=tally):
+        try:
+            got = _read(path)
+        except VehestError:
+            tally["refused"] += 1
+        try:
+            ingest_log(path, cfg)
+        except VehestError:
+            tally["ingest_refused"] += 1
+    return got
+
+
+def _reference(path, name):
+    """What the reference library recovers: CAN data frames (python-can) or messages per
+    topic (mcap's stream reader), stopping at the damage."""
+    if name in ("blf", "asc"):
+        import can
+
+        n = 0
+        try:
+            for m in (can.BLFReader if name == "blf" else can.ASCReader)(str(path)):
+                n += not (m.is_error_frame or m.is_remote_frame)
+        except Exception:  # noqa: BLE001 - the reference stops at the damage
+            pass
+        return n
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    counts, topics = {}, {}
+    try:
+        with open(path, "rb") as f:
+            for rec in StreamReader(f, skip_magic=False).records:
+                if isinstance(rec, Channel):
+                    topics[rec.id] = rec.topic
+                elif isinstance(rec, Message):
+                    t = topics.get(rec.channel_id)
+                    counts[t] = counts.get(t, 0) + 1
+    except Exception:  # noqa: BLE001
+        pass
+    return counts
+
+
+def _suffix(name):
+    return ".mcap" if name.startswith("mcap") else f".{name}"
+
+
+READERS = ["blf", "asc", "mcap_json", "mcap_ros2"]
+SETTINGS = settings(max_examples=CASES, derandomize=True, deadline=None, database=None,
+                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+
+@pytest.mark.parametrize("name", READERS)
+@SETTINGS
+@given(frac=st.floats(0.0, 1.0))
+def test_truncation_anywhere_loses_nothing_the_reference_recovers(name, tmp_path, frac):
+    blob = _logs()[name]
+    cut = int(len(blob) * frac)
+    path = tmp_path / f"cut{_suffix(name)}"
+    got = _case(path, blob[:cut], name)
+    if name == "asc":  # a last line cut inside its data is dropped, by design: compare complete lines
+        complete = tmp_path / "complete.asc"
+        complete.write_bytes(blob[: blob.rfind(b"\n", 0, cut) + 1])
+        ref = _reference(complete, name)
+    else:
+        ref = _reference(path, name)
+    if name in ("blf", "asc"):
+        n = 0 if got is None else len(got[0])
+        assert n >= ref, f"cut at {cut} of {len(blob)}: reference {ref} frames, vehest {n}"
+    else:
+        ours = {} if got is None else dict(got[1])
+        if got is not None:  # CAN topics become frames
+            ours.setdefault("/can/frames", 0)
+            ours["/can/frames"] += len(got[0])
+            ours.setdefault("/can/rx", 0)
+            ours["/can/rx"] += len(got[0])
+        for topic, count in ref.items():
+            assert ours.get(topic, 0) >= count, f"cut at {cut}: {topic} reference {count}, vehest {ours.get(topic)}"
+
+
+@pytest.mark.parametrize("name", READERS)
+@SETTINGS
+@given(at=st.floats(0.0, 1.0), width=st.integers(1, 32), mask=st.integers(1, 255))
+def test_byte_flips_are_clean(name, tmp_path, at, width, mask):
+    blob = bytearray(_logs()[name])
+    start = int((len(blob) - 1) * at)
+    for k in range(start, min(start + width, len(blob))):
+        blob[k] ^= mask
+    _case(tmp_path / f"flip{_suffix(name)}", bytes(blob), name)
+
+
+HOSTILE = [0, 1, 15, 16, 31, 0x7FFFFFFF, 0xFFFFFFFF, 0xFFFFFFFFFFFFFFFF, 64 << 20, 1 << 40]
+
+
+@pytest.mark.parametrize("name", READERS)
+@SETTINGS
+@given(at=st.floats(0.0, 1.0), value=st.sampled_from(HOSTILE), wide=st.booleans())
+def test_hostile_length_fields_are_clean(name, tmp_path, at, value, wide):
+    """A length, size or count field overwritten: at an object or record header near ``at``
+    (BLF: the LOBJ object size; MCAP: the record length), else at ``at`` itself."""
+    blob = bytearray(_logs()[name])
+    pos = int((len(blob) - 16) * at)
+    if name == "blf":
+        sig = blob.find(b"LOBJ", pos)
+        pos = sig + 8 if sig >= 0 else pos
+    elif name.startswith("mcap"):
+        pos = max(8, pos)
+    fmt = "<Q" if wide else "<I"
+    size = struct.calcsize(fmt)
+    if pos + size <= len(blob):
+        struct.pack_into(fmt, blob, pos, value & ((1 << (8 * size)) - 1))
+    _case(tmp_path / f"len{_suffix(name)}", bytes(blob), name)
+
+
+def test_a_blf_zip_bomb_container_is_bounded(tmp_path):
+    """Containers that claim 64 MB each and inflate to it (a few hundred KB of file)."""
+    import zlib
+
+    from vehest_cli.io.blf import CONTAINER, OBJ_BASE
+
+    blf = _logs()["blf"]
+    head_size = struct.unpack_from("<L", blf, 4)[0]
+    zeros = zlib.compress(b"\0" * (64 << 20), 9)
+    obj = b""
+    for _ in range(4):
+        body = CONTAINER.pack(2, 64 << 20) + zeros
+        size = OBJ_BASE.size + len(body)
+        obj += OBJ_BASE.pack(b"LOBJ", 16, 1, size, 10) + body + b"\0" * (size % 4)
+    _case(tmp_path / "bomb.blf", blf[:head_size] + obj, "blf")
+
+
+def test_wild_timestamps_in_every_format_are_bounded(tmp_path):
+    import can
+
+    from vehest_cli.sim.demo_bus import demo_frames
+    from vehest_cli.sim.writers import to_messages
+
+    msgs = list(to_messages(demo_frames(duration_s=5.0, seed=8)))
+    for k, shift in ((10, 78 * 3600.0), (len(msgs) // 2, 1e9), (len(msgs) - 1, -5e8)):
+        msgs[k].timestamp += shift
+    for suffix, writer in ((".blf", can.BLFWriter), (".asc", can.ASCWriter)):
+        p = tmp_path / f"wild{suffix}"
+        with writer(str(p)) as w:
+            for m in msgs:
+                w.on_message_received(m)
+        with _bounded():
+            trip = ingest_log(p, load_config(DEFAULT_CONFIG))
+        assert trip.meta["duration_s"] < 10
+
+
+def test_campaign_summary(capsys):
+    """The tally of the cases above (printed; run with -s to see it): every reader was tried
+    by every kind of damage and stayed under the memory bound."""
+    with capsys.disabled():
+        print("\n| reader | cases | reader refused cleanly | ingest refused cleanly | internal errors | peak MB |")
+        print("|---|---:|---:|---:|---:|---:|")
+        for name, t in sorted(TALLY.items()):
+            print(f"| {name} | {t['cases']} | {t['refused']} | {t['ingest_refused']} | 0 | {t['peak_mb']:.0f} |")
+    for name in READERS:
+        assert TALLY.get(name, {}).get("cases", 0) >= 3 * CASES, name
+        assert TALLY[name]["peak_mb"] < MEMORY_BOUND / 2**20
