@@ -121,13 +121,15 @@ def cli(debug: bool, quiet: bool) -> None:
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (channels, sources, resample).")
 @click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path),
               help="DBC/KCD/ARXML file (repeatable); with no channel mapping, every signal becomes a column.")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="Parquet file to write (atomically).")
+@click.option("-o", "--output", required=True, type=click.Path(path_type=Path),
+              help="Parquet file to write (atomically); with --raw, a folder.")
 @click.option("--rate", type=float, help="Grid rate in Hz (overrides resample.rate_hz).")
 @click.option("--all-signals", is_flag=True, help="Decode every DBC signal even when the config maps channels.")
+@click.option("--raw", is_flag=True, help="Every message at its own timestamps, no resampling: -o is a folder "
+              "with one parquet file per message (and per MCAP topic) and index.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary instead of text.")
 def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, rate: float | None,
-           all_signals: bool, as_json: bool) -> None:
+           all_signals: bool, raw: bool, as_json: bool) -> None:
     """Decode LOG into a time-aligned parquet trip table."""
     from .io.ingest import ingest_log
     from .io.tripfile import write_trip
@@ -137,6 +139,20 @@ def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, ra
         cfg = cfg.with_overrides({"resample": {"rate_hz": rate}}, source="--rate")
     if not cfg.sources.dbc and not dbc and not _name(log_file).lower().endswith(".mcap"):
         raise click.UsageError("CAN logs need a DBC: pass --dbc FILE or set sources.dbc in the config")
+    if not raw and output.is_dir():
+        raise click.UsageError(f"-o {output} is a folder; give a .parquet file (or use --raw for a folder)")
+    if raw:
+        from .io.raw import ingest_raw
+
+        with _progress(f"reading {_name(log_file)}", True) as progress:
+            index = ingest_raw(log_file, cfg, output, list(dbc), progress)
+        _warn(index["warnings"])
+        if as_json:
+            click.echo(json.dumps(index, indent=2))
+        else:
+            rows = sum(f["rows"] for f in index["files"].values())
+            click.echo(f"{output}/: {len(index['files'])} tables, {rows} rows at their own timestamps")
+        return
     with _progress(f"reading {_name(log_file)}", True) as progress:
         trip = ingest_log(log_file, cfg, list(dbc), progress, all_signals=True if all_signals else None)
     write_trip(trip, output)
