@@ -70,3 +70,25 @@ def test_lines_no_can_frame_can_be_are_skipped_with_a_warning(tmp_path, asc_text
     ref, _ = _read(tmp_path, asc_text, "ref2.asc")
     assert len(got) == len(ref)
     assert any(f"line {k + 1}" in w for w in rep.warnings)
+
+
+def test_a_gzipped_asc_with_one_huge_line_stays_small(tmp_path, asc_text):
+    import gzip
+    import tracemalloc
+
+    lines = asc_text.splitlines(keepends=True)
+    k = len(lines) // 2
+    p = tmp_path / "huge.asc.gz"
+    with gzip.open(p, "wt") as f:
+        f.write("".join(lines[:k]))
+        for _ in range(64):  # a 64 MB line
+            f.write("A" * (1 << 20))
+        f.write("\n" + "".join(lines[k:]))
+    tracemalloc.start()
+    r = AscReader(p)
+    got = FrameBatch.concat(list(r))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    ref, _ = _read(tmp_path, asc_text, "ref3.asc")
+    assert len(got) == len(ref) and peak < 32 << 20
+    assert any("longer than" in w for w in r.report.warnings)

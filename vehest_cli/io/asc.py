@@ -30,9 +30,21 @@ class _CountingText(io.TextIOWrapper):
     last_complete = True
     began = False
     ended = False
+    long_lines = 0
 
     def __next__(self) -> str:  # python-can iterates the file line by line
-        line = super().__next__()
+        line = self.readline(MAX_LINE_CHARS)
+        if not line:
+            raise StopIteration
+        if len(line) >= MAX_LINE_CHARS and not line.endswith("\n"):
+            # no ASC line is this long (a CAN FD frame is about 400 characters): skip the rest
+            # of it in bounded pieces, so a 1 GB "line" costs no memory
+            while True:
+                rest = self.readline(MAX_LINE_CHARS)
+                if not rest or rest.endswith("\n"):
+                    break
+            self.long_lines += 1
+            line = "\n"
         self.lineno += 1
         self.last_complete = line.endswith("\n")
         head = line.lstrip()[:20].lower()
@@ -43,6 +55,7 @@ class _CountingText(io.TextIOWrapper):
         return line
 
 
+MAX_LINE_CHARS = 1 << 16
 MAX_DATA_BYTES = 64  # CAN FD
 MAX_CHANNEL = 65534  # bus numbers are 1-based uint16
 SHOW_LINES = 5  # line numbers named per kind of skipped line
@@ -162,6 +175,9 @@ class AscReader(Reader):
         for why, lines in skipped.items():
             shown = ", ".join(map(str, lines[:SHOW_LINES])) + (" ..." if len(lines) > SHOW_LINES else "")
             self.report.warnings.append(f"{self.path.name}: {len(lines)} lines skipped, {why} (line {shown})")
+        if text.long_lines:
+            self.report.warnings.append(f"{self.path.name}: {text.long_lines} lines longer than {MAX_LINE_CHARS} "
+                                        "characters skipped (no ASC line is that long: damaged?)")
         if text.began and not text.ended and not self.report.truncated:
             self.report.truncated = True
             self.report.warnings.append(f"{self.path.name}: no 'End TriggerBlock' after line {text.lineno}: the "
