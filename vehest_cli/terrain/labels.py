@@ -1,14 +1,17 @@
 """``labels.csv`` of a labelled folder: ``file,t_start,t_end,label`` (seconds since the log's
 first frame), optionally ``x_start_m,x_end_m`` instead of times (distance since the start).
 
-Checked before anything is read: every file exists, times are numbers with ``t_end >
-t_start``, a file's rows do not overlap; errors name the exact rows (line numbers).  Classes
-with too few segments are refused after segmentation (``check_counts``).
+Checked before anything is read: every file exists inside the folder (a ``../``, an absolute
+path or a link out of it is refused: a labels.csv from elsewhere cannot make training read
+other files), times are numbers with ``t_end > t_start``, a file's rows do not overlap; errors
+name the exact rows (line numbers).  The file is UTF-8 (with or without the BOM Excel
+writes).  Classes with too few segments are refused after segmentation (``check_counts``).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,7 +33,14 @@ def read_labels(folder: Path) -> dict[str, list[LabelRow]]:
     if not path.is_file():
         raise ConfigError(f"{folder}: no labels.csv (columns file,t_start,t_end,label; times in seconds since "
                           "each log's first frame)")
-    with open(path, newline="") as fh:
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[: exc.start].count(b"\n") + 1
+        raise ConfigError(f"{path}: line {line} is not UTF-8 text (save the file as UTF-8, e.g. 'CSV UTF-8' "
+                          "in Excel)") from None
+    root = Path(folder).resolve()
+    with io.StringIO(text, newline="") as fh:
         reader = csv.DictReader(fh)
         cols = set(reader.fieldnames or [])
         by_distance = not {"t_start", "t_end"} <= cols and {"x_start_m", "x_end_m"} <= cols
@@ -52,7 +62,11 @@ def read_labels(folder: Path) -> dict[str, list[LabelRow]]:
             if not (r["label"] or "").strip():
                 errors.append(f"line {i}: empty label")
                 continue
-            if not (Path(folder) / r["file"]).is_file():
+            target = (Path(folder) / (r["file"] or "")).resolve()
+            if Path(r["file"] or "").is_absolute() or not target.is_relative_to(root):
+                errors.append(f"line {i}: {r['file']!r} is outside the folder (give a path inside {folder})")
+                continue
+            if not target.is_file():
                 errors.append(f"line {i}: {r['file']} is not in {folder}")
                 continue
             rows.append(LabelRow(i, r["file"], s, e, r["label"].strip(), by_distance))
