@@ -171,7 +171,3 @@ class VehicleConfig(_Strict):
             out["air_density"] = out.pop("air_density_kgpm3")
         return out
 
-
-def vehicle_params(cfg) -> dict:
-    """``vehicle:`` (already merged over its preset at load) as a plain dict."""
-    return cfg.vehicle.params()

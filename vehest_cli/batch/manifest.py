@@ -23,11 +23,6 @@ from ..pipeline import parse_pipeline
 SCHEMA = "vehest.batch-manifest/1"
 
 
-def file_sha256(path, chunk: int = 1 << 20) -> str:
-    """The log's sha256 (``io/sources.py``: one hash for the trip metadata and the manifest)."""
-    return sha256_of(path, chunk)
-
-
 def config_hash(cfg) -> str:
     """Hash of everything a config makes a result depend on: its validated content, the DBC
     files and the model folders' manifests it names."""
@@ -72,7 +67,7 @@ class Manifest:
         prev = self.trips.get(key, {})
         if prev.get("size") == st.st_size and prev.get("mtime_ns") == st.st_mtime_ns and prev.get("log_sha256"):
             return prev["log_sha256"]
-        return file_sha256(path)
+        return sha256_of(path)
 
     def is_done(self, key: str, log_sha: str, cfg_sha: str, out: Path) -> bool:
         e = self.trips.get(key)

@@ -14,11 +14,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..io.sources import sha256_of
 from ..jobs.configs import load as _load
 from .discover import TripJob, discover
 from .fleet import write_fleet
 from .lock import OutputLock
-from .manifest import Manifest, config_hash, file_sha256
+from .manifest import Manifest, config_hash
 from .worker import process_trip
 
 
@@ -105,12 +106,12 @@ def _log_hash(job: TripJob, man: Manifest, key: str) -> tuple[str | None, dict, 
     """``(sha256, stat fields, error)`` of a log."""
     try:
         if job.is_url:
-            return file_sha256(job.source), {}, None
+            return sha256_of(job.source), {}, None
         p = Path(job.source.removeprefix("file://"))
         st = p.stat()
         if not os.access(p, os.R_OK):
             return None, {}, f"{p}: permission denied"
-        sha = man.log_hash(key, p) if man.trips.get(key) else file_sha256(p)
+        sha = man.log_hash(key, p) if man.trips.get(key) else sha256_of(p)
         return sha, {"size": st.st_size, "mtime_ns": st.st_mtime_ns}, None
     except OSError as exc:
         return None, {}, f"{job.source}: cannot read ({exc.strerror or exc})"

@@ -14,7 +14,7 @@ from .formats import open_reader
 from .frames import FrameBatch
 from .prefetch import prefetch
 from .reader import ReaderOptions
-from .sources import LogSource, Source, sha256_of  # noqa: F401 - sha256_of: the one hash, used from here
+from .sources import LogSource, Source
 from .timeguard import TimeGuard
 
 Progress = Callable[[int, int], None]  # (bytes_done, bytes_total)
