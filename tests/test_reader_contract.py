@@ -133,3 +133,26 @@ def test_a_log_that_is_a_device_or_a_fifo_is_refused_before_reading(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(LogFormatError, match="not a regular file"):
         open_reader(fifo)
+
+
+def test_a_url_whose_filesystem_is_not_installed_is_a_clean_config_error(tmp_path, capsys):
+    from vehest_cli.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["info", "nosuchproto://bucket/trip.blf"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "nosuchproto" in err and "internal error" not in err
+
+
+def test_raw_ingest_onto_an_existing_file_is_refused_and_the_file_kept(tmp_path, capsys):
+    from vehest_cli.cli import main
+
+    from .conftest import DEMO_DBC, REPO
+
+    keep = tmp_path / "trip.parquet"
+    keep.write_bytes(b"mine")
+    with pytest.raises(SystemExit) as exc:
+        main(["ingest", str(REPO / "sample_logs" / "demo_drive.blf"), "--dbc", str(DEMO_DBC), "--raw",
+              "-o", str(keep)])
+    assert exc.value.code == 2 and keep.read_bytes() == b"mine"

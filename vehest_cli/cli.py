@@ -141,6 +141,8 @@ def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, ra
         raise click.UsageError("CAN logs need a DBC: pass --dbc FILE or set sources.dbc in the config")
     if not raw and output.is_dir():
         raise click.UsageError(f"-o {output} is a folder; give a .parquet file (or use --raw for a folder)")
+    if raw and output.exists() and not output.is_dir():
+        raise click.UsageError(f"-o {output} is a file; --raw writes a folder (give a new or folder path)")
     if raw:
         from .io.raw import ingest_raw
 

@@ -116,9 +116,17 @@ class LogSource:
 
 
 def _fs(url: str):
+    """fsspec's filesystem for ``url``; a protocol it does not know, or whose package is not
+    installed (``s3://`` needs ``s3fs``: ``pip install 'vehest[s3]'``), is a config error."""
     import fsspec
 
-    return fsspec.core.url_to_fs(url)
+    try:
+        return fsspec.core.url_to_fs(url)
+    except (ImportError, ValueError) as exc:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"{url}: cannot open this URL ({exc}); install the fsspec package for its protocol, "
+                          "e.g. pip install 'vehest[s3]' for s3://") from None
 
 
 def sha256_of(source: Source, chunk: int = 1 << 20) -> str:
