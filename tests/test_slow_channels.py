@@ -118,3 +118,18 @@ def test_every_signal_mode_keeps_integers_integer(demo_logs):
     for c in ints:
         v = trip.columns[c][np.isfinite(trip.columns[c])]
         np.testing.assert_array_equal(v, np.round(v))
+
+
+def test_an_optional_channel_with_no_valid_sample_is_named_and_left_out():
+    from vehest_cli.config import config_from_dict
+    from vehest_cli.io.ingest import TripBuilder
+
+    from .conftest import DEMO_DBC
+
+    cfg = config_from_dict({"sources": {"dbc": [str(DEMO_DBC)]}, "channels": {
+        "speed": {"signal": "VEHICLE_CCVS.VehSpeed"}, "gear": {"signal": "TRANSMISSION.Gear", "required": False}}})
+    b = TripBuilder(cfg, all_signals=False)
+    cols, stats, warnings = b.check_columns({"speed": np.ones(10), "gear": np.full(10, np.nan)},
+                                            {"speed": {}, "gear": {}})
+    assert list(cols) == ["speed"] and b.dropped == ["gear"]
+    assert any("gear" in w and "no valid sample" in w for w in warnings)
