@@ -92,3 +92,38 @@ def test_a_gzipped_asc_with_one_huge_line_stays_small(tmp_path, asc_text):
     ref, _ = _read(tmp_path, asc_text, "ref3.asc")
     assert len(got) == len(ref) and peak < 32 << 20
     assert any("longer than" in w for w in r.report.warnings)
+
+
+def test_a_quarter_gigabyte_of_blank_lines_is_skipped_and_counted(tmp_path, asc_text):
+    """256 MiB of newlines, gzip'd to about 1 MB (the issue's 1 GiB hung for over ten minutes,
+    one Python step per line): skipped in bulk, with the line numbers after them still right,
+    under an alarm.  (``benchmarks/bench_damage_memory.py`` ingests 512 MiB of them.)"""
+    import gzip
+    import signal
+
+    lines = asc_text.splitlines(keepends=True)
+    k = len(lines) // 2
+    blank = 256 << 20
+    bad = " 0.500000 70000  310             Rx   d 8 2F 00 00 00 00 00 41 03\n"
+    p = tmp_path / "blank.asc.gz"
+    with gzip.open(p, "wb", compresslevel=1) as f:
+        f.write("".join(lines[:k]).encode())
+        piece = b"\n" * (64 << 20)
+        for _ in range(blank // len(piece)):
+            f.write(piece)
+        f.write(("  \t\r\n" + bad + "".join(lines[k:])).encode())
+
+    def alarm(*_):
+        raise TimeoutError("over 60 s")
+
+    old = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(60)
+    try:
+        r = AscReader(p)
+        got = FrameBatch.concat(list(r))
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    ref, _ = _read(tmp_path, asc_text, "ref4.asc")
+    assert len(got) == len(ref)
+    assert any(f"line {k + blank + 2}" in w for w in r.report.warnings), r.report.warnings

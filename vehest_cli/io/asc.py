@@ -12,6 +12,7 @@ from __future__ import annotations
 import gzip
 import io
 import logging
+import re
 from collections.abc import Iterator
 
 import numpy as np
@@ -24,27 +25,72 @@ BATCH = 65536
 
 class _CountingText(io.TextIOWrapper):
     """Text stream that remembers the line number python-can is reading, whether the last
-    line read had its end of line, and the trigger-block markers seen."""
+    line read had its end of line, and the trigger-block markers seen.
+
+    Lines are split here, from 1 MB pieces: runs of blank lines (which carry nothing in ASC)
+    are skipped at C speed, so a gigabyte of newlines takes seconds, and a line longer than
+    ``MAX_LINE_CHARS`` is skipped in pieces, so a 1 GB "line" costs no memory."""
 
     lineno = 0
     last_complete = True
     began = False
     ended = False
     long_lines = 0
+    _buf = ""
+    _pos = 0
+    _eof = False
+
+    def _fill(self) -> bool:
+        """Append the next piece to the buffer; False at the end of the file."""
+        if self._eof:
+            return False
+        piece = self.read(READ_CHARS)
+        if not piece:
+            self._eof = True
+            return False
+        self._buf = self._buf[self._pos:] + piece
+        self._pos = 0
+        return True
+
+    def _skip_long_line(self) -> None:
+        # no ASC line is this long (a CAN FD frame is about 400 characters): drop it up to its end
+        self.long_lines += 1
+        self.lineno += 1
+        while True:
+            nl = self._buf.find("\n", self._pos)
+            if nl >= 0:
+                self._pos = nl + 1
+                return
+            self._buf, self._pos = "", 0
+            if not self._fill():
+                return
 
     def __next__(self) -> str:  # python-can iterates the file line by line
-        line = self.readline(MAX_LINE_CHARS)
-        if not line:
-            raise StopIteration
-        if len(line) >= MAX_LINE_CHARS and not line.endswith("\n"):
-            # no ASC line is this long (a CAN FD frame is about 400 characters): skip the rest
-            # of it in bounded pieces, so a 1 GB "line" costs no memory
-            while True:
-                rest = self.readline(MAX_LINE_CHARS)
-                if not rest or rest.endswith("\n"):
-                    break
-            self.long_lines += 1
-            line = "\n"
+        while True:
+            if self._buf[self._pos:self._pos + 1].isspace():  # blank lines, perhaps many: skip them all
+                m = _NON_BLANK.search(self._buf, self._pos)
+                end = self._buf.rfind("\n", self._pos, m.start() if m else len(self._buf)) + 1
+                if end > self._pos:
+                    self.lineno += self._buf.count("\n", self._pos, end)
+                    self._pos = end
+            nl = self._buf.find("\n", self._pos)
+            if nl < 0:
+                if len(self._buf) - self._pos > MAX_LINE_CHARS:
+                    self._skip_long_line()
+                    continue
+                if self._fill():
+                    continue
+                if self._pos >= len(self._buf):
+                    raise StopIteration
+                line, self._buf, self._pos = self._buf[self._pos:], "", 0  # the last line, without its end
+            elif nl - self._pos >= MAX_LINE_CHARS:
+                self._pos = nl + 1
+                self.long_lines += 1
+                self.lineno += 1
+                continue
+            else:
+                line, self._pos = self._buf[self._pos:nl + 1], nl + 1
+            break
         self.lineno += 1
         self.last_complete = line.endswith("\n")
         head = line.lstrip()[:20].lower()
@@ -55,6 +101,8 @@ class _CountingText(io.TextIOWrapper):
         return line
 
 
+_NON_BLANK = re.compile(r"\S")
+READ_CHARS = 1 << 20
 MAX_LINE_CHARS = 1 << 16
 MAX_DATA_BYTES = 64  # CAN FD
 MAX_CHANNEL = 65534  # bus numbers are 1-based uint16
