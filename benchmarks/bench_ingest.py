@@ -11,7 +11,7 @@ multiplexed, Intel and Motorola signals, two 29-bit ids, one CAN FD message at 5
 MCAP: 200,000 IMU messages (sensor_msgs/msg/Imu as ROS 2 CDR, and the same as JSON), against a
 loop over the ``mcap`` library's decoded messages into pandas and parquet.
 
-Peak memory is each process's own maximum RSS (``os.wait4``).  These machines are noisy:
+Peak memory is each process's own maximum RSS (``os.wait4`` in ``rss.py``'s launcher).  These machines are noisy:
 compare the ratios, which come from the same run.
 
     python benchmarks/bench_ingest.py [--frames 5000000] [--runs 3] [--naive-runs 1]
@@ -29,6 +29,8 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+from rss import measure_process  # noqa: E402
 CACHE = REPO / "benchmarks" / ".cache"
 DBC = REPO / "configs" / "vehest_demo.dbc"
 CONFIG = REPO / "configs" / "default.yaml"
@@ -36,14 +38,12 @@ FRAMES_PER_SECOND = 1050  # of the demo bus
 
 
 def run(cmd: list[str]) -> tuple[float, float]:
-    """Wall time [s] and peak RSS [MB] of one process."""
-    t = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t
-    if status != 0:
-        raise SystemExit(f"failed: {' '.join(cmd)}\n{proc.stderr.read().decode()}")
-    return wall, usage.ru_maxrss / 1024.0
+    """Wall time [s] and peak RSS [MB] of one process (through ``rss.py``'s launcher: a child
+    forked from this process would count this process's memory too)."""
+    r = measure_process(cmd)
+    if r["rc"] != 0:
+        raise SystemExit(f"failed: {' '.join(cmd)}\n{r['err']}")
+    return r["s"], r["peak_mb"]
 
 
 def measure(cmd: list[str], runs: int) -> dict:
