@@ -255,7 +255,7 @@ def test_calibration_cross_validates_and_the_artifact_loads(model_dir):
 
 @pytest.mark.parametrize("tamper,expect", [
     ("vehicle", "other vehicle values"), ("settings", "other signal settings"),
-    ("probe", "does not reproduce its stored predictions"), ("pickle", "does not match the hash"),
+    ("probe", "do not reproduce the stored predictions"), ("arrays", "does not match the hash"),
     ("schema", "schema")])
 def test_an_incompatible_artifact_is_refused_with_the_reason(model_dir, tmp_path, tamper, expect):
     import shutil
@@ -270,11 +270,10 @@ def test_an_incompatible_artifact_is_refused_with_the_reason(model_dir, tmp_path
         pt = Powertrain(0.33, gear_ratios=PT.gear_ratios, final_drive=PT.final_drive)
     elif tamper == "settings":
         settings = {**settings, "lowpass_hz": 1.0}
-    elif tamper == "probe":  # another version whose network no longer gives the same outputs
-        meta["libraries"]["scikit-learn"] = "0.24.2"
-        meta["pickle"]["probe"]["outputs"][0] += 1.0
-    elif tamper == "pickle":
-        (d / "model.pkl").write_bytes((d / "model.pkl").read_bytes()[:-10])
+    elif tamper == "probe":  # arrays that no longer give the network's outputs
+        meta["arrays"]["probe"]["outputs"][0] += 1.0
+    elif tamper == "arrays":
+        (d / "model.npz").write_bytes((d / "model.npz").read_bytes()[:-10])
     elif tamper == "schema":
         meta["schema"] = "vehest.longitudinal-model/0"
     (d / "model.json").write_text(json.dumps(meta))
@@ -282,7 +281,8 @@ def test_an_incompatible_artifact_is_refused_with_the_reason(model_dir, tmp_path
         load_model(d, pt, settings)
 
 
-def test_another_library_version_that_reproduces_its_predictions_loads_with_a_note(model_dir, tmp_path):
+def test_a_model_written_by_another_library_version_loads_and_predicts_the_same(model_dir, tmp_path):
+    """The arrays do not depend on scikit-learn's version (a pickle did)."""
     import shutil
 
     from vehest_cli.longitudinal.artifact import load_model
@@ -292,8 +292,10 @@ def test_another_library_version_that_reproduces_its_predictions_loads_with_a_no
     meta = json.loads((d / "model.json").read_text())
     meta["libraries"]["scikit-learn"] = "1.3.0"
     (d / "model.json").write_text(json.dumps(meta))
-    models = load_model(d, PT, {"lowpass_hz": 0.5, "grade_lowpass_hz": 0.2, "rate_hz": 10.0})
-    assert any("reproduces its stored predictions" in n for n in models["longitudinal_hybrid"].notes)
+    settings = {"lowpass_hz": 0.5, "grade_lowpass_hz": 0.2, "rate_hz": 10.0}
+    a, b = load_model(d, PT, settings), load_model(model_dir[0], PT, settings)
+    X = np.asarray(meta["arrays"]["probe"]["X"])
+    assert np.array_equal(a["longitudinal_hybrid"].network.predict(X), b["longitudinal_hybrid"].network.predict(X))
 
 
 # -- the commands --------------------------------------------------------------------------------

@@ -163,7 +163,8 @@ def test_training_reports_a_cross_validated_confusion_and_writes_a_versioned_mod
     assert meta["schema"] == "vehest.terrain-model/1"
     assert set(meta["classes"]) == {"smooth_asphalt", "rough_asphalt", "gravel", "brick", "dirt_road"}
     assert meta["quarter_car"]["sprung_kg"] == 324.0 and meta["features"]["segment_m"] == 8.0
-    assert {"scikit-learn", "numpy"} <= set(meta["libraries"]) and meta["pickle"]["probe"]["outputs"]
+    assert {"scikit-learn", "numpy"} <= set(meta["libraries"]) and meta["arrays"]["probe"]["outputs"]
+    assert not (out / "model.pkl").exists() and (out / "model.npz").is_file()
     cm = np.array(report["cv_confusion"]["counts"])
     assert cm.sum() == report["segments"] and report["cv"]["correct_of_labelled"] > 0.9
 
@@ -246,7 +247,7 @@ def test_an_unusable_model_in_an_optional_step_is_a_warning_not_a_failure(tmp_pa
     from vehest_cli.cli import main
 
     shutil.copytree(REPO / "configs" / "terrain-model", tmp_path / "m")
-    (tmp_path / "m" / "model.pkl").write_bytes(b"not a pickle")
+    (tmp_path / "m" / "model.npz").write_bytes(b"not an npz")
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
     cfg["sources"]["dbc"] = [str(REPO / "configs" / "vehest_demo.dbc")]
     cfg["pipeline"] = [{"estimator": "rls", "optional": True},
@@ -264,4 +265,4 @@ def test_an_unusable_model_in_an_optional_step_is_a_warning_not_a_failure(tmp_pa
     with pytest.raises(SystemExit) as exc:
         main(["estimate", str(REPO / "sample_logs" / "ride" / "mixed_ride.blf"), "-c", str(tmp_path / "c.yaml"),
               "-o", str(tmp_path / "o2")])
-    assert exc.value.code == 2 and "model.pkl" in capsys.readouterr().err
+    assert exc.value.code == 2 and "model.npz" in capsys.readouterr().err

@@ -1,3 +1,3 @@
 """vehest: vehicle logs to mass estimates and terrain maps."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -3,13 +3,14 @@
     MODEL_DIR/model.json    schema vehest.longitudinal-model/1: library versions, the vehicle
                             values it was calibrated for, signal settings, features, the fitted
                             parameters, cross-validation and training statistics
-    MODEL_DIR/model.pkl     the scikit-learn network of the hybrid model (pickle, hash and a
-                            probe of its predictions in model.json; ``vehest_cli/artifacts.py``)
+    MODEL_DIR/model.npz     the hybrid model's network as arrays (``predictors.MlpRegressor``;
+                            hash and a probe of its predictions in model.json;
+                            ``vehest_cli/artifacts.py``): never a pickle
 
 Loading refuses, with the reason, a folder whose schema is unknown, whose vehicle values or
 signal settings differ from the config's (the parameters would not mean the same thing), or
-whose pickle does not match its hash or (written by another scikit-learn version) no longer
-reproduces its stored predictions.
+whose arrays do not match their hash or do not reproduce the network's stored predictions,
+and a pickle folder of an earlier version (with how to convert it).
 """
 
 from __future__ import annotations
@@ -18,18 +19,26 @@ from pathlib import Path
 
 import numpy as np
 
-from ..artifacts import ArtifactError, fingerprint_check, load_estimator, read_meta, save
+from ..artifacts import ArtifactError, check_probe, fingerprint_check, load_arrays, read_meta, save
+from ..predictors import ArraysError, MlpRegressor
 from .force_model import HYBRID_FEATURES, THETA, ForceModel
 from .signals import Powertrain
 
 SCHEMA = "vehest.longitudinal-model/1"
 WHAT = "longitudinal model"
+RETRAIN = "recalibrate with vehest calibrate-longitudinal"
 
 __all__ = ["ArtifactError", "SCHEMA", "save_model", "load_model"]
 
 
 def save_model(out_dir: Path, meta: dict, network=None, probe_X: np.ndarray | None = None) -> Path:
-    return save(out_dir, SCHEMA, meta, network, probe_X)
+    """``network``: the fitted scikit-learn regressor of the hybrid model, stored as arrays;
+    the probe records its own predictions, which the arrays must reproduce when loaded."""
+    if network is None:
+        return save(out_dir, SCHEMA, meta)
+    arrays = MlpRegressor.from_sklearn(network).arrays()
+    outputs = network.predict(probe_X) if probe_X is not None and len(probe_X) else None
+    return save(out_dir, SCHEMA, meta, arrays, probe_X, outputs)
 
 
 def _theta(d: dict) -> np.ndarray:
@@ -51,7 +60,15 @@ def load_model(path: Path, pt: Powertrain, settings: dict, hybrid: bool = True) 
         if list(hy.get("features", [])) != list(HYBRID_FEATURES):
             raise ArtifactError(f"{WHAT}: {mj} uses features {hy.get('features')}, this vehest computes "
                                 f"{list(HYBRID_FEATURES)}; recalibrate")
-        network, notes = load_estimator(mj, meta, WHAT)
+        try:
+            network = MlpRegressor(load_arrays(mj, meta, WHAT, RETRAIN))
+        except ArraysError as exc:
+            raise ArtifactError(f"{WHAT}: {mj.parent / 'model.npz'}: {exc}; {RETRAIN}") from None
+        if network.n_features != len(HYBRID_FEATURES):
+            raise ArtifactError(f"{WHAT}: {mj}: the network takes {network.n_features} features, this vehest "
+                                f"computes {len(HYBRID_FEATURES)}; {RETRAIN}")
+        check_probe(network.predict, meta, mj, WHAT, RETRAIN)
+        notes = []
         out["longitudinal_hybrid"] = ForceModel("hybrid", _theta(hy["theta"]), None, float(hy["model_rel_sd"]),
                                                 network, str(path), hy.get("residual_ratio"), notes)
     return out

@@ -38,7 +38,9 @@ def make_pipeline(n_components: int, n_features: int):
 
 
 class GatedClassifier:
-    """The fitted pipeline and its novelty gate (what a terrain model folder pickles)."""
+    """The fitted pipeline and its novelty gate, as trained (a model folder stores it as arrays:
+    ``predictors.SvmClassifier.from_sklearn``; the pickles of earlier versions hold this class,
+    which ``vehest convert-model`` reads)."""
 
     def __init__(self, pipeline, novelty_quantile: float | None = 0.999):
         self.pipeline = pipeline

@@ -1,6 +1,7 @@
 """Terrain model folders (``vehest train-terrain``) and classifying a trip with one.
 
-``model.json`` (schema ``vehest.terrain-model/1``, written by ``vehest_cli/artifacts.py``):
+``model.json`` (schema ``vehest.terrain-model/1``, written by ``vehest_cli/artifacts.py``;
+the classifier itself is ``model.npz``, ``predictors.SvmClassifier``'s arrays, never a pickle):
 library versions, classes, feature and impulse settings, the quarter-car values the profile
 was computed with, the accelerometer channels and rate, the probability threshold, training
 statistics (logs, segments per class, cross-validated confusion matrix).  A model whose
@@ -16,7 +17,8 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError as PydanticValidationError
 
-from ..artifacts import ArtifactError, load_estimator, read_meta, save
+from ..artifacts import ArtifactError, check_probe, load_arrays, read_meta, save
+from ..predictors import ArraysError, SvmClassifier
 from ..vehicles import QuarterCarParams
 from .classifier import UNKNOWN, label
 from .features import FeatureSettings
@@ -25,11 +27,12 @@ from .trip import ImpulseSettings, TripTerrain
 
 SCHEMA = "vehest.terrain-model/1"
 WHAT = "terrain model"
+RETRAIN = "retrain with vehest train-terrain"
 
 
 @dataclass
 class TerrainModel:
-    classifier: object
+    classifier: SvmClassifier
     classes: list[str]
     features: FeatureSettings
     impulses: ImpulseSettings
@@ -41,14 +44,22 @@ class TerrainModel:
     notes: list[str] = field(default_factory=list)
 
 
-def save_terrain_model(out_dir: Path, model: TerrainModel, training: dict, probe_X: np.ndarray) -> Path:
+def probe_outputs(classifier, X: np.ndarray) -> np.ndarray:
+    """What the probe records: the class probabilities and the novelty, per row."""
+    return np.column_stack([classifier.predict_proba(X), classifier.novelty(X)])
+
+
+def save_terrain_model(out_dir: Path, model: TerrainModel, training: dict, probe_X: np.ndarray,
+                       probe_out: np.ndarray) -> Path:
+    """``probe_out``: ``probe_outputs`` of the fitted scikit-learn classifier (what the arrays
+    must reproduce when loaded)."""
     from dataclasses import asdict
 
     meta = {"classes": list(model.classes), "features": model.features.as_dict(),
             "impulses": asdict(model.impulses), "quarter_car": model.quarter_car.as_dict(),
             "channels": list(model.channels), "rate_hz": model.rate_hz, "threshold": model.threshold,
             "training": training}
-    return save(out_dir, SCHEMA, meta, model.classifier, probe_X)
+    return save(out_dir, SCHEMA, meta, model.classifier.arrays(), probe_X, probe_out)
 
 
 # bounds on what a model.json may ask for (a hostile one could ask for gigabytes)
@@ -123,7 +134,16 @@ def load_terrain_model(path: Path, qc: QuarterCar | None = None) -> TerrainModel
         check_meta(meta)
     except ValueError as exc:
         raise ArtifactError(f"{WHAT}: {mj}: {exc}; retrain with vehest train-terrain") from None
-    est, notes = load_estimator(mj, meta, WHAT)
+    try:
+        est = SvmClassifier(meta["classes"], load_arrays(mj, meta, WHAT, RETRAIN))
+    except ArraysError as exc:
+        raise ArtifactError(f"{WHAT}: {mj.parent / 'model.npz'}: {exc}; {RETRAIN}") from None
+    n_features = FeatureSettings(**meta["features"]).n_features
+    if est.n_features != n_features:
+        raise ArtifactError(f"{WHAT}: {mj}: the classifier takes {est.n_features} features, the feature settings "
+                            f"give {n_features}; {RETRAIN}")
+    check_probe(lambda X: probe_outputs(est, X), meta, mj, WHAT, RETRAIN)
+    notes = []
     feats = FeatureSettings(**meta["features"])
     mqc = QuarterCar(**meta["quarter_car"])
     if qc is not None and qc != mqc:
@@ -161,7 +181,7 @@ def trip_settings(model: TerrainModel, table_rate_hz: float, source_rate_hz: flo
 def classify(model: TerrainModel, tt: TripTerrain) -> list[dict]:
     """One row per segment: t_start, t_end, x_start_m, x_end_m, label, probability, reason."""
     if tt.X.shape[0]:
-        nov = model.classifier.novelty(tt.X) if hasattr(model.classifier, "novelty") else None
+        nov = model.classifier.novelty(tt.X)
         labels, probs = label(model.classifier.predict_proba(tt.X), model.classifier.classes_, model.threshold, nov)
     else:
         labels, probs = np.array([]), np.array([])

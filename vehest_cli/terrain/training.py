@@ -11,7 +11,8 @@ from ..io.ingest import read_channels
 from .classifier import label, scores, train
 from .features import FeatureSettings, band_for
 from .labels import check_counts, label_of, read_labels
-from .model import TerrainModel, save_terrain_model, usable_hz
+from ..predictors import SvmClassifier
+from .model import TerrainModel, probe_outputs, save_terrain_model, usable_hz
 from .settings import WHEELS, TrainSettings  # noqa: F401 - the settings train-terrain takes
 from .trip import ImpulseSettings, analyse, quarter_car
 
@@ -66,7 +67,7 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
     cols = classes + ["unknown"]
     cm = confusion_matrix(y.astype(str), cv_labels.astype(str), labels=cols)[: len(classes)]
     per_class = {c: float(cm[i, i] / max(cm[i].sum(), 1)) for i, c in enumerate(classes)}
-    model = TerrainModel(gated, classes, settings, ImpulseSettings(enabled=ts.impulses), qc,
+    model = TerrainModel(SvmClassifier.from_sklearn(gated), classes, settings, ImpulseSettings(enabled=ts.impulses), qc,
                          list(ts.channels), ts.rate_hz, ts.threshold)
     training = {"folder": str(folder), "logs": per_log, "segments": int(len(y)),
                 "segments_per_class": {c: int((y == c).sum()) for c in classes},
@@ -76,5 +77,5 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
                 "cv_confusion": {"rows": classes, "columns": cols, "counts": cm.tolist()},
                 "excluded_labels": list(ts.exclude)}
     probe = X[:: max(1, len(X) // 16)][:16]
-    path = save_terrain_model(out_dir, replace(model), training, probe)
+    path = save_terrain_model(out_dir, replace(model), training, probe, probe_outputs(gated, probe))
     return {"model": str(path), "band_cpm": [settings.band_lo, settings.band_hi], **training}
