@@ -15,7 +15,7 @@ from vehest_cli.estimators.fusion import FusionSettings, fuse
 
 from .conftest import DEFAULT_CONFIG, REPO
 
-SCHEMA = json.loads((REPO / "docs" / "schema" / "summary.schema.json").read_text())
+SCHEMA = json.loads((REPO / "vehest_cli" / "report" / "summary.schema.json").read_text())
 SECTIONS = ("overview", "mass", "estimators", "terrain", "longitudinal", "quality", "warnings")
 
 
@@ -146,3 +146,127 @@ def test_report_renders_in_headless_chromium(outputs, tmp_path):
                    capture_output=True, timeout=120)
     img = mpimg.imread(shot)
     assert img.shape[0] >= 3000 and img[..., :3].std() > 0.05  # not a blank page
+
+
+# -- injection (issue 14): every string escaped, scripts forbidden, nothing read from elsewhere --
+
+PAYLOAD = '<img src=x onerror=alert(1)>"\'><script>alert(2)</script>'
+
+
+class _Page:
+    """What an HTML parser (the standard library's, not ours) sees in a page."""
+
+    def __init__(self, text: str):
+        from html.parser import HTMLParser
+
+        self.tags, self.attrs, self.scripts, self.styles, self.csp = [], [], [], [], None
+        page = self
+
+        class P(HTMLParser):
+            inside = None
+
+            def handle_starttag(self, tag, attrs):
+                page.tags.append(tag)
+                page.attrs.extend((tag, k, v) for k, v in attrs)
+                d = dict(attrs)
+                if tag == "meta" and d.get("http-equiv") == "Content-Security-Policy":
+                    page.csp = d["content"]
+                self.inside = tag if tag in ("script", "style") else None
+
+            def handle_data(self, data):
+                if self.inside == "script":
+                    page.scripts.append(data)
+                elif self.inside == "style":
+                    page.styles.append(data)
+
+            def handle_endtag(self, tag):
+                self.inside = None
+
+        P().feed(text)
+
+
+def _sha256_source(text: str) -> str:
+    import base64
+    import hashlib
+
+    return "'sha256-" + base64.b64encode(hashlib.sha256(text.encode()).digest()).decode() + "'"
+
+
+def _hostile_summary(d):
+    """Payloads in every free-text field the schema allows."""
+    summ = json.loads((d / "summary.json").read_text())
+    summ["trip"]["source"] = f"/logs/{PAYLOAD}.blf"
+    est = summ["estimates"]
+    key = next(iter(est))
+    est[PAYLOAD] = est.pop(key)
+    for m in summ["mass"]["methods"]:
+        m["estimator"] = PAYLOAD if m["estimator"] == key else m["estimator"]
+    summ["mass"]["method"] = PAYLOAD
+    summ["warnings"].append(PAYLOAD)
+    chans = summ["data_quality"]["channels"]
+    chans[PAYLOAD] = chans.pop(next(iter(chans)))
+    summ["data_quality"]["issues"].append(PAYLOAD)
+    (d / "summary.json").write_text(json.dumps(summ))
+    return summ
+
+
+def test_no_string_from_a_summary_reaches_the_page_unescaped(outputs, tmp_path):
+    import jsonschema
+
+    from vehest_cli.report.html import render
+
+    d = tmp_path / "o"
+    shutil.copytree(outputs["ride/mixed_ride.blf"], d)
+    jsonschema.validate(_hostile_summary(d), SCHEMA)  # valid: the schema cannot stop these
+    text = render(d)
+    page = _Page(text)
+    assert page.tags.count("script") == 1 and not any(k.startswith("on") for _, k, _ in page.attrs)
+    assert all(v.startswith("data:image/png;base64,") for t, k, v in page.attrs if t == "img" and k == "src")
+    assert "alert(2)" not in "".join(page.scripts) and "&lt;img src=x onerror=alert(1)&gt;" in text
+
+
+def test_the_page_forbids_scripts_and_loads_but_its_own(outputs):
+    page = _Page((outputs["ride/mixed_ride.blf"] / "report.html").read_text())
+    csp = dict(p.strip().split(" ", 1) for p in page.csp.split(";"))
+    assert csp["default-src"] == "'none'" and csp["img-src"] == "data:" and csp["object-src"] == "'none'"
+    assert csp["script-src"] == _sha256_source(page.scripts[0])  # the one inline script, by its hash
+    assert csp["style-src"] == _sha256_source(page.styles[0])
+
+
+def test_a_truth_path_in_a_summary_is_never_read(outputs, tmp_path):
+    from vehest_cli.report.html import render
+
+    elsewhere = tmp_path / "elsewhere.json"
+    elsewhere.write_text(json.dumps({"masses": {"sprung_kg": 4321.0, "total_kg": 9876.0}}))
+    d = tmp_path / "o"
+    shutil.copytree(outputs["ride/mixed_ride.blf"], d)
+    assert (d / "truth.json").exists()  # copied beside the outputs by vehest estimate
+    (d / "truth.json").unlink()
+    summ = json.loads((d / "summary.json").read_text())
+    summ["trip"]["truth"] = str(elsewhere)
+    (d / "summary.json").write_text(json.dumps(summ))
+    text = render(d)
+    assert "simulator truth" not in text
+    (d / "truth.json").write_text(elsewhere.read_text())  # by name in the folder: used
+    assert "simulator truth" in render(d)
+
+
+@pytest.mark.parametrize("change", [
+    lambda s: s.update(mass=[]), lambda s: s.update(estimates="x"), lambda s: s["trip"].update(duration_s="abc"),
+    lambda s: s.update(warnings=[1]), lambda s: s.pop("trip"), lambda s: s.update(terrain={"segments": "many"}),
+    lambda s: next(iter(s["estimates"].values())).update(quantity=7), lambda s: s.clear(),
+])
+def test_a_wrong_shaped_summary_is_exit_3_naming_the_field(outputs, tmp_path, capsys, change):
+    from vehest_cli.cli import main
+
+    d = tmp_path / "o"
+    shutil.copytree(outputs["ride/mixed_ride.blf"], d)
+    summ = json.loads((d / "summary.json").read_text())
+    change(summ)
+    (d / "summary.json").write_text(json.dumps(summ))
+    before = (d / "report.html").read_bytes()
+    with pytest.raises(SystemExit) as exc:
+        main(["report", str(d)])
+    err = capsys.readouterr().err
+    assert exc.value.code == 3 and "summary.json" in err and "Traceback" not in err
+    assert (d / "report.html").read_bytes() == before

@@ -153,7 +153,7 @@ def test_a_toy_estimator_takes_one_class_and_one_registry_entry(tmp_path, monkey
     summ, _ = estimate_trip(REPO / "sample_logs" / "demo_drive.blf", cfg, [], tmp_path)
     assert list(summ["estimates"]) == ["toy"] and summ["estimates"]["toy"]["value_kg"] > 0
     assert summ["mass"]["methods"][0]["estimator"] == "toy"  # the fusion found it by its group
-    schema = json.loads((REPO / "docs" / "schema" / "summary.schema.json").read_text())
+    schema = json.loads((REPO / "vehest_cli" / "report" / "summary.schema.json").read_text())
     jsonschema.validate(summ, schema)
 
 

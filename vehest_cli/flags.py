@@ -1,7 +1,7 @@
 """The flags an estimate, the fused mass or a step may carry: one documented name each.
 
 They appear as lists of these names in ``summary.json`` (``estimates.<key>.flags`` and
-``mass.flags``; the JSON Schema in ``docs/schema/summary.schema.json`` lists the same names),
+``mass.flags``; the JSON Schema in ``vehest_cli/report/summary.schema.json`` lists the same names),
 and the terminal table shows them.  Code compares against the enum, never against note text.
 """
 

@@ -11,6 +11,7 @@ from ..io.ingest import ingest_log, read_channels
 from ..io.sources import LogSource, Source
 from ..io.tripfile import read_trip
 from ..pipeline import run_config
+from ..report.html import ReportInputError, read_truth_file
 from ..report.outputs import rounded, summary, write_outputs
 from ..report.quality import data_quality, overview
 
@@ -26,12 +27,19 @@ def load_trip(path: Source, cfg: Config, extra_dbc: list[Path], progress=None):
     return ingest_log(src, cfg, extra_dbc, progress)
 
 
-def _truth_beside(log: Path) -> str | None:
-    """A simulator's truth file next to the log (``truth.json`` or ``<name>.truth.json``)."""
+def _truth_beside(log: Path, warnings: list[str]) -> tuple[str | None, dict | None]:
+    """A simulator's truth file next to the log, by name (``<name>.truth.json``, else
+    ``truth.json``): its file name and masses; ``(None, None)`` when there is none or it is
+    unreadable (a warning).  Copied into the output folder for the report, which reads
+    nothing outside it."""
     for cand in (log.with_name(log.name.split(".")[0] + ".truth.json"), log.parent / "truth.json"):
         if cand.is_file():
-            return str(cand.resolve())
-    return None
+            try:
+                return cand.name, read_truth_file(cand)
+            except ReportInputError as exc:
+                warnings.append(f"truth file not used: {exc}")
+                return None, None
+    return None, None
 
 
 def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,
@@ -53,12 +61,13 @@ def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Pat
     terrain = res.terrain
     summ = summary(cols, trip.meta, results, warnings, terrain.summary if terrain else None, res.mass)
     summ["data_quality"] = data_quality(cols, trip.meta)
-    summ["trip"]["truth"] = _truth_beside(path.local) if path.local is not None else None
+    truth_name, truth = _truth_beside(path.local, summ["warnings"]) if path.local is not None else (None, None)
+    summ["trip"]["truth"] = truth_name
     over = overview(cols)
     for name, r in results.items():
         if "selected" in r.series:
             ts, keep = r.series["selected"]
             over[f"{name}_selected"] = np.interp(over["t"], ts, keep)
     summ = rounded(summ)
-    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation, terrain, over)
+    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation, terrain, over, truth)
     return summ, files

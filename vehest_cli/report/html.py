@@ -2,6 +2,15 @@
 resources), written by ``vehest estimate`` and rebuilt from an output folder by
 ``vehest report OUTDIR``.
 
+The page is rendered by jinja2 from ``templates/report.html.j2`` with autoescaping on, so
+every string from a log, a DBC, a config or summary.json (channel, message and topic names,
+estimator keys, methods, labels, warnings) is escaped by the engine; nothing is pasted in
+with f-strings.  A Content-Security-Policy meta tag forbids every script and style but the
+page's own inline ones (by their sha256), and every load but ``data:`` images.  summary.json
+is validated against its JSON Schema (``summary.schema.json``) before anything is read from
+it; the simulator's truth is read only from ``truth.json`` in the output folder (copied there
+by ``vehest estimate`` from beside the log), never from a path stored in the summary.
+
 Sections (element ids): ``overview`` (duration, distance, speed), ``mass`` (the fused total,
 each method, the consistency test), ``estimators`` (each trace with its 95 % band, +-10 %
 around the fused value, the truth when a simulator's ``truth.json`` is beside the log),
@@ -13,15 +22,17 @@ from __future__ import annotations
 
 import base64
 import csv
-import html
+import hashlib
 import io
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import LogFormatError
 from ..io.tripfile import atomic_write_bytes
+from ..smallfiles import read_regular
 
 TERRAIN_COLOURS = {"smooth_asphalt": "#4c72b0", "rough_asphalt": "#55a868", "gravel": "#c44e52", "brick": "#8172b2",
                    "dirt_road": "#ccb974", "unknown": "#bbbbbb"}
@@ -77,57 +88,45 @@ def _fig(h: float = 2.8):
     return fig, ax
 
 
-def _img(src: str, alt: str) -> str:
-    return f'<img src="{src}" alt="{html.escape(alt)}">'
-
-
-def _overview(summ: dict, over: list[dict] | None) -> str:
+def _overview(summ: dict, over: list[dict] | None) -> dict:
     tr = summ["trip"]
     dist = f"{tr['distance_m'] / 1000:.2f} km" if tr.get("distance_m") else "no speed channel"
     rows = [("source", tr.get("source")), ("start (UTC)", tr.get("start")), ("duration", f"{tr['duration_s']:.0f} s"),
             ("distance", dist), ("sha256", (tr.get("sha256") or "")[:16] + "...")]
-    body = "<table>" + "".join(f"<tr><th>{k}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows) + "</table>"
+    out = {"rows": [(k, "" if v is None else str(v)) for k, v in rows], "img": None}
     if over and "speed_mps" in over[0]:
         fig, ax = _fig(2.2)
         ax.plot([r["t"] for r in over], [3.6 * r["speed_mps"] for r in over], lw=1)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("speed [km/h]")
-        body += _img(_png(fig), "speed over time")
-    return body
+        out["img"] = _png(fig)
+    return out
 
 
-def _mass(summ: dict) -> str:
+def _mass(summ: dict) -> dict:
     m = summ["mass"]
-    if m.get("total_kg") is None:
-        head = f"<p class='bad'>No total mass: {html.escape(m.get('method', ''))}</p>"
-    else:
+    out = {"total_kg": None, "method": m.get("method", ""), "flags": list(m.get("flags", [])),
+           "methods": [{"method": x["method"], "estimator": x["estimator"], "total_kg": _kg(x["total_kg"]),
+                        "std_kg": _kg(x["std_kg"])} for x in m.get("methods", [])], "consistency": None}
+    if m.get("total_kg") is not None:
         lo, hi = m["interval_95_kg"]
-        head = (f"<p class='big'>{m['total_kg']:.0f} kg &plusmn; {1.96 * m['std_kg']:.0f} kg (95 %: {lo:.0f}-{hi:.0f})"
-                f"</p><p>{html.escape(m['method'])}</p>")
-    rows = "".join(f"<tr><td>{x['method']}</td><td>{x['estimator']}</td><td>{x['total_kg']:.0f}</td>"
-                   f"<td>{x['std_kg']:.0f}</td></tr>" for x in m.get("methods", []))
-    table = (f"<table><tr><th>method</th><th>estimator</th><th>total kg</th><th>std kg</th></tr>{rows}</table>"
-             if rows else "")
+        out.update(total_kg=_kg(m["total_kg"]), half_width_kg=_kg(1.96 * m["std_kg"]), lo_kg=_kg(lo), hi_kg=_kg(hi))
     c = m.get("consistency")
-    cons = (f"<p>Consistency: methods differ by {c['difference_kg']:.0f} kg = {c['z']:.1f} sigma "
-            f"(limit {c['limit_z']:g}).</p>" if c else "")
-    flags = "".join(f"<span class='flag'>{html.escape(f)}</span>" for f in m.get("flags", []))
-    return head + table + cons + flags
+    if c:
+        out["consistency"] = {"difference_kg": _kg(c["difference_kg"]), "z": _f(c["z"], 1), "limit_z": f"{c['limit_z']:g}"}
+    return out
 
 
-def _estimators(summ: dict, traces: list[dict], truth: dict | None) -> str:
+def _estimators(summ: dict, traces: list[dict], truth: dict | None) -> dict:
     est = summ["estimates"]
-    if not est:
-        return "<p class='bad'>No estimator ran on this trip (see the warnings).</p>"
-    rows = "".join(
-        f"<tr><td>{k}</td><td>{e['quantity']}</td><td>{_kg(e['value_kg'])}</td><td>{_kg(e['std_kg'])}</td>"
-        f"<td>{'yes' if e['converged'] else 'no'}</td><td>{html.escape('; '.join(e.get('flags', [])))}</td></tr>"
-        for k, e in est.items())
-    out = ("<table><tr><th>estimator</th><th>quantity</th><th>value kg</th><th>std kg</th><th>converged</th>"
-           f"<th>flags</th></tr>{rows}</table>")
+    rows = [{"name": k, "quantity": e["quantity"], "value_kg": _kg(e["value_kg"]), "std_kg": _kg(e["std_kg"]),
+             "converged": "yes" if e["converged"] else "no", "flags": "; ".join(e.get("flags", []))}
+            for k, e in est.items()]
+    imgs = []
     fused = summ["mass"].get("total_kg")
     unsprung = next((x["total_kg"] - est[x["estimator"]]["value_kg"] for x in summ["mass"].get("methods", [])
-                     if x["method"] == "suspension"), None)
+                     if x["method"] == "suspension" and x["estimator"] in est
+                     and est[x["estimator"]]["value_kg"] is not None and x["total_kg"] is not None), None)
     for quantity, title in (("sprung_mass", "sprung mass"), ("total_mass", "total mass")):
         names = [k for k, e in est.items() if e["quantity"] == quantity]
         if not names:
@@ -146,22 +145,20 @@ def _estimators(summ: dict, traces: list[dict], truth: dict | None) -> str:
                                                       else None)
         if ref is not None:
             ax.axhspan(0.9 * ref, 1.1 * ref, color="0.85", alpha=0.5, label="+-10 % of the fused value", zorder=0)
-        if truth:
-            tv = truth["masses"]["sprung_kg" if quantity == "sprung_mass" else "total_kg"]
+        tv = (truth or {}).get("sprung_kg" if quantity == "sprung_mass" else "total_kg")
+        if tv is not None:
             ax.axhline(tv, color="k", ls="--", lw=1, label=f"truth {tv:.0f} kg")
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{title} [kg]")
         ax.legend(fontsize=7, ncol=4, loc="lower right")
-        out += _img(_png(fig), f"{title} estimates over time")
-    return out
+        imgs.append({"src": _png(fig), "alt": f"{title} estimates over time"})
+    return {"rows": rows, "imgs": imgs}
 
 
-def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None) -> str:
+def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None) -> dict | None:
     ter = summ.get("terrain")
     if not ter or rows is None:
-        return "<p>No terrain step in this pipeline.</p>"
-    fr = ", ".join(f"{k} {100 * v:.0f} %" for k, v in ter["fractions"].items())
-    out = f"<p>{ter['segments']} segments: {html.escape(fr)}; {ter['impulses']} impulses.</p>"
+        return None
     fig, ax = _fig(1.9)
     seen = set()
     for r in rows:
@@ -173,17 +170,14 @@ def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None) -
     ax.set_yticks([])
     ax.set_xlabel("distance [m]  (black lines: impulses)")
     ax.legend(fontsize=7, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.45))
-    out += _img(_png(fig), "terrain along the trip")
-    if impulses:
-        out += ("<table><tr><th>t s</th><th>distance m</th><th>peak-to-peak mm</th><th>ratio</th></tr>"
-                + "".join(f"<tr><td>{i['t_start']:.1f}</td><td>{i['x_start_m']:.1f}</td>"
-                          f"<td>{1000 * i['peak_to_peak_m']:.0f}</td><td>{i['ratio']:.1f}</td></tr>" for i in impulses)
-                + "</table>")
-    return out
+    return {"segments": ter["segments"], "impulses": ter["impulses"],
+            "fractions": ", ".join(f"{k} {100 * v:.0f} %" for k, v in ter["fractions"].items()), "img": _png(fig),
+            "impulse_rows": [{"t": _f(i["t_start"], 1), "x": _f(i["x_start_m"], 1),
+                              "ptp_mm": _kg(1000 * i["peak_to_peak_m"]), "ratio": _f(i["ratio"], 1)}
+                             for i in impulses or []]}
 
 
-def _longitudinal(summ: dict, over: list[dict] | None) -> str:
-    parts = []
+def _longitudinal(summ: dict, over: list[dict] | None) -> dict | None:
     for k, e in summ["estimates"].items():
         sel = e.get("selection")
         if not sel:
@@ -192,8 +186,7 @@ def _longitudinal(summ: dict, over: list[dict] | None) -> str:
         names = list(sel["removed_fraction"])
         ax.barh(names, [100 * sel["removed_fraction"][n] for n in names], color="#c44e52")
         ax.set_xlabel("share of the trip the rule removes [%] (rules overlap)")
-        parts.append(f"<p>{k}: {sel['kept_s']:.0f} s kept ({100 * sel['kept_fraction']:.0f} % of the trip).</p>"
-                     + _img(_png(fig), f"{k} selection rules"))
+        imgs = [{"src": _png(fig), "alt": f"{k} selection rules"}]
         col = f"{k}_selected"
         if over and col in over[0]:
             fig, ax = _fig(1.6)
@@ -201,30 +194,26 @@ def _longitudinal(summ: dict, over: list[dict] | None) -> str:
             ax.set_ylim(0, 1.05)
             ax.set_ylabel("selected")
             ax.set_xlabel("time [s]")
-            parts.append(_img(_png(fig), f"{k} selected samples over time"))
-        break  # one selection (the models share it)
-    return "".join(parts) or "<p>No longitudinal estimate on this trip.</p>"
+            imgs.append({"src": _png(fig), "alt": f"{k} selected samples over time"})
+        return {"name": k, "kept_s": _kg(sel["kept_s"]), "kept_pct": _kg(100 * sel["kept_fraction"]), "imgs": imgs}
+    return None  # one selection is shown (the models share it)
 
 
-def _quality(summ: dict) -> str:
+def _quality(summ: dict) -> dict:
     q = summ.get("data_quality") or {}
-    chans = q.get("channels") or {}
-    rows = "".join(f"<tr><td>{n}</td><td>{_f(c.get('rate_hz'), 1)}</td><td>{c.get('gaps') or 0}</td>"
-                   f"<td>{_f(c.get('longest_gap_s'), 3)}</td><td>{c.get('out_of_order') or 0}</td>"
-                   f"<td>{_f(None if c.get('saturated_fraction') is None else 100 * c['saturated_fraction'], 2)}</td></tr>"
-                   for n, c in chans.items())
-    issues = "".join(f"<li>{html.escape(i)}</li>" for i in q.get("issues", []))
-    return ((f"<ul>{issues}</ul>" if issues else "<p>No gaps, clock jumps or saturation found.</p>")
-            + "<table><tr><th>channel</th><th>source Hz</th><th>gaps</th><th>longest gap s</th>"
-            f"<th>out of order</th><th>saturated %</th></tr>{rows}</table>")
+    chans = [{"name": n, "rate_hz": _f(c.get("rate_hz"), 1), "gaps": c.get("gaps") or 0,
+              "longest_gap_s": _f(c.get("longest_gap_s"), 3), "out_of_order": c.get("out_of_order") or 0,
+              "saturated_pct": _f(None if c.get("saturated_fraction") is None else 100 * c["saturated_fraction"], 2)}
+             for n, c in (q.get("channels") or {}).items()]
+    return {"issues": list(q.get("issues", [])), "channels": chans}
 
 
 def _kg(v) -> str:
-    return "-" if v is None else f"{v:.0f}"
+    return "-" if v is None or not math.isfinite(v) else f"{v:.0f}"
 
 
 def _f(v, d: int) -> str:
-    return "-" if v is None else f"{v:.{d}f}"
+    return "-" if v is None or not math.isfinite(v) else f"{v:.{d}f}"
 
 
 CSS = """body{font-family:sans-serif;max-width:1000px;margin:1em auto;color:#222}h1{font-size:1.4em}
@@ -233,20 +222,99 @@ font-size:.85em}td,th{border:1px solid #ccc;padding:2px 6px;text-align:left}img{
 .big{font-size:1.5em;font-weight:bold}.bad{color:#a00;font-weight:bold}.flag{background:#fdd;padding:1px 6px;
 margin-right:4px;border-radius:3px}@media print{section{page-break-inside:avoid}}"""
 
+# marks the page once its images have loaded (the browser test reads it); the one script
 SCRIPT = """window.addEventListener('load',function(){var ok=Array.prototype.every.call(document.images,
 function(i){return i.complete&&i.naturalWidth>0});document.body.setAttribute('data-images-ok',ok?'yes':'no');
 document.body.setAttribute('data-images',document.images.length);});"""
 
 
-def render(out_dir: Path) -> str:
-    out_dir = Path(out_dir)
-    sp = out_dir / "summary.json"
+def _sha(text: str) -> str:
+    return "'sha256-" + base64.b64encode(hashlib.sha256(text.encode()).digest()).decode() + "'"
+
+
+# nothing but the page's own style and script (by hash) and inline images; no fetch, frame,
+# form, base or plugin
+CSP = (f"default-src 'none'; img-src data:; style-src {_sha(CSS)}; script-src {_sha(SCRIPT)}; "
+       "base-uri 'none'; form-action 'none'; frame-ancestors 'none'; object-src 'none'")
+
+SUMMARY_LIMIT = 64 << 20
+TRUTH_LIMIT = 1 << 20
+
+
+def _environment():
+    import jinja2
+
+    return jinja2.Environment(loader=jinja2.PackageLoader("vehest_cli.report", "templates"),
+                              autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
+
+
+def _bounded_text(path: Path, limit: int) -> str:
+    """A regular file's text, refusing links to devices, special files and sizes over ``limit``."""
+    data = read_regular(path, limit, ReportInputError, "output")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ReportInputError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+
+
+def summary_schema() -> dict:
+    return json.loads((Path(__file__).parent / "summary.schema.json").read_text())
+
+
+def read_summary(sp: Path) -> dict:
+    """summary.json, parsed and validated against its JSON Schema (errors name the field)."""
+    import jsonschema
+
     if not sp.exists():
         raise ReportInputError(f"{sp}: not found (is this a vehest output folder?)")
     try:
-        summ = json.loads(sp.read_text())
+        summ = json.loads(_bounded_text(sp, SUMMARY_LIMIT))
     except json.JSONDecodeError as exc:
         raise ReportInputError(f"{sp} line {exc.lineno}: not valid JSON ({exc.msg})") from None
+    schema = summary_schema()
+    err = jsonschema.exceptions.best_match(jsonschema.validators.validator_for(schema)(schema).iter_errors(summ))
+    if err is not None:
+        where = "/".join(str(p) for p in err.absolute_path) or "(the top level)"
+        msg = err.message if len(err.message) <= 160 else err.message[:157] + "..."
+        raise ReportInputError(f"{sp}: {where}: {msg} (not a summary this vehest wrote: rerun vehest estimate)")
+    return summ
+
+
+def read_truth(out_dir: Path) -> dict | None:
+    """``OUTDIR/truth.json`` (the simulator's masses, copied by ``vehest estimate``), or None."""
+    tp = Path(out_dir) / "truth.json"
+    return read_truth_file(tp) if tp.exists() else None
+
+
+def read_truth_file(tp: Path) -> dict:
+    """The masses of a simulator's truth file (bounded, numbers only)."""
+    try:
+        masses = json.loads(_bounded_text(tp, TRUTH_LIMIT)).get("masses")
+    except (json.JSONDecodeError, AttributeError):
+        raise ReportInputError(f"{tp}: not a JSON object with 'masses'") from None
+    return truth_masses(masses, tp)
+
+
+def truth_masses(masses, where) -> dict:
+    """The numeric masses of a simulator's truth file (``sprung_kg``, ``total_kg``)."""
+    if not isinstance(masses, dict):
+        raise ReportInputError(f"{where}: 'masses' is not an object")
+    out = {}
+    for k in ("sprung_kg", "total_kg"):
+        v = masses.get(k)
+        if v is not None:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ReportInputError(f"{where}: masses.{k} = {str(v)[:40]!r} is not a number")
+            out[k] = float(v)
+    return out
+
+
+def render(out_dir: Path, summ: dict | None = None) -> str:
+    """The page for ``out_dir``; ``summ``: the summary (``vehest estimate``, before writing
+    it), else ``out_dir/summary.json`` read and validated (``vehest report``)."""
+    out_dir = Path(out_dir)
+    if summ is None:
+        summ = read_summary(out_dir / "summary.json")
     traces = read_csv(out_dir / "traces.csv", ("t", "value", "std"))
     terrain = read_csv(out_dir / "terrain.csv", ("t_start", "t_end", "x_start_m", "x_end_m"), required=False)
     impulses = read_csv(out_dir / "impulses.csv", ("t_start", "x_start_m", "peak_to_peak_m", "ratio"), required=False)
@@ -256,26 +324,19 @@ def render(out_dir: Path) -> str:
         with open(op, newline="") as fh:
             cols = next(csv.reader(fh), [])
         over = read_csv(op, tuple(cols))
-    truth = None
-    tp = summ["trip"].get("truth")
-    if tp and Path(tp).is_file():
-        truth = json.loads(Path(tp).read_text())
-    warnings = "".join(f"<li>{html.escape(w)}</li>" for w in summ.get("warnings", [])) or "<li>none</li>"
-    sections = [("overview", "Trip", _overview(summ, over)), ("mass", "Mass", _mass(summ)),
-                ("estimators", "Estimators" + (" (dashed: simulator truth)" if truth else ""),
-                 _estimators(summ, traces, truth)),
-                ("terrain", "Terrain", _terrain(summ, terrain, impulses)),
-                ("longitudinal", "Longitudinal selection", _longitudinal(summ, over)),
-                ("quality", "Data quality", _quality(summ)), ("warnings", "Warnings", f"<ul>{warnings}</ul>")]
-    body = "".join(f'<section id="{i}"><h2>{t}</h2>{b}</section>' for i, t, b in sections)
-    title = html.escape(Path(summ["trip"].get("source") or "trip").name)
-    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>vehest: {title}</title>"
-            f"<style>{CSS}</style><script>{SCRIPT}</script></head><body><h1>vehest trip report: {title}</h1>"
-            f"{body}<p><small>{summ['schema']}</small></p></body></html>")
+    truth = read_truth(out_dir)
+    page = _environment().get_template("report.html.j2")
+    from markupsafe import Markup
+
+    return page.render(
+        title=Path(summ["trip"].get("source") or "trip").name, csp=CSP, css=Markup(CSS), script=Markup(SCRIPT),
+        overview=_overview(summ, over), mass=_mass(summ), truth=truth, estimators=_estimators(summ, traces, truth),
+        terrain=_terrain(summ, terrain, impulses), longitudinal=_longitudinal(summ, over), quality=_quality(summ),
+        warnings=list(summ.get("warnings", [])), schema=summ["schema"])
 
 
-def write_report(out_dir: Path) -> Path:
-    text = render(out_dir)
+def write_report(out_dir: Path, summ: dict | None = None) -> Path:
+    text = render(out_dir, summ)
     path = Path(out_dir) / "report.html"
     atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
     return path

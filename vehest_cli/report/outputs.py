@@ -121,9 +121,11 @@ def rounded(x, digits: int = 9):
 
 
 def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1,
-                  terrain=None, over: dict | None = None) -> list[Path]:
+                  terrain=None, over: dict | None = None, truth: dict | None = None) -> list[Path]:
     """Write the files atomically; ``decimation``: keep every n-th trace row (the last always).
-    summary.json is written last, so its presence marks a complete output folder."""
+    summary.json is written last, so its presence marks a complete output folder: a failure
+    writing any file before it (report.html included) raises, and the folder has no new
+    summary.json."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
@@ -141,17 +143,16 @@ def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult],
     extra = write_terrain(out_dir, terrain) if terrain is not None else []
     if over is not None:
         extra.append(write_overview(out_dir, over))
-    path = out_dir / "summary.json"
-    atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
-    files = [path, traces, *extra]
+    if truth is not None:  # the simulator's masses, for the report (which reads only this folder)
+        tp = out_dir / "truth.json"
+        atomic_write_bytes(tp, lambda tmp: Path(tmp).write_text(json.dumps({"masses": truth}, indent=1)))
+        extra.append(tp)
     from .html import write_report
 
-    try:
-        files.append(write_report(out_dir))
-    except Exception as exc:  # noqa: BLE001 - the numbers are written; a plot must not lose them
-        summ["warnings"].append(f"report.html not written: {exc}")
-        atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
-    return files
+    report = write_report(out_dir, summ)  # from the summary in memory: it is not on disk yet
+    path = out_dir / "summary.json"  # last: its presence marks a complete folder
+    atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
+    return [path, traces, *extra, report]
 
 
 def _num(x) -> str:
