@@ -1,7 +1,8 @@
 """Command line: parse, load config, call one library function, map errors to exit codes.
 
 Exit codes: 0 success, 1 a trip failed, 2 usage or config error, 3 unreadable or corrupt
-input with nothing usable.  User errors print one or two lines; ``--debug`` shows the
+input with nothing usable, 4 another batch holds the output folder, 5 an output cannot be
+written (disk full, read-only, permission, a link inside the output folder).  User errors print one or two lines; ``--debug`` shows the
 traceback.
 
 Each command imports its job (``jobs/``, ``io/``, ``batch/``) inside its function: the
@@ -21,7 +22,7 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .errors import EXIT_TRIP_FAILED, EXIT_USAGE, ConfigError, VehestError
+from .errors import EXIT_OUTPUT, EXIT_TRIP_FAILED, EXIT_USAGE, WRITE_ERRNOS, ConfigError, VehestError, output_error
 from .terrain.settings import WHEELS, TrainSettings
 
 log = logging.getLogger("vehest")
@@ -311,6 +312,22 @@ def report(out_dir: Path) -> None:
     click.echo(f"wrote {write_report(out_dir)}")
 
 
+@cli.command("convert-model")
+@click.argument("model_dir", metavar="MODEL_DIR", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--trust-pickle", is_flag=True, help="Load the folder's pickle (this runs whatever code it holds): "
+              "only for a folder you made or whose origin you trust.")
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Write the converted folder here instead of in place (in place removes the pickle).")
+def convert_model(model_dir: Path, trust_pickle: bool, out_dir: Path | None) -> None:
+    """Convert a model folder of vehest 0.1 (model.pkl) to arrays (model.npz), which load
+    without running code."""
+    from .jobs.convert import convert_model as convert
+
+    r = convert(model_dir, trust_pickle, out_dir)
+    click.echo(f"wrote {r['model']} ({r['kind']} model, arrays reproduce the pickle on {r['probe_rows']} probe rows"
+               + ("; model.pkl removed)" if r["pickle_removed"] else ")"))
+
+
 @cli.command("calibrate-longitudinal")
 @click.argument("trips", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--masses", required=True, type=click.Path(dir_okay=False, path_type=Path),
@@ -318,7 +335,7 @@ def report(out_dir: Path) -> None:
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (vehicle, channels, the "
               "longitudinal step's settings).")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Model folder to write (model.json, hybrid.pkl).")
+              help="Model folder to write (model.json, model.npz).")
 @click.option("--hybrid/--no-hybrid", default=True, help="Also train the hybrid neural-network model (default: yes).")
 @click.option("--hidden", default="10,5,2", help="Hidden layer sizes of the hybrid network (default 10,5,2).")
 @click.option("--json", "as_json", is_flag=True, help="Print the model's metadata as JSON.")
@@ -515,6 +532,14 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
         sys.exit(130)
+    except OSError as exc:
+        if debug or exc.errno not in WRITE_ERRNOS:
+            if debug:
+                raise
+            click.echo(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", err=True)
+            sys.exit(EXIT_TRIP_FAILED)
+        click.echo(f"error: {output_error(exc.filename or 'an output', exc)}", err=True)
+        sys.exit(EXIT_OUTPUT)
     except Exception as exc:  # an internal error: short message unless --debug
         if debug:
             raise

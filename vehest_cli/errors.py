@@ -7,6 +7,8 @@ Exit codes (documented in the README):
 * 2 usage or configuration error (bad option, bad config, channel the log lacks)
 * 3 unreadable or corrupt input with nothing usable
 * 4 ``vehest batch``: another batch run holds the output folder (``batch/lock.py``)
+* 5 an output cannot be written: disk full, read-only file system, permission denied, or a
+  link inside the output folder (what was written before is kept whole)
 """
 
 from __future__ import annotations
@@ -15,6 +17,10 @@ EXIT_OK = 0
 EXIT_TRIP_FAILED = 1
 EXIT_USAGE = 2
 EXIT_BAD_INPUT = 3
+EXIT_OUTPUT = 5
+
+# the errno values that mean "this output cannot be written here"
+WRITE_ERRNOS = frozenset({28, 30, 122, 27, 13, 1})  # ENOSPC, EROFS, EDQUOT, EFBIG, EACCES, EPERM
 
 
 class VehestError(Exception):
@@ -47,3 +53,19 @@ class TimestampError(VehestError):
     """Timestamps that cannot be aligned (non-monotonic beyond repair, duplicated)."""
 
     exit_code = EXIT_BAD_INPUT
+
+
+class OutputError(VehestError):
+    """An output file or folder cannot be written (disk full, read-only, no permission, or a
+    link where vehest writes)."""
+
+    exit_code = EXIT_OUTPUT
+
+
+def output_error(path, exc: OSError) -> OutputError:
+    """The one message for a failed write: what, where, and how to fix it."""
+    why = exc.strerror or str(exc)
+    hint = {28: "free some space", 122: "free some space (quota)", 30: "choose a writable -o folder",
+            13: "check the folder's permissions", 1: "check the folder's permissions"}.get(exc.errno, "")
+    return OutputError(f"cannot write {path}: {why}" + (f"; {hint}" if hint else "")
+                       + " (files written before were kept whole)")

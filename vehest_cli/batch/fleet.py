@@ -27,7 +27,7 @@ def _write_parquet(df, path: Path) -> None:
 def fleet_frame(rows: list[dict]):
     import pandas as pd
 
-    df = pd.DataFrame(rows)
+    df = pd.DataFrame([{k: v for k, v in r.items() if k != "outputs"} for r in rows])
     if df.empty:
         return pd.DataFrame(columns=ORDER)
     for c in ORDER:

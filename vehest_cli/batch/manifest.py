@@ -4,7 +4,8 @@ the hash of the config it was done with.
 ``OUT/manifest.json`` is rewritten atomically after every finished trip (the main process
 only: workers return results, they never touch it), so a kill at any moment leaves either the
 old or the new manifest.  A trip is skipped on a rerun when its log hash, config hash and
-status are unchanged and its output folder still exists; failed trips are retried.  The hash
+status are unchanged and every output file it wrote is still there at its size; failed trips
+are retried.  The hash
 of a local log is cached against its size and modification time, so an unchanged fleet
 folder is not re-read.
 """
@@ -70,9 +71,17 @@ class Manifest:
         return sha256_of(path)
 
     def is_done(self, key: str, log_sha: str, cfg_sha: str, out: Path) -> bool:
+        """Done: ok with this log and config, and every output the trip wrote still there at
+        its size (an entry without the list, from an older vehest, is redone)."""
         e = self.trips.get(key)
-        return bool(e and e.get("status") == "ok" and e.get("log_sha256") == log_sha
-                    and e.get("config_sha256") == cfg_sha and (out / "summary.json").exists())
+        if not (e and e.get("status") == "ok" and e.get("log_sha256") == log_sha
+                and e.get("config_sha256") == cfg_sha and isinstance(e.get("outputs"), dict) and e["outputs"]):
+            return False
+        for name, size in e["outputs"].items():
+            p = out / name
+            if p.is_symlink() or not p.is_file() or p.stat().st_size != size:
+                return False
+        return True
 
     def put(self, key: str, entry: dict) -> None:
         self.trips[key] = entry

@@ -10,17 +10,19 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..errors import output_error
 from ..io.sources import sha256_of
 from ..jobs.configs import load as _load
 from .discover import TripJob, discover
 from .fleet import write_fleet
 from .lock import OutputLock
 from .manifest import Manifest, config_hash
-from .worker import process_trip
+from .worker import die_with_parent, no_links, process_trip
 
 
 @dataclass
@@ -43,17 +45,58 @@ class BatchReport:
 
 
 class _Log:
-    """Structured log: one JSON object per line in ``OUT/batch.log.jsonl``."""
+    """Structured log: one JSON object per line in ``OUT/batch.log.jsonl``.  A log line that
+    cannot be written (disk full) is dropped and ``lost`` counted: the log must not stop the
+    trips, whose results the manifest records."""
 
     def __init__(self, path: Path):
-        self.fh = open(path, "a", buffering=1)
+        no_links(path.parent, path.name)
+        try:
+            self.fh = open(path, "a", buffering=1)
+        except OSError as exc:
+            raise output_error(path, exc) from None
+        self.lost = 0
 
     def __call__(self, event: str, **kw) -> None:
-        self.fh.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "event": event, **kw},
-                                 default=str) + "\n")
+        try:
+            self.fh.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "event": event, **kw},
+                                     default=str) + "\n")
+        except OSError:
+            self.lost += 1
 
     def close(self) -> None:
-        self.fh.close()
+        try:
+            self.fh.close()
+        except OSError:
+            self.lost += 1
+
+
+def _clean_stale(out_dir: Path) -> int:
+    """Remove what killed runs left in ``OUT/.tmp`` (under the lock: no other run is writing)."""
+    tmp = no_links(out_dir, ".tmp")
+    if not tmp.is_dir():
+        return 0
+    n = 0
+    for entry in tmp.iterdir():
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+        n += 1
+    return n
+
+
+def _local_pool(jobs: int):
+    """A process pool whose workers all exist before the batch takes its lock (forked workers
+    would otherwise inherit the lock's descriptor and hold it after the main process is
+    killed), and which die with the main process (``worker.die_with_parent``)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    _warm_imports()  # forked workers inherit them instead of each importing for seconds
+    ex = ProcessPoolExecutor(jobs, initializer=die_with_parent, initargs=(os.getpid(),))
+    for f in [ex.submit(os.getpid) for _ in range(jobs)]:  # forks every worker now
+        f.result()
+    return ex
 
 
 def _warm_imports() -> None:
@@ -68,7 +111,7 @@ def _warm_imports() -> None:
     from ..steps import terrain  # noqa: F401
 
 
-def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]]):
+def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]], pool=None):
     """Run ``process_trip(*args)`` for each ``(tag, args)``; yield ``(tag, row)`` as each one
     finishes (so the manifest records it at once), on Dask, a local pool, or in this process."""
     if opts.dask:
@@ -89,14 +132,12 @@ def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]]):
             client.close()
             if cluster is not None:
                 cluster.close()
-    elif opts.jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+    elif pool is not None:
+        from concurrent.futures import as_completed
 
-        _warm_imports()  # forked workers inherit them instead of each importing for seconds
-        with ProcessPoolExecutor(opts.jobs) as ex:
-            futures = {ex.submit(process_trip, *args): tag for tag, args in tasks}
-            for fut in as_completed(futures):
-                yield futures[fut], fut.result()
+        futures = {pool.submit(process_trip, *args): tag for tag, args in tasks}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
     else:
         for tag, args in tasks:
             yield tag, process_trip(*args)
@@ -141,11 +182,22 @@ def run_batch(inputs: list[str], config_path: str | None, out_dir: Path, opts: B
             rep.planned.append((src, f"fail ({why})"))
             echo(f"{'fail (' + why + ')':30s} {src}")
         return rep
+    pool = _local_pool(opts.jobs) if opts.jobs > 1 and not opts.dask else None
+    try:
+        return _run_locked(jobs, bad, inputs, config_path, cfg_sha, out_dir, opts, rep, t0, pool, progress)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_locked(jobs, bad, inputs, config_path, cfg_sha, out_dir: Path, opts: BatchOptions, rep: BatchReport, t0,
+                pool, progress) -> BatchReport:
     with OutputLock(out_dir):
-        out_dir.mkdir(parents=True, exist_ok=True)
         man = Manifest(out_dir)
+        stale = _clean_stale(out_dir)
         log = _Log(out_dir / "batch.log.jsonl")
-        log("start", inputs=inputs, config=config_path, config_sha256=cfg_sha, jobs=opts.jobs, dask=opts.dask)
+        log("start", inputs=inputs, config=config_path, config_sha256=cfg_sha, jobs=opts.jobs, dask=opts.dask,
+            stale_work_folders_removed=stale)
         this_run: list[dict] = []
         for src, why in bad:
             row = {"vehicle": None, "trip": Path(src).name, "source": src, "status": "failed", "error": why}
@@ -179,7 +231,7 @@ def run_batch(inputs: list[str], config_path: str | None, out_dir: Path, opts: B
         threads = max(1, (os.cpu_count() or 1) // max(1, opts.jobs))
         tasks = [((key, stat), ({"source": j.source, "vehicle": j.vehicle, "trip": j.trip}, config_path,
                                 str(out_dir), sha, threads)) for j, key, sha, stat in todo]
-        for (key, stat), row in _completed(opts, tasks):
+        for (key, stat), row in _completed(opts, tasks, pool):
             man.put(key, {**row, **stat, "config_sha256": cfg_sha})
             if row["status"] == "ok":
                 rep.done += 1

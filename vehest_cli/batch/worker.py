@@ -1,7 +1,10 @@
 """One trip of a batch, in a worker process (local pool or Dask): never raises, returns a row.
 
 Outputs are built in ``OUT/.tmp/`` and moved into ``OUT/<vehicle>/<trip>/`` with a rename, so
-the trip folder is either the previous complete result or the new complete one.
+the trip folder is either the previous complete result or the new complete one.  Nothing is
+written through a symbolic link inside OUT (a linked ``OUT/<vehicle>`` or ``OUT/.tmp`` fails
+the trip, naming it), and the row lists every output file with its size, so the manifest can
+tell a complete folder from one damaged since.
 """
 
 from __future__ import annotations
@@ -13,9 +16,36 @@ import traceback
 import uuid
 from pathlib import Path
 
-from ..errors import VehestError
+from ..errors import OutputError, VehestError
 from ..jobs.configs import load as _load
 from ..jobs.estimate import estimate_trip
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """A pool worker's initializer: ask Linux to kill this process when the batch's main
+    process dies (``PR_SET_PDEATHSIG``), so a killed run leaves no orphan still working."""
+    import signal
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # not Linux: the executor's own shutdown still applies
+        pass
+    if os.getppid() != parent_pid:  # the parent died before the signal was set
+        os._exit(1)
+
+
+def no_links(root: Path, *parts: str) -> Path:
+    """``root/parts...``, refusing a symbolic link at any level below ``root``."""
+    p = Path(root)
+    for part in parts:
+        p = p / part
+        if p.is_symlink():
+            raise OutputError(f"{p} is a symbolic link; vehest never writes through links inside its output "
+                              "folder: remove it")
+    return p
 
 
 def _swap_in(new: Path, final: Path, tmp_dir: Path) -> None:
@@ -62,16 +92,20 @@ def process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: 
 def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256: str) -> dict:
     t0 = time.perf_counter()
     out_root = Path(out_root)
-    tmp_dir = out_root / ".tmp"
-    tmp_dir.mkdir(parents=True, exist_ok=True)
     base = {"vehicle": job["vehicle"], "trip": job["trip"], "source": job["source"], "log_sha256": log_sha256}
-    work = tmp_dir / f"{job['vehicle']}__{job['trip']}__{uuid.uuid4().hex}"
+    work = None
     try:
+        tmp_dir = no_links(out_root, ".tmp")
+        final = no_links(out_root, job["vehicle"], job["trip"])
+        tmp_dir.mkdir(parents=True, exist_ok=True)
+        work = tmp_dir / f"{job['vehicle']}__{job['trip']}__{uuid.uuid4().hex}"
         src = job["source"]  # a path or an fsspec URL: the readers open either, no local copy
         cfg = _load(config_path)
-        summ, _ = estimate_trip(src, cfg, [], work)
-        _swap_in(work, out_root / job["vehicle"] / job["trip"], tmp_dir)
-        return {**base, "status": "ok", "error": None, **row_from_summary(summ),
+        summ, files = estimate_trip(src, cfg, [], work)
+        outputs = {Path(f).name: Path(f).stat().st_size for f in files}
+        no_links(out_root, job["vehicle"], job["trip"])  # again: nothing was planted meanwhile
+        _swap_in(work, final, tmp_dir)
+        return {**base, "status": "ok", "error": None, **row_from_summary(summ), "outputs": outputs,
                 "seconds": time.perf_counter() - t0}
     except VehestError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -82,4 +116,5 @@ def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256:
         return {**base, "status": "failed", "exit_code": 1, "seconds": time.perf_counter() - t0,
                 "error": f"internal error: {type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"}
     finally:
-        shutil.rmtree(work, ignore_errors=True)
+        if work is not None:
+            shutil.rmtree(work, ignore_errors=True)

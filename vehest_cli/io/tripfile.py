@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LogFormatError
+from ..errors import LogFormatError, output_error
 
 SCHEMA = "vehest.trip/1"
 META_KEY = b"vehest"
@@ -62,10 +62,15 @@ class TripTable:
 
 
 def atomic_write_bytes(path: Path, writer) -> None:
-    """Call ``writer(tmp_path)`` then rename onto ``path``; never leaves a partial file."""
+    """Call ``writer(tmp_path)`` then rename onto ``path``; never leaves a partial file.  A
+    write that fails (disk full, read-only, no permission) leaves the old file as it was and
+    raises ``OutputError`` naming the path."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise output_error(path, exc) from None
     os.close(fd)
     try:
         writer(tmp)
@@ -73,11 +78,13 @@ def atomic_write_bytes(path: Path, writer) -> None:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; results are ordinary files
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError) and not isinstance(exc, FileNotFoundError):
+            raise output_error(path, exc) from None  # pyarrow's write errors are OSErrors too
         raise
 
 
