@@ -22,8 +22,6 @@ so it is validated like the file (``--rate 0`` is refused as ``resample.rate_hz`
 
 from __future__ import annotations
 
-import os
-import stat
 from pathlib import Path
 from typing import Any, Literal
 
@@ -32,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
 from . import yamlsafe
 from .channels import CANONICAL, canonical, unit_conversion
 from .errors import ConfigError
+from .smallfiles import read_regular
 from .vehicles import VehicleConfig, closest_key
 
 
@@ -180,22 +179,11 @@ MAX_CONFIG_BYTES = 16 << 20  # a config is a few KB; more is not a config
 def read_small_text(path: Path, what: str = "config", limit: int = MAX_CONFIG_BYTES) -> str:
     """A regular file of at most ``limit`` bytes, as UTF-8 text (``/dev/zero``, a FIFO or a
     folder is refused before anything is read)."""
+    data = read_regular(path, limit, ConfigError, what)
     try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise ConfigError(f"{what} file not found: {path}") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise ConfigError(f"{what} {path} is not a regular file")
-    if st.st_size > limit:
-        raise ConfigError(f"{what} {path} is larger than {limit >> 20} MB ({st.st_size} bytes)")
-    try:
-        with open(path, "rb") as f:
-            data = f.read(limit + 1)
         return data.decode("utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"cannot read {what} {path}: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"cannot read {what} {path}: not UTF-8 text (byte {exc.start})") from None
 
 
 def load_config(path: str | Path) -> Config:
