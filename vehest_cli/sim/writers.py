@@ -1,4 +1,4 @@
-"""Writers of simulated recordings: BLF and ASC through python-can, MCAP through mcap.
+"""Writers of simulated recordings: BLF, ASC and candump through python-can, MCAP through mcap.
 
 Every writer is deterministic for the same frames (python-can's ASCWriter dates its header
 with the wall clock: the date lines are rewritten to the trip's start time afterwards).
@@ -52,6 +52,26 @@ def write_asc(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S) -> 
     Path(path).write_text(text)
 
 
+def write_candump(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S) -> None:
+    """candump ``-L`` format (``can0``) through python-can's ``CanutilsLogWriter``."""
+    import can
+
+    with can.CanutilsLogWriter(str(path), channel="can0") as w:
+        for m in to_messages(frames, start_s, channel="can0"):
+            w.on_message_received(m)
+
+
+def write_trc(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S) -> None:
+    """PCAN ``.trc`` (version 2.1) through python-can's ``TRCWriter``, which does not write CAN
+    FD: the FD frames are left out (so this is not one of ``WRITERS``)."""
+    import can
+
+    with can.TRCWriter(str(path), channel=1) as w:
+        for m in to_messages(frames, start_s, channel=1):
+            if not m.is_fd:
+                w.on_message_received(m)
+
+
 def _imu_rows(frames: DemoFrames, imu_hz: float):
     """(time s, ax, ay, az, wx, wy, wz) rows of the IMU topic: the simulated IMU when the
     frames carry one (``truth["imu"]``), else a synthetic signal (demo bus)."""
@@ -95,7 +115,7 @@ def write_mcap(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S, im
         w.finish()
 
 
-WRITERS = {".blf": write_blf, ".asc": write_asc, ".mcap": write_mcap}
+WRITERS = {".blf": write_blf, ".asc": write_asc, ".mcap": write_mcap, ".log": write_candump}
 
 
 
