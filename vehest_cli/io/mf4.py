@@ -1,0 +1,166 @@
+"""ASAM MDF 4 bus-logging reader (CANedge, Vector, ETAS and other loggers) through asammdf.
+
+An MF4 bus log holds CAN frames as records of a ``CAN_DataFrame`` channel group
+(``BusChannel``, ``ID``, ``IDE``, ``DLC``, ``DataLength``, ``DataBytes``, ``Dir``, ``EDL``,
+``BRS``, ``ESI``), often one group per bus or direction or id (CANedge "multi-group" files),
+beside ``CAN_ErrorFrame``, ``CAN_RemoteFrame`` and ``LIN_*`` groups.  Each data-frame group is
+read field by field with asammdf (``MDF.get(name, group, index)``: numpy arrays) and becomes
+``FrameBatch`` columns: no object per frame.  Times are the file's start time (int64
+ns) plus the records' float seconds.  Groups are merged in time order (stable), since several
+groups interleave in time.
+
+Counted, not decoded: error and remote frames (as in BLF) and LIN frames (a warning says how
+many).  Damage: an unfinalised file (``UnFinMF``: the logger lost power or the card was pulled)
+is read as far as asammdf recovers it, with a warning; a file asammdf cannot open at all is
+exit 3 with its reason.  A group whose declared size is beyond what the file can hold (a
+hostile or damaged cycle count, or compressed blocks inflating past ``INFLATE_LIMIT`` times
+the file) is skipped with a warning.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+from collections.abc import Iterator
+
+import numpy as np
+
+from ..errors import LogFormatError
+from .frames import FrameBatch
+from .reader import Reader
+
+INFLATE_LIMIT = 200  # records may be deflated (DZ blocks); CAN data compresses 5-10x, not 200x
+INFLATE_FLOOR = 256 << 20
+
+
+def _asammdf():
+    try:
+        import asammdf
+    except ImportError:  # pragma: no cover - a dependency; a broken install gets a message
+        raise LogFormatError("reading MF4 needs asammdf: pip install asammdf") from None
+    return asammdf
+
+
+class Mf4Reader(Reader):
+    format = "mf4"
+    suffixes = (".mf4", ".mdf")
+
+    @staticmethod
+    def sniff(head: bytes) -> bool:
+        return head.startswith((b"MDF     4", b"UnFinMF 4"))
+
+    def _open(self):
+        asammdf = _asammdf()
+        logging.getLogger("asammdf").setLevel(logging.CRITICAL)
+        try:
+            if self.src.local is not None:
+                return asammdf.MDF(str(self.src.local))
+            with self.src.open() as f:
+                return asammdf.MDF(io.BytesIO(f.read()))
+        except Exception as exc:  # noqa: BLE001 - asammdf raises many types on damaged files
+            what = "cut: a block lies past the end of the file" if "seek" in str(exc) else f"{type(exc).__name__}: {exc}"
+            raise LogFormatError(f"{self.path}: asammdf cannot read this MF4 file ({what}); nothing could be "
+                                 "recovered from it") from None
+
+    def __iter__(self) -> Iterator[FrameBatch]:
+        head = self.src.head(16)
+        mdf = self._open()
+        try:
+            if head.startswith(b"UnFinMF"):
+                self.report.truncated = True
+                self.report.warnings.append(f"{self.path.name}: an unfinalised MF4 (the logger did not close it: "
+                                            "power lost or card pulled?); read as far as its records go")
+            start = mdf.start_time
+            self.report.start_ns = int(start.timestamp() * 1_000_000) * 1000 if start is not None else 0
+            limit = max(INFLATE_FLOOR, INFLATE_LIMIT * max(self.bytes_total or 0, 1))
+            batches = []
+            lin = 0
+            for gi, group in enumerate(mdf.groups):
+                cg = group.channel_group
+                names = {ch.name for ch in group.channels}
+                n = int(cg.cycles_nr)
+                if n == 0:
+                    continue
+                kind = next((k for k in ("CAN_DataFrame", "CAN_ErrorFrame", "CAN_RemoteFrame", "LIN_Frame")
+                             if k in names), None)
+                if kind is None:
+                    self.report.other_objects += n
+                    continue
+                if n * max(int(cg.samples_byte_nr), 1) > limit:
+                    self.report.warnings.append(f"{self.path.name}: group {gi} ({kind}) declares {n} records, more "
+                                                "than the file can hold; skipped (damaged?)")
+                    continue
+                if kind == "CAN_ErrorFrame":
+                    self.report.error_frames += n
+                elif kind == "CAN_RemoteFrame":
+                    self.report.remote_frames += n
+                elif kind == "LIN_Frame":
+                    lin += n
+                else:
+                    b = self._group(mdf, gi)
+                    if b is not None:
+                        batches.append(b)
+            if lin:
+                self.report.other_objects += lin
+                self.report.warnings.append(f"{self.path.name}: {lin} LIN frames counted, not decoded (vehest decodes "
+                                            "CAN)")
+        finally:
+            mdf.close()
+        if not batches:
+            return
+        frames = FrameBatch.concat(batches)
+        if len(batches) > 1:
+            frames = frames.take(np.argsort(frames.t_ns, kind="stable"))
+        self.report.data_frames += len(frames)
+        self.bytes_done = self.bytes_total
+        yield frames
+
+    def _group(self, mdf, gi: int) -> FrameBatch | None:
+        """One ``CAN_DataFrame`` group as columns.  Each field is read by its group and index,
+        as physical values: loggers store constant fields (the bus of a one-bus group, IDE of
+        an 11-bit group) as MDF *virtual* channels, whose raw value is the record number."""
+        g = "CAN_DataFrame"
+        index = {ch.name: i for i, ch in enumerate(mdf.groups[gi].channels)}
+
+        def field(name: str):
+            i = index.get(f"{g}.{name}")
+            return None if i is None else mdf.get(f"{g}.{name}", group=gi, index=i)
+
+        try:
+            ident, payload_sig = field("ID"), field("DataBytes")
+            if ident is None or payload_sig is None:
+                self.report.warnings.append(f"{self.path.name}: group {gi} ({g}) lacks the ID or DataBytes field; "
+                                            "skipped")
+                return None
+            ide, length, dlc, edl, bus = field("IDE"), field("DataLength"), field("DLC"), field("EDL"), field("BusChannel")
+        except Exception as exc:  # noqa: BLE001 - a damaged group: say so, keep the others
+            self.report.warnings.append(f"{self.path.name}: group {gi} ({g}) unreadable ({type(exc).__name__}: {exc}); "
+                                        "skipped")
+            return None
+        n = len(ident.samples)
+        raw_id = np.asarray(ident.samples).astype(np.uint64)
+        extended = (np.asarray(ide.samples).astype(bool) if ide is not None else np.zeros(n, bool)) \
+            | ((raw_id & np.uint64(0x80000000)) != 0)
+        can_id = (raw_id & np.where(extended, np.uint64(0x1FFFFFFF), np.uint64(0x7FF))).astype(np.uint32)
+        payload = np.asarray(payload_sig.samples, np.uint8)
+        if payload.ndim == 1:
+            payload = payload.reshape(n, -1)
+        n_len = length if length is not None else dlc
+        lens = np.asarray(n_len.samples, np.int64) if n_len is not None else np.full(n, payload.shape[1])
+        lens = np.clip(lens, 0, payload.shape[1])
+        fd = np.asarray(edl.samples).astype(bool) if edl is not None else (lens > 8)
+        buses = (np.clip(np.asarray(bus.samples, np.int64), 1, 65535).astype(np.uint16) if bus is not None
+                 else np.ones(n, np.uint16))
+        width = 64 if payload.shape[1] > 8 else 8
+        data = np.zeros((n, width), np.uint8)
+        data[:, : min(width, payload.shape[1])] = payload[:, :width]
+        data *= np.arange(width)[None, :] < lens[:, None]  # bytes past the frame's length are padding
+        t = np.asarray(ident.timestamps, np.float64)
+        ok = np.isfinite(t)
+        if not ok.all():
+            self.report.warnings.append(f"{self.path.name}: group {gi}: {int((~ok).sum())} records without a valid "
+                                        "time; skipped")
+        t_ns = self.report.start_ns + np.round(np.where(ok, t, 0.0) * 1e9).astype(np.int64)
+        b = FrameBatch(t_ns=t_ns, can_id=can_id, extended=extended, bus=buses, length=lens.astype(np.uint8), fd=fd,
+                       data=data)
+        return b if ok.all() else b.take(np.flatnonzero(ok))
