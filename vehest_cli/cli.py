@@ -117,6 +117,16 @@ def cli(debug: bool, quiet: bool) -> None:
                         format="%(levelname)s %(name)s: %(message)s")
 
 
+J1939_OPTION = click.option(
+    "--j1939/--no-j1939", "j1939", default=None,
+    help="Match 29-bit ids by J1939 PGN (ignoring priority and source address). Default: when a DBC says J1939 "
+         "(ProtocolType J1939, or J1939PG frames), or sources.j1939 in the config.")
+
+
+def _with_j1939(cfg, j1939: bool | None):
+    return cfg if j1939 is None else cfg.with_overrides({"sources": {"j1939": j1939}}, source="--j1939")
+
+
 @cli.command()
 @click.argument("log_file", metavar="LOG", type=LOG)
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (channels, sources, resample).")
@@ -129,13 +139,14 @@ def cli(debug: bool, quiet: bool) -> None:
 @click.option("--raw", is_flag=True, help="Every message at its own timestamps, no resampling: -o is a folder "
               "with one parquet file per message (and per MCAP topic) and index.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary instead of text.")
+@J1939_OPTION
 def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, rate: float | None,
-           all_signals: bool, raw: bool, as_json: bool) -> None:
+           all_signals: bool, raw: bool, as_json: bool, j1939: bool | None) -> None:
     """Decode LOG into a time-aligned parquet trip table."""
     from .io.ingest import ingest_log
     from .io.tripfile import write_trip
 
-    cfg = _load(config, pipeline=False)
+    cfg = _with_j1939(_load(config, pipeline=False), j1939)
     if rate is not None:  # validated like the file's resample.rate_hz (> 0, at most 100 kHz)
         cfg = cfg.with_overrides({"resample": {"rate_hz": rate}}, source="--rate")
     if not cfg.sources.dbc and not dbc and not _name(log_file).lower().endswith(".mcap"):
@@ -179,11 +190,13 @@ def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, ra
               help="DBC file (repeatable): name the ids and count what it decodes.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON (duration_s, data_frames, error_frames, "
               "remote_frames, ids[], topics[], dbc{}).")
-def info(log_file, config: str | None, dbc: tuple[Path, ...], as_json: bool) -> None:
-    """Show what LOG holds: duration, ids/topics with counts and rates, DBC coverage."""
+@J1939_OPTION
+def info(log_file, config: str | None, dbc: tuple[Path, ...], as_json: bool, j1939: bool | None) -> None:
+    """Show what LOG holds: duration, ids/topics with counts and rates (29-bit ids also as J1939
+    PGN and source address), DBC coverage."""
     from .io.info import log_info
 
-    cfg = _load(config, pipeline=False)
+    cfg = _with_j1939(_load(config, pipeline=False), j1939)
     with _progress(f"reading {_name(log_file)}", True) as progress:
         out = log_info(log_file, cfg, list(dbc), progress)
     if as_json:
@@ -200,11 +213,13 @@ def info(log_file, config: str | None, dbc: tuple[Path, ...], as_json: bool) -> 
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Output folder (default: out/<log name>).")
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json instead of the table.")
-def estimate(log_file, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None, as_json: bool) -> None:
+@J1939_OPTION
+def estimate(log_file, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None, as_json: bool,
+             j1939: bool | None) -> None:
     """Estimate mass from LOG (or a trip table): summary.json and traces.csv in OUTDIR."""
     from .jobs.estimate import estimate_trip
 
-    cfg = _load(config)
+    cfg = _with_j1939(_load(config), j1939)
     out_dir = out_dir or Path("out") / _name(log_file).split(".")[0]
     with _progress(f"reading {_name(log_file)}", True) as progress, _status() as status:
         summ, files = estimate_trip(log_file, cfg, list(dbc), out_dir, progress, status)
@@ -494,9 +509,10 @@ def _print_info(out: dict) -> None:
               f"{out['data_frames']} data frames, {out['error_frames']} error frames, "
               f"{out['remote_frames']} remote frames" + (" [red](truncated)[/red]" if out["truncated"] else ""))
     if out["ids"]:
-        t = Table("id", "ext", "bus", "count", "rate Hz", "message")
+        t = Table("id", "ext", "J1939 PGN / SA", "bus", "count", "rate Hz", "message")
         for r in out["ids"]:
-            t.add_row(r["id"], "x" if r["extended"] else "", str(r["bus"]), str(r["count"]), f"{r['rate_hz']:.2f}",
+            j = f"{r['pgn']} (0x{r['pgn']:05X}) / {r['source_address']}" if "pgn" in r else ""
+            t.add_row(r["id"], "x" if r["extended"] else "", j, str(r["bus"]), str(r["count"]), f"{r['rate_hz']:.2f}",
                       r["message"] or "-")
         con.print(t)
     if out["topics"]:

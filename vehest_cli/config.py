@@ -68,7 +68,8 @@ class Sources(_Strict):
     dbc: list[Path] = Field(default_factory=list)
     mcap_time: Literal["log_time", "header"] = "log_time"
     buses: list[int] | None = Field(None, min_length=1, description="keep only frames from these bus channels (1-based)")
-    j1939: bool = Field(False, description="match 29-bit ids by PGN, ignoring priority and source address")
+    j1939: bool | None = Field(None, description="match 29-bit ids by PGN, ignoring priority and source address; "
+                               "null (the default): when a DBC says J1939 (ProtocolType J1939, or J1939PG frames)")
 
 
 class Resample(_Strict):

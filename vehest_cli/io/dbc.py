@@ -17,7 +17,8 @@ per signal up front) and then applied to all frames of its message at once:
 * a frame shorter than the bytes a signal needs leaves that signal NaN in that frame
   (the other signals still decode) and is counted.
 
-J1939 matching (``j1939=True``): 29-bit frames match a DBC message by PGN, ignoring priority
+J1939 matching (``j1939=True``, or by default when a DBC says J1939: ``says_j1939``): 29-bit
+frames match a DBC message by PGN, ignoring priority
 and source address; for PDU1 (PF < 240) the destination byte is not part of the PGN.
 """
 
@@ -63,6 +64,24 @@ def load_databases(paths: list[Path]):
             log.warning("%s: loaded non-strict (%s)", p, str(strict_exc).splitlines()[0][:200])
             dbs.append(db)
     return dbs
+
+
+def says_j1939(databases) -> bool:
+    """A database says J1939 when its ``ProtocolType`` attribute is J1939 or one of its
+    messages is a ``J1939PG`` frame (cantools: ``message.protocol == "j1939"``)."""
+    for db in databases:
+        attrs = getattr(getattr(db, "dbc", None), "attributes", None) or {}
+        proto = attrs.get("ProtocolType")
+        if proto is not None and str(getattr(proto, "value", proto)).strip().upper() == "J1939":
+            return True
+        if any(getattr(m, "protocol", None) == "j1939" for m in db.messages):
+            return True
+    return False
+
+
+def sa_of(frame_id: np.ndarray | int):
+    """J1939 source address: the low byte of a 29-bit id."""
+    return (np.asarray(frame_id, dtype=np.uint32) & 0xFF).astype(np.uint32)
 
 
 def pgn_of(frame_id: np.ndarray | int):
@@ -248,9 +267,11 @@ class DbcDecoder:
     either it only counts (``vehest info``).
     """
 
-    def __init__(self, databases, j1939: bool = False, buses: list[int] | None = None,
+    def __init__(self, databases, j1939: bool | None = None, buses: list[int] | None = None,
                  only: set[str] | None = None, sink: Sink | None = None, keep: bool = False):
-        self.j1939 = j1939
+        databases = list(databases)
+        self.j1939_auto = j1939 is None
+        self.j1939 = says_j1939(databases) if j1939 is None else bool(j1939)
         self.buses = None if buses is None else np.asarray(sorted(buses), np.uint16)
         self.plans: dict[tuple[int, bool], MessagePlan] = {}
         self.by_name: dict[str, MessagePlan] = {}
@@ -260,7 +281,7 @@ class DbcDecoder:
                     continue
                 plan = MessagePlan.from_cantools(msg)
                 fid = plan.frame_id
-                if j1939 and plan.extended:
+                if self.j1939 and plan.extended:
                     fid = int(pgn_of(fid))
                 self.plans[(fid, plan.extended)] = plan
                 self.by_name[plan.name] = plan

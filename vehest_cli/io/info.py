@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Config
-from .dbc import pgn_of
+from .dbc import pgn_of, sa_of
 from .frames import FrameBatch
 from .read import read_log
 
@@ -57,8 +57,11 @@ def log_info(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
         key = fid
         if content.decoder is not None and content.decoder.j1939 and ext:
             key = int(pgn_of(fid))
-        ids.append({"id": f"0x{fid:X}", "extended": ext, "bus": bus, "count": c,
-                    "rate_hz": round(_rate(c, a, b), 3), "message": names.get((key, ext))})
+        row = {"id": f"0x{fid:X}", "extended": ext, "bus": bus, "count": c,
+               "rate_hz": round(_rate(c, a, b), 3), "message": names.get((key, ext))}
+        if ext:  # J1939 reading of a 29-bit id: parameter group and source address
+            row.update(pgn=int(pgn_of(fid)), source_address=int(sa_of(fid)))
+        ids.append(row)
     topics = []
     for topic, count in sorted(getattr(content.reader, "channel_counts", {}).items()):
         td = content.topics.get(topic)
@@ -88,5 +91,6 @@ def log_info(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
             "decoded_frames": d.frames_decoded, "unknown_frames": int(sum(d.unknown_ids.values())),
             "unknown_ids": sorted({f"0x{k[0]:X}" for k in d.unknown_ids}),
             "short_frames": dict(d.short_frames),
+            "j1939": d.j1939, "j1939_from": "the DBC" if d.j1939_auto else "the config or --j1939",
         }
     return out

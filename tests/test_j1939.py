@@ -1,0 +1,91 @@
+"""J1939 without asking (issue 15): a DBC that says J1939 (``ProtocolType`` or ``J1939PG``
+frames) matches 29-bit frames by PGN whatever their priority and source address;
+``--no-j1939`` turns it off, ``--j1939`` on; ``vehest info`` shows PGN and source address."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from vehest_cli.io.dbc import pgn_of, sa_of, says_j1939
+
+J1939_DBC = '''VERSION ""
+NS_ :
+BS_:
+BU_: ECU
+BO_ 2364540158 EEC1: 8 Vector__XXX
+ SG_ EngineSpeed : 24|16@1+ (0.125,0) [0|8031.875] "rpm" Vector__XXX
+BA_DEF_  "ProtocolType" STRING ;
+BA_DEF_ BO_  "VFrameFormat" ENUM  "StandardCAN","ExtendedCAN","reserved","J1939PG";
+BA_DEF_DEF_  "ProtocolType" "";
+BA_DEF_DEF_  "VFrameFormat" "J1939PG";
+BA_ "ProtocolType" "J1939";
+BA_ "VFrameFormat" BO_ 2364540158 3;
+'''
+
+
+def _plain(dbc: str) -> str:
+    return dbc.replace('BA_ "ProtocolType" "J1939";\n', "").replace('BA_ "VFrameFormat" BO_ 2364540158 3;\n', "") \
+        .replace('BA_DEF_DEF_  "VFrameFormat" "J1939PG";', 'BA_DEF_DEF_  "VFrameFormat" "ExtendedCAN";')
+
+
+def test_pgn_and_source_address_of_29_bit_ids():
+    # EEC1 from engine #1 (SA 0x00), priority 3: 0x0CF00400; the same PGN from SA 0x17 at priority 6
+    assert int(pgn_of(0x0CF00400)) == 61444 == int(pgn_of(0x18F00417)) and int(sa_of(0x18F00417)) == 0x17
+    # PDU1 (PF < 240): the destination byte is not part of the PGN (TP.CM 0xEC00 to 0xFF from 0x00)
+    assert int(pgn_of(0x1CECFF00)) == 0xEC00
+
+
+def test_a_dbc_says_j1939_by_its_protocol_type_or_its_frames(tmp_path):
+    import cantools
+
+    (tmp_path / "j.dbc").write_text(J1939_DBC)
+    (tmp_path / "p.dbc").write_text(_plain(J1939_DBC))
+    assert says_j1939([cantools.database.load_file(str(tmp_path / "j.dbc"))])
+    assert not says_j1939([cantools.database.load_file(str(tmp_path / "p.dbc"))])
+
+
+def _truck_log(path):
+    """EEC1 from two source addresses at two priorities, candump format."""
+    lines = []
+    for k in range(200):
+        rpm = 800 + 5 * k
+        raw = int(rpm / 0.125).to_bytes(2, "little")
+        data = bytes([0xF0, 0x7D, 0x7D]) + raw + bytes([0x00, 0xF0, 0x7D])
+        ident = 0x0CF00400 if k % 2 == 0 else 0x18F00417
+        lines.append(f"({1700000000 + k * 0.01:.6f}) can0 {ident:08X}#{data.hex().upper()}")
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize("flag,decoded", [(None, 200), ("--no-j1939", 0), ("--j1939", 200)])
+def test_a_j1939_dbc_decodes_every_source_address_without_being_told(tmp_path, capsys, flag, decoded):
+    from vehest_cli.cli import main
+
+    _truck_log(tmp_path / "truck.log")
+    (tmp_path / "j.dbc").write_text(J1939_DBC if flag != "--j1939" else _plain(J1939_DBC))
+    args = ["info", str(tmp_path / "truck.log"), "--dbc", str(tmp_path / "j.dbc"), "--json"] + ([flag] if flag else [])
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["dbc"]["decoded_frames"] == decoded
+    rows = {r["id"]: r for r in out["ids"]}
+    assert rows["0x18F00417"]["pgn"] == 61444 and rows["0x18F00417"]["source_address"] == 0x17
+    if decoded:
+        assert {r["message"] for r in out["ids"]} == {"EEC1"}
+
+
+def test_the_decoded_values_are_the_engine_speed_written(tmp_path, capsys):
+    import pyarrow.parquet as pq
+
+    from vehest_cli.cli import main
+
+    _truck_log(tmp_path / "truck.log")
+    (tmp_path / "j.dbc").write_text(J1939_DBC)
+    with pytest.raises(SystemExit) as exc:
+        main(["-q", "ingest", str(tmp_path / "truck.log"), "--dbc", str(tmp_path / "j.dbc"), "--raw", "-o",
+              str(tmp_path / "raw")])
+    assert exc.value.code == 0
+    t = pq.read_table(tmp_path / "raw" / "EEC1.parquet").to_pydict()
+    assert t["EngineSpeed"] == [800.0 + 5 * k for k in range(200)]
