@@ -29,13 +29,20 @@ def demo_frames():
 
 @pytest.fixture(scope="session")
 def demo_logs(tmp_path_factory, demo_frames):
-    """The same 20 s demo drive as BLF, ASC and MCAP."""
+    """The same 20 s demo drive as BLF, ASC, MCAP and candump (keyed by reader format), and as
+    PCAN TRC without its CAN FD frames (python-can's TRC writer does not write FD)."""
     from vehest_cli.sim.demo_bus import WRITERS
+    from vehest_cli.sim.writers import write_trc
 
     d = tmp_path_factory.mktemp("demo")
     out = {}
     for suffix, write in WRITERS.items():
         p = d / f"drive{suffix}"
         write(demo_frames, p)
-        out[suffix.lstrip(".")] = p
+        out[{".log": "candump"}.get(suffix, suffix.lstrip("."))] = p
+    write_trc(demo_frames, d / "drive.trc")
+    out["trc"] = d / "drive.trc"
+    real_mf4 = REPO.parent / "shared" / "realdata" / "css-electronics" / "LOG" / "2F6913DB" / "00000004" / "00000001.MF4"
+    if real_mf4.is_file():  # no MF4 writer here: a real CANedge log (readers' contract tests)
+        out["mf4"] = real_mf4
     return out

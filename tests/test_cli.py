@@ -63,7 +63,7 @@ def test_ingest_dbc_only_decodes_every_signal(tmp_path, capsys, demo_logs):
     assert trip.meta["decoder"]["frames_decoded"] == summary["data_frames"]
 
 
-@pytest.mark.parametrize("fmt", ["asc", "mcap"])
+@pytest.mark.parametrize("fmt", ["asc", "mcap", "candump"])
 def test_same_drive_in_every_format_gives_the_same_table(tmp_path, capsys, demo_logs, fmt):
     a, b = tmp_path / "blf.parquet", tmp_path / f"{fmt}.parquet"
     assert run(capsys, "ingest", demo_logs["blf"], "-c", DEFAULT_CONFIG, "-o", a)[0] == 0

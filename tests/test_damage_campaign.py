@@ -1,4 +1,5 @@
-"""A damage campaign over every reader (issue 13), seeded and property-based (hypothesis,
+"""A damage campaign over every reader (issue 13; BLF, ASC, MCAP JSON and ROS 2, candump, PCAN
+TRC), seeded and property-based (hypothesis,
 derandomised: the same cases on every run): truncation at record boundaries and at random
 offsets, byte flips, hostile length and size fields, wild timestamps.
 
@@ -36,8 +37,8 @@ from vehest_cli.io.ingest import ingest_log
 from .conftest import DEFAULT_CONFIG
 
 MEMORY_BOUND = 256 << 20
-# cases per reader and kind of damage: 15 in CI (about two minutes); VEHEST_CAMPAIGN_CASES=60 for a longer run
-CASES = int(os.environ.get("VEHEST_CAMPAIGN_CASES", "15"))
+# cases per reader and kind of damage: 10 in CI (six readers, a few minutes); VEHEST_CAMPAIGN_CASES=60 for a longer run
+CASES = int(os.environ.get("VEHEST_CAMPAIGN_CASES", "10"))
 TALLY: dict[str, dict] = {}  # reader -> cases, refused cleanly, peak MB, short of the reference
 
 
@@ -48,14 +49,14 @@ def _logs() -> dict[str, bytes]:
     from pathlib import Path
 
     from vehest_cli.sim.demo_bus import demo_frames
-    from vehest_cli.sim.writers import write_asc, write_blf, write_mcap, write_mcap_ros2
+    from vehest_cli.sim.writers import write_asc, write_blf, write_candump, write_mcap, write_mcap_ros2, write_trc
 
     frames = demo_frames(duration_s=10.0, seed=7)
     out = {}
     with tempfile.TemporaryDirectory() as d:
         for name, write in (("blf", write_blf), ("asc", write_asc), ("mcap_json", write_mcap),
-                            ("mcap_ros2", write_mcap_ros2)):
-            p = Path(d) / f"base.{'mcap' if name.startswith('mcap') else name}"
+                            ("mcap_ros2", write_mcap_ros2), ("candump", write_candump), ("trc", write_trc)):
+            p = Path(d) / f"base{_suffix(name)}"
             write(frames, p)
             out[name] = p.read_bytes()
     return out
@@ -111,12 +112,12 @@ def _case(path, blob: bytes, reader: str = "other"):
 def _reference(path, name):
     """What the reference library recovers: CAN data frames (python-can) or messages per
     topic (mcap's stream reader), stopping at the damage."""
-    if name in ("blf", "asc"):
+    if name in CAN_READERS:
         import can
 
         n = 0
         try:
-            for m in (can.BLFReader if name == "blf" else can.ASCReader)(str(path)):
+            for m in CAN_READERS[name](can)(str(path)):
                 n += not (m.is_error_frame or m.is_remote_frame)
         except Exception:  # noqa: BLE001 - the reference stops at the damage
             pass
@@ -139,10 +140,13 @@ def _reference(path, name):
 
 
 def _suffix(name):
-    return ".mcap" if name.startswith("mcap") else f".{name}"
+    return ".mcap" if name.startswith("mcap") else {"candump": ".log"}.get(name, f".{name}")
 
 
-READERS = ["blf", "asc", "mcap_json", "mcap_ros2"]
+READERS = ["blf", "asc", "mcap_json", "mcap_ros2", "candump", "trc"]
+TEXT = ("asc", "candump", "trc")  # line formats: a last line cut inside is dropped by design
+CAN_READERS = {"blf": lambda can: can.BLFReader, "asc": lambda can: can.ASCReader,
+               "candump": lambda can: can.CanutilsLogReader, "trc": lambda can: can.TRCReader}
 SETTINGS = settings(max_examples=CASES, derandomize=True, deadline=None, database=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
@@ -155,13 +159,13 @@ def test_truncation_anywhere_loses_nothing_the_reference_recovers(name, tmp_path
     cut = int(len(blob) * frac)
     path = tmp_path / f"cut{_suffix(name)}"
     got = _case(path, blob[:cut], name)
-    if name == "asc":  # a last line cut inside its data is dropped, by design: compare complete lines
-        complete = tmp_path / "complete.asc"
+    if name in TEXT:  # a last line cut inside its data is dropped, by design: compare complete lines
+        complete = tmp_path / f"complete{_suffix(name)}"
         complete.write_bytes(blob[: blob.rfind(b"\n", 0, cut) + 1])
         ref = _reference(complete, name)
     else:
         ref = _reference(path, name)
-    if name in ("blf", "asc"):
+    if name in CAN_READERS:
         n = 0 if got is None else len(got[0])
         assert n >= ref, f"cut at {cut} of {len(blob)}: reference {ref} frames, vehest {n}"
     else:

@@ -31,6 +31,8 @@ def _same(a: FrameBatch, b: FrameBatch) -> None:
 def test_every_reader_gives_the_same_frames_from_a_path_a_file_object_and_a_url(fmt, demo_logs):
     import fsspec
 
+    if fmt not in demo_logs:
+        pytest.skip(f"no {fmt} log on this machine (../shared/realdata)")
     path = demo_logs[fmt]
     ref, frames = _read(path)
     assert isinstance(ref, Reader) and ref.format == fmt
@@ -54,6 +56,8 @@ def test_every_reader_gives_the_same_frames_from_a_path_a_file_object_and_a_url(
 def test_every_reader_sniffs_its_own_files_and_no_other(fmt, demo_logs):
     heads = {f: p.read_bytes()[:64] for f, p in demo_logs.items() if f in READERS}
     cls = READERS[fmt]
+    if fmt not in heads:
+        pytest.skip(f"no {fmt} log on this machine (../shared/realdata)")
     assert cls.sniff(heads[fmt])
     for other, head in heads.items():
         if other != fmt:

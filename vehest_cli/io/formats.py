@@ -10,14 +10,19 @@ from __future__ import annotations
 from ..errors import LogFormatError
 from .asc import AscReader
 from .blf import BlfReader
+from .candump import CandumpReader
 from .mcap_log import McapLog
+from .mf4 import Mf4Reader
 from .reader import Reader, ReaderOptions
 from .sources import LogSource, Source
+from .trc import TrcReader
 
-READERS: dict[str, type[Reader]] = {r.format: r for r in (BlfReader, AscReader, McapLog)}
+READERS: dict[str, type[Reader]] = {r.format: r for r in (BlfReader, AscReader, McapLog, CandumpReader, TrcReader,
+                                                                 Mf4Reader)}
 SUFFIXES = {suf: fmt for fmt, r in READERS.items() for suf in r.suffixes}
 # formats whose magic bytes are mandatory (text formats have none worth insisting on)
-STRICT_MAGIC = {"blf", "mcap"}
+# (and candump: ".log" is every tool's suffix, so its content must say it is candump)
+STRICT_MAGIC = {"blf", "mcap", "candump", "mf4"}
 
 
 def register_reader(cls: type[Reader]) -> type[Reader]:
@@ -64,7 +69,7 @@ def detect_format(source: Source) -> str:
     if fmt is None:
         raise LogFormatError(
             f"{src}: unknown log format (supported: {', '.join(sorted(SUFFIXES))}); "
-            "pass a Vector BLF/ASC or an MCAP file")
+            "pass a Vector BLF/ASC, an MCAP, an ASAM MF4, a candump .log or a PCAN .trc file")
     if fmt in STRICT_MAGIC and sniffed != fmt:
         raise LogFormatError(f"{src}: not a valid {fmt.upper()} file (wrong magic bytes; damaged or renamed?)")
     return fmt
