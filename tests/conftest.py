@@ -42,7 +42,7 @@ def demo_logs(tmp_path_factory, demo_frames):
         out[{".log": "candump"}.get(suffix, suffix.lstrip("."))] = p
     write_trc(demo_frames, d / "drive.trc")
     out["trc"] = d / "drive.trc"
-    real_mf4 = REPO.parent / "shared" / "realdata" / "css-electronics" / "LOG" / "2F6913DB" / "00000004" / "00000001.MF4"
+    real_mf4 = REALDATA / "css-electronics" / "LOG" / "2F6913DB" / "00000004" / "00000001.MF4"
     if real_mf4.is_file():  # no MF4 writer here: a real CANedge log (readers' contract tests)
         out["mf4"] = real_mf4
     return out

@@ -18,7 +18,9 @@ from vehest_cli.errors import LogFormatError, VehestError
 from vehest_cli.io.formats import detect_format, open_reader
 from vehest_cli.io.frames import FrameBatch
 
-CSS = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "css-electronics"
+from .conftest import REALDATA
+
+CSS = REALDATA / "css-electronics"
 FILES = sorted(CSS.glob("**/*.MF4")) if CSS.is_dir() else []
 J1939_DBC = CSS / "dbc_files" / "CSS-Electronics-SAE-J1939-DEMO.dbc"
 pytestmark = pytest.mark.skipif(not FILES, reason="../shared/realdata/css-electronics is not on this machine")

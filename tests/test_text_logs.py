@@ -6,7 +6,6 @@ garbage, a cut last line)."""
 from __future__ import annotations
 
 import random
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +16,9 @@ from vehest_cli.io.formats import detect_format, open_reader
 from vehest_cli.io.frames import FrameBatch
 from vehest_cli.io.trc import TrcReader
 
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "python-can"
+from .conftest import REALDATA as SHARED
+
+REALDATA = SHARED / "python-can"
 
 
 def _frames(reader):
