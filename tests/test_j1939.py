@@ -89,3 +89,15 @@ def test_the_decoded_values_are_the_engine_speed_written(tmp_path, capsys):
     assert exc.value.code == 0
     t = pq.read_table(tmp_path / "raw" / "EEC1.parquet").to_pydict()
     assert t["EngineSpeed"] == [800.0 + 5 * k for k in range(200)]
+
+
+def test_a_dbc_that_matches_nothing_is_exit_2_with_the_ids_on_both_sides(tmp_path, capsys):
+    from vehest_cli.cli import main
+
+    _truck_log(tmp_path / "truck.log")
+    (tmp_path / "p.dbc").write_text(_plain(J1939_DBC))  # the same message, matched by exact id: nothing
+    with pytest.raises(SystemExit) as exc:
+        main(["ingest", str(tmp_path / "truck.log"), "--dbc", str(tmp_path / "p.dbc"), "-o", str(tmp_path / "t.parquet")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "Traceback" not in err
+    assert "0xCF00400" in err and "0x18F00417" in err and "0xCF004FE" in err and "--j1939" in err

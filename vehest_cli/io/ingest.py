@@ -244,6 +244,23 @@ class TripBuilder:
         return out_cols, out_stats, n
 
 
+def _ids(keys, limit: int = 8) -> str:
+    shown = [f"0x{k:X}" for k in keys[:limit]]
+    return ", ".join(shown) + (f" and {len(keys) - limit} more" if len(keys) > limit else "")
+
+
+def no_match_message(path, decoder) -> str:
+    """A DBC that decodes none of a log's frames: the ids on each side, so the user sees
+    whether it is the wrong DBC, another bus, or J1939 ids matched exactly."""
+    found = sorted({k[0] for k in decoder.unknown_ids})
+    expected = sorted({p.frame_id for p in decoder.by_name.values()})
+    all_29_bit = all(k[1] for k in decoder.unknown_ids) and any(p.extended for p in decoder.by_name.values())
+    hint = "; all are 29-bit: if they are J1939, try --j1939 (matching by PGN)" if all_29_bit and not decoder.j1939 else ""
+    return (f"{path}: the DBC matches none of the log's {len(found)} ids (the log has {_ids(found)}; the DBC "
+            f"expects {_ids(expected)}){hint}. Check that this is the DBC of this bus (vehest info {path.name} "
+            "--dbc ...)")
+
+
 def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress: Progress | None = None,
                all_signals: bool | None = None) -> TripTable:
     """Read ``path`` (a local path, an fsspec URL or a binary file object) and return its
@@ -266,6 +283,9 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
     if not columns:
         if rep.truncated:
             raise LogFormatError(f"{path}: damaged before any usable data: {'; '.join(rep.warnings)}")
+        d = content.decoder
+        if d is not None and rep.data_frames and d.frames_decoded == 0 and not content.topics:
+            raise ConfigError(no_match_message(path, d))
         what = "no data frames" if rep.data_frames == 0 and not content.topics else "nothing the DBC/mapping decodes"
         raise LogFormatError(f"{path}: {what} in the log; check the file and the DBC "
                              f"(vehest info {path.name} --dbc ...)")
