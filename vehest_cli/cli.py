@@ -289,10 +289,14 @@ def batch(inputs: tuple[str, ...], config: str, out_dir: Path, jobs: int, dask: 
         rep = run_batch(list(inputs), config, out_dir, opts, progress)
     if as_json:
         click.echo(json.dumps({"done": rep.done, "skipped": rep.skipped, "failed": rep.failed,
-                               "seconds": rep.seconds, "files": rep.files}, indent=2, default=str))
+                               "unsupported": rep.unsupported, "seconds": rep.seconds, "files": rep.files},
+                              indent=2, default=str))
     else:
-        click.echo(f"{rep.done} done, {rep.skipped} skipped (unchanged), {len(rep.failed)} failed in "
-                   f"{rep.seconds:.1f} s; wrote {', '.join(rep.files[:2])}")
+        unsupported = sum(rep.unsupported.values())
+        kinds = ", ".join(f"{n} {k}" for k, n in rep.unsupported.items())
+        click.echo(f"{rep.done} done, {rep.skipped} skipped (unchanged), {len(rep.failed)} failed"
+                   + (f", {unsupported} not logs ({kinds})" if unsupported else "")
+                   + f" in {rep.seconds:.1f} s; wrote {', '.join(rep.files[:2])}")
         for f in rep.failed:
             click.echo(f"  failed: {f.get('vehicle') or '-'}/{f.get('trip')}: {f.get('error')}", err=True)
     if rep.failed:

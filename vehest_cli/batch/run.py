@@ -15,7 +15,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import output_error
+from ..errors import LogFormatError, output_error
+from ..io.formats import SUFFIXES
 from ..io.sources import sha256_of
 from ..jobs.configs import load as _load
 from .discover import TripJob, discover
@@ -42,6 +43,7 @@ class BatchReport:
     failed: list[dict] = field(default_factory=list)
     seconds: float = 0.0
     files: list[str] = field(default_factory=list)
+    unsupported: dict[str, int] = field(default_factory=dict)  # files found that are not logs, by suffix
 
 
 class _Log:
@@ -163,9 +165,16 @@ def run_batch(inputs: list[str], config_path: str | None, out_dir: Path, opts: B
     t0 = time.perf_counter()
     cfg = _load(config_path)  # a bad config stops the run before any trip (exit 2)
     cfg_sha = config_hash(cfg)
-    jobs, bad = discover(inputs, opts.vehicle_pattern)
+    disc = discover(inputs, opts.vehicle_pattern)
+    jobs, bad = disc.jobs, disc.bad
     out_dir = Path(out_dir)
-    rep = BatchReport()
+    rep = BatchReport(unsupported=disc.unsupported_by_type())
+    if not jobs:
+        kinds = ", ".join(f"{n} {k}" for k, n in rep.unsupported.items())
+        why = "; ".join(f"{src}: {w}" for src, w in bad)
+        raise LogFormatError("nothing to process: no log file vehest reads in " + ", ".join(inputs)
+                             + (f" (found {kinds}: not log formats vehest reads)" if kinds else "")
+                             + (f" ({why})" if why else "") + f"; readable: {', '.join(sorted(SUFFIXES))}")
     if opts.dry_run:
         man = Manifest(out_dir)
         for job in jobs:
@@ -181,24 +190,32 @@ def run_batch(inputs: list[str], config_path: str | None, out_dir: Path, opts: B
         for src, why in bad:
             rep.planned.append((src, f"fail ({why})"))
             echo(f"{'fail (' + why + ')':30s} {src}")
+        for src in disc.unsupported:
+            rep.planned.append((src, "unsupported"))
+            echo(f"{'unsupported (not a log)':30s} {src}")
         return rep
     pool = _local_pool(opts.jobs) if opts.jobs > 1 and not opts.dask else None
     try:
-        return _run_locked(jobs, bad, inputs, config_path, cfg_sha, out_dir, opts, rep, t0, pool, progress)
+        return _run_locked(disc, inputs, config_path, cfg_sha, out_dir, opts, rep, t0, pool, progress)
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _run_locked(jobs, bad, inputs, config_path, cfg_sha, out_dir: Path, opts: BatchOptions, rep: BatchReport, t0,
+def _run_locked(disc, inputs, config_path, cfg_sha, out_dir: Path, opts: BatchOptions, rep: BatchReport, t0,
                 pool, progress) -> BatchReport:
+    jobs, bad = disc.jobs, disc.bad
     with OutputLock(out_dir):
         man = Manifest(out_dir)
         stale = _clean_stale(out_dir)
         log = _Log(out_dir / "batch.log.jsonl")
         log("start", inputs=inputs, config=config_path, config_sha256=cfg_sha, jobs=opts.jobs, dask=opts.dask,
             stale_work_folders_removed=stale)
-        this_run: list[dict] = []
+        this_run: list[dict] = [{"vehicle": None, "trip": Path(src).name, "source": src, "status": "unsupported",
+                                 "error": f"not a log format vehest reads ({Path(src).suffix.lower() or 'no suffix'})"}
+                                for src in disc.unsupported]
+        if rep.unsupported:
+            log("unsupported", files=len(disc.unsupported), by_type=rep.unsupported)
         for src, why in bad:
             row = {"vehicle": None, "trip": Path(src).name, "source": src, "status": "failed", "error": why}
             this_run.append(row)
@@ -247,6 +264,7 @@ def _run_locked(jobs, bad, inputs, config_path, cfg_sha, out_dir: Path, opts: Ba
         fleet, hist = write_fleet(out_dir, rows, opts.overload_kg)
         rep.files = [str(fleet), str(hist), str(man.path), str(out_dir / "batch.log.jsonl")]
         rep.seconds = time.perf_counter() - t0
-        log("end", done=rep.done, skipped=rep.skipped, failed=len(rep.failed), seconds=round(rep.seconds, 3))
+        log("end", done=rep.done, skipped=rep.skipped, failed=len(rep.failed), unsupported=sum(rep.unsupported.values()),
+            seconds=round(rep.seconds, 3))
         log.close()
     return rep
