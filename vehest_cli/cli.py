@@ -251,7 +251,7 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
         table.add_row("[bold]total (fused)[/bold]", "total_mass", f"[bold]{m['total_kg']:.0f}[/bold]",
                       f"{lo:.0f}-{hi:.0f}", "", "", "; ".join(m.get("flags", [])))
     con.print(table)
-    con.print(f"total mass: {m['method']}" if m["total_kg"] is None else
+    con.print(f"no total mass: {m['method'].removeprefix('none: ')}" if m["total_kg"] is None else
               f"total mass {m['total_kg']:.0f} kg ({m['method']})")
     ter = summ.get("terrain")
     if ter:
@@ -437,7 +437,8 @@ def _print_training(r: dict) -> None:
     con = Console(width=None if sys.stdout.isatty() else 110)
     cv = r["cv"]
     con.print(f"{r['segments']} segments from {len(r['logs'])} logs, band {r['band_cpm'][0]:.2f}-"
-              f"{r['band_cpm'][1]:.2f} cycles/m, best {r['best_params']}")
+              f"{r['band_cpm'][1]:.2f} cycles/m; best of the grid search: "
+              + ", ".join(f"{k.rsplit('__', 1)[-1]} = {v:g}" for k, v in r["best_params"].items()))
     con.print(f"cross-validated: {100 * cv['correct']:.1f} % correct, {100 * cv['unknown']:.1f} % unknown, "
               f"{100 * cv['wrong']:.1f} % wrong, {100 * cv['correct_of_labelled']:.1f} % of labelled correct")
     cm = r["cv_confusion"]
@@ -528,7 +529,9 @@ def _print_info(out: dict) -> None:
     if "dbc" in out:
         d = out["dbc"]
         con.print(f"DBC decodes {d['decoded_frames']} frames; {d['unknown_frames']} frames of "
-                  f"{len(d['unknown_ids'])} unknown ids" + (f"; short frames: {d['short_frames']}" if d["short_frames"] else ""))
+                  f"{len(d['unknown_ids'])} unknown ids" + ("; frames shorter than the DBC says: "
+                                                             + ", ".join(f"{n} {k}" for k, n in d["short_frames"].items())
+                                                             if d["short_frames"] else ""))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -91,7 +91,8 @@ def _fig(h: float = 2.8):
 def _overview(summ: dict, over: list[dict] | None) -> dict:
     tr = summ["trip"]
     dist = f"{tr['distance_m'] / 1000:.2f} km" if tr.get("distance_m") else "no speed channel"
-    rows = [("source", tr.get("source")), ("start (UTC)", tr.get("start")), ("duration", f"{tr['duration_s']:.0f} s"),
+    rows = [("source", tr.get("source")), ("start (UTC)", tr.get("start") or "not in the log (times are since its start)"),
+            ("duration", f"{tr['duration_s']:.0f} s"),
             ("distance", dist), ("sha256", (tr.get("sha256") or "")[:16] + "...")]
     out = {"rows": [(k, "" if v is None else str(v)) for k, v in rows], "img": None}
     if over and "speed_mps" in over[0]:
@@ -105,7 +106,7 @@ def _overview(summ: dict, over: list[dict] | None) -> dict:
 
 def _mass(summ: dict) -> dict:
     m = summ["mass"]
-    out = {"total_kg": None, "method": m.get("method", ""), "flags": list(m.get("flags", [])),
+    out = {"total_kg": None, "method": m.get("method", "").removeprefix("none: "), "flags": list(m.get("flags", [])),
            "methods": [{"method": x["method"], "estimator": x["estimator"], "total_kg": _kg(x["total_kg"]),
                         "std_kg": _kg(x["std_kg"])} for x in m.get("methods", [])], "consistency": None}
     if m.get("total_kg") is not None:
