@@ -33,18 +33,27 @@ class State:
     quiet = False
 
 
-def _load(config: str | None, pipeline: bool = True):
-    """The config for a command (``jobs/configs.py``), its pipeline parsed when the command
-    runs one.  Imported here, not at the top: pydantic and the pipeline's imports (scipy,
-    filterpy, the step models) cost 0.1 s and 0.3 s that ``vehest --help`` and ``vehest
-    info`` / ``ingest`` (``pipeline=False``) do not need."""
+def _load(config: str | None, pipeline: bool = True, near=None):
+    """The config for a command (``jobs/configs.py``: ``-c``, ``$VEHEST_CONFIG``, the nearest
+    ``vehest.yaml`` to the log, ``./vehest.yaml``, the built-in default), its pipeline parsed
+    when the command runs one; one line on stderr says which.  Imported here, not at the top:
+    pydantic and the pipeline's imports (scipy, filterpy, the step models) cost 0.1 s and 0.3 s
+    that ``vehest --help`` and ``vehest info`` / ``ingest`` (``pipeline=False``) do not need."""
+    from .jobs.configs import find
+
+    path, how = find(config, near if not isinstance(near, str) or "://" not in near else None, builtin=pipeline)
+    if not State.quiet and how != "-c" and path is not None:
+        click.echo(f"config: {path or '(none)'} ({how})", err=True)
     if not pipeline:
         from .config import config_from_dict, load_config
 
-        return load_config(config) if config else config_from_dict({}, source="(no config)")
-    from .jobs.configs import load
+        cfg = load_config(path) if path else config_from_dict({}, source="(no config)")
+    else:
+        from .jobs.configs import load
 
-    return load(config)
+        cfg = load(path)
+    cfg._found_by = how
+    return cfg
 
 
 class _LogArg(click.ParamType):
@@ -146,7 +155,7 @@ def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, ra
     from .io.ingest import ingest_log
     from .io.tripfile import write_trip
 
-    cfg = _with_j1939(_load(config, pipeline=False), j1939)
+    cfg = _with_j1939(_load(config, pipeline=False, near=log_file), j1939)
     if rate is not None:  # validated like the file's resample.rate_hz (> 0, at most 100 kHz)
         cfg = cfg.with_overrides({"resample": {"rate_hz": rate}}, source="--rate")
     if not cfg.sources.dbc and not dbc and not _name(log_file).lower().endswith(".mcap"):
@@ -196,7 +205,7 @@ def info(log_file, config: str | None, dbc: tuple[Path, ...], as_json: bool, j19
     PGN and source address), DBC coverage."""
     from .io.info import log_info
 
-    cfg = _with_j1939(_load(config, pipeline=False), j1939)
+    cfg = _with_j1939(_load(config, pipeline=False, near=log_file), j1939)
     with _progress(f"reading {_name(log_file)}", True) as progress:
         out = log_info(log_file, cfg, list(dbc), progress)
     if as_json:
@@ -219,7 +228,7 @@ def estimate(log_file, config: str | None, dbc: tuple[Path, ...], out_dir: Path 
     """Estimate mass from LOG (or a trip table): summary.json and traces.csv in OUTDIR."""
     from .jobs.estimate import estimate_trip
 
-    cfg = _with_j1939(_load(config), j1939)
+    cfg = _with_j1939(_load(config, near=log_file), j1939)
     out_dir = out_dir or Path("out") / _name(log_file).split(".")[0]
     with _progress(f"reading {_name(log_file)}", True) as progress, _status() as status:
         summ, files = estimate_trip(log_file, cfg, list(dbc), out_dir, progress, status)
@@ -262,7 +271,9 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
 
 @cli.command()
 @click.argument("inputs", nargs=-1, required=True)
-@click.option("-c", "--config", required=True, type=click.Path(dir_okay=False), help="YAML config for every trip.")
+@click.option("-c", "--config", type=click.Path(dir_okay=False),
+              help="YAML config for every trip (default: $VEHEST_CONFIG, the nearest vehest.yaml to the first input, "
+                   "./vehest.yaml, the built-in default).")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder: OUT/<vehicle>/<trip>/, fleet.parquet, mass_history.parquet, manifest.json.")
 @click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Local worker processes.")
@@ -273,7 +284,7 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
 @click.option("--overload-kg", type=float, help="Flag trips whose 95 % interval is above this total mass.")
 @click.option("--dry-run", is_flag=True, help="List what would run, skip or be redone; change nothing.")
 @click.option("--json", "as_json", is_flag=True, help="Print the run's report as JSON.")
-def batch(inputs: tuple[str, ...], config: str, out_dir: Path, jobs: int, dask: str | None, vehicle_pattern: str | None,
+def batch(inputs: tuple[str, ...], config: str | None, out_dir: Path, jobs: int, dask: str | None, vehicle_pattern: str | None,
           overload_kg: float | None, dry_run: bool, as_json: bool) -> None:
     """Estimate every log in INPUTS (files, folders, globs, fsspec URLs) into OUT; safe to rerun,
     to kill and to overlap."""
@@ -281,6 +292,12 @@ def batch(inputs: tuple[str, ...], config: str, out_dir: Path, jobs: int, dask: 
 
     if jobs < 1:
         raise ConfigError("--jobs must be >= 1")
+    from .jobs.configs import find
+
+    path, how = find(config, inputs[0] if "://" not in inputs[0] and not any(c in inputs[0] for c in "*?[") else None)
+    if not State.quiet and how != "-c":
+        click.echo(f"config: {path or '(none)'} ({how})", err=True)
+    config = str(path) if path else None
     opts = BatchOptions(jobs, dask, dry_run, vehicle_pattern, overload_kg)
     if dry_run:
         run_batch(list(inputs), config, out_dir, opts, echo=click.echo)
@@ -419,7 +436,7 @@ def train_terrain(folder: Path, config: str | None, out_dir: Path, channels: tup
         raise ConfigError("--overlap must be in [0, 0.95)")
     if folds < 2:
         raise ConfigError("--folds must be >= 2")
-    cfg = _load(config)
+    cfg = _load(config, near=folder)
     ts = TrainSettings(list(channels) or list(WHEELS), rate_hz, segment_m, overlap, max_speed_mps=max_speed_mps, impulses=not no_impulses,
                        threshold=threshold, folds=folds, exclude=list(exclude))
     with _progress("reading logs", True) as p_logs, _progress("grid search", True) as p_fit:
@@ -463,7 +480,7 @@ def classify(log_file, model_dir: Path, config: str | None, dbc: tuple[Path, ...
     from .jobs.classify import classify_log
     from .report.outputs import write_terrain
 
-    cfg = _load(config)
+    cfg = _load(config, near=log_file)
     out_dir = out_dir or Path("out") / _name(log_file).split(".")[0]
     with _status() as status:
         if status is not None:

@@ -91,6 +91,7 @@ class Config(_Strict):
     outputs: Outputs = Field(default_factory=Outputs)
     path: Path | None = Field(None, exclude=True, description="where the config was loaded from")
     _planned: Any = PrivateAttr(None)  # the parsed pipeline, set once by pipeline.parse_pipeline
+    _found_by: str | None = PrivateAttr(None)  # how the command found this config (jobs/configs.find)
 
     @field_validator("channels")
     @classmethod
@@ -117,6 +118,7 @@ class Config(_Strict):
         except ValidationError as exc:
             raise ConfigError(_format_validation_error(exc, source)) from None
         cfg.path = self.path
+        cfg._found_by = self._found_by
         return cfg
 
 

@@ -1,17 +1,53 @@
-"""The config a command runs with: loaded and validated once, its pipeline parsed once.
+"""The config a command runs with: found, loaded and validated once, its pipeline parsed once.
+
+``find(explicit, near)`` says which file a command uses, in this order (the first that exists):
+
+1. ``-c FILE``;
+2. ``$VEHEST_CONFIG``;
+3. ``vehest.yaml`` in the log's folder or the nearest parent folder that has one;
+4. ``./vehest.yaml``;
+5. the built-in default: ``configs/default.yaml`` of the source tree vehest runs from (the demo
+   bus's DBC, the default pipeline and terrain model); the config-less defaults when vehest
+   was installed without its source tree.  ``ingest`` and ``info`` skip this step: there
+   ``--dbc`` with no config means every signal of the DBC.
 
 ``load(path)`` is what every command (and every batch worker) calls: the YAML file, or the
-built-in defaults when no file is given; the pipeline's steps are validated now, so a bad
+config-less defaults when no file is given; the pipeline's steps are validated now, so a bad
 step fails before any log is read.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from ..config import Config, config_from_dict, load_config
 from ..errors import ConfigError
 from ..pipeline import parse_pipeline
+
+
+BUILTIN = Path(__file__).resolve().parents[2] / "configs" / "default.yaml"
+NAME = "vehest.yaml"
+
+
+def find(explicit: str | Path | None, near: str | Path | None = None, builtin: bool = True) -> tuple[Path | None, str]:
+    """``(config file or None, how it was found)`` (module docstring).  ``builtin=False``
+    (``ingest``, ``info``): no built-in default, so ``--dbc`` alone still decodes every signal."""
+    if explicit:
+        return Path(explicit), "-c"
+    env = os.environ.get("VEHEST_CONFIG")
+    if env:
+        return Path(env), "$VEHEST_CONFIG"
+    if near is not None and "://" not in str(near):
+        start = Path(near).resolve()
+        for d in ([start] if start.is_dir() else []) + list(start.parents):
+            if (d / NAME).is_file():
+                return d / NAME, f"the nearest {NAME} to {Path(near).name}"
+    if (Path.cwd() / NAME).is_file():
+        return Path.cwd() / NAME, f"./{NAME}"
+    if builtin and BUILTIN.is_file():
+        return BUILTIN, "the built-in default"
+    return None, "the built-in defaults (no config file)"
 
 
 def load(path: str | Path | None) -> Config:

@@ -61,6 +61,8 @@ def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Pat
     terrain = res.terrain
     summ = summary(cols, trip.meta, results, warnings, terrain.summary if terrain else None, res.mass)
     summ["data_quality"] = data_quality(cols, trip.meta)
+    summ["config"] = {"path": str(cfg.path) if getattr(cfg, "path", None) else None,
+                      "found_by": getattr(cfg, "_found_by", None) or "given by the caller"}
     truth_name, truth = _truth_beside(path.local, summ["warnings"]) if path.local is not None else (None, None)
     summ["trip"]["truth"] = truth_name
     over = overview(cols)
