@@ -348,6 +348,22 @@ def report(out_dir: Path) -> None:
     click.echo(f"wrote {write_report(out_dir)}")
 
 
+@cli.command("init-config")
+@click.argument("log_file", metavar="LOG", type=LOG)
+@click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="DBC file (repeatable): its signals are matched to the canonical channels.")
+@J1939_OPTION
+def init_config(log_file, dbc: tuple[Path, ...], j1939: bool | None) -> None:
+    """Print a commented starting config for LOG (vehest init-config LOG > vehest.yaml):
+    standard ROS 2 topics and recognisable DBC signals mapped, the rest listed."""
+    from .config import config_from_dict
+    from .jobs.init_config import init_config as make
+
+    cfg = _with_j1939(config_from_dict({}, source="(no config)"), j1939)
+    with _progress(f"reading {_name(log_file)}", True) as progress:
+        click.echo(make(log_file, cfg, list(dbc), progress), nl=False)
+
+
 @cli.command("convert-model")
 @click.argument("model_dir", metavar="MODEL_DIR", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--trust-pickle", is_flag=True, help="Load the folder's pickle (this runs whatever code it holds): "

@@ -70,7 +70,8 @@ def log_info(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
             rate = _rate(td.t_ns.size, int(td.t_ns.min()), int(td.t_ns.max()))
         topics.append({"topic": topic, "count": count, "rate_hz": round(rate, 3),
                        "schema": td.schema if td else None, "encoding": td.encoding if td else None,
-                       "fields": len(td.fields) if td else 0})
+                       "fields": len(td.fields) if td else 0,
+                       "field_names": sorted(td.fields)[:500] if td else []})
     firsts = [v[1] for v in counter.stats.values()]
     lasts = [v[2] for v in counter.stats.values()]
     for td in content.topics.values():
