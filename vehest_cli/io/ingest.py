@@ -252,11 +252,15 @@ def _ids(keys, limit: int = 8) -> str:
 def no_match_message(path, decoder) -> str:
     """A DBC that decodes none of a log's frames: the ids on each side, so the user sees
     whether it is the wrong DBC, another bus, or J1939 ids matched exactly."""
-    found = sorted({k[0] for k in decoder.unknown_ids})
-    expected = sorted({p.frame_id for p in decoder.by_name.values()})
+    from .dbc import pgn_of
+
+    found = sorted({k[0] for k in decoder.unknown_ids})  # PGNs for 29-bit frames when matching J1939
+    expected = sorted({int(pgn_of(p.frame_id)) if decoder.j1939 and p.extended else p.frame_id
+                       for p in decoder.by_name.values()})
     all_29_bit = all(k[1] for k in decoder.unknown_ids) and any(p.extended for p in decoder.by_name.values())
     hint = "; all are 29-bit: if they are J1939, try --j1939 (matching by PGN)" if all_29_bit and not decoder.j1939 else ""
-    return (f"{path}: the DBC matches none of the log's {len(found)} ids (the log has {_ids(found)}; the DBC "
+    what = "ids (29-bit ones as J1939 PGNs)" if decoder.j1939 else "ids"
+    return (f"{path}: the DBC matches none of the log's {len(found)} {what} (the log has {_ids(found)}; the DBC "
             f"expects {_ids(expected)}){hint}. Check that this is the DBC of this bus (vehest info {path.name} "
             "--dbc ...)")
 
@@ -281,11 +285,11 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
         columns, stats, n = builder.finish()
     columns, stats, missing_warnings = builder.check_columns(columns, stats)
     if not columns:
-        if rep.truncated:
-            raise LogFormatError(f"{path}: damaged before any usable data: {'; '.join(rep.warnings)}")
         d = content.decoder
         if d is not None and rep.data_frames and d.frames_decoded == 0 and not content.topics:
-            raise ConfigError(no_match_message(path, d))
+            raise ConfigError(no_match_message(path, d))  # frames there, none the DBC knows: not damage
+        if rep.truncated:
+            raise LogFormatError(f"{path}: damaged before any usable data: {'; '.join(rep.warnings)}")
         what = "no data frames" if rep.data_frames == 0 and not content.topics else "nothing the DBC/mapping decodes"
         raise LogFormatError(f"{path}: {what} in the log; check the file and the DBC "
                              f"(vehest info {path.name} --dbc ...)")
