@@ -150,3 +150,20 @@ def test_a_log_file_that_is_not_candump_is_refused_by_its_content(tmp_path):
     p.write_text("2026-12-17 03:00:01 INFO started\n")
     with pytest.raises(LogFormatError, match="CANDUMP"):
         detect_format(p)
+
+
+def test_one_huge_token_in_a_large_candump_costs_no_memory(tmp_path):
+    """The columnar parser's matrices are lines x the longest token: a 4 MB token among 50,000
+    lines must not size them (it would ask for 200 GB); the block is parsed line by line."""
+    import tracemalloc
+
+    good = [f"({1700000000 + k * 0.001:.6f}) can0 123#{k % 256:02X}" for k in range(50000)]
+    good[25000] = "(1700000025.000000) can0 123#" + "AB" * (2 << 20)
+    p = tmp_path / "huge.log"
+    p.write_text("\n".join(good) + "\n")
+    tracemalloc.start()
+    got, rep = _frames(CandumpReader(p))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert len(got) == 49999 and peak < 120 << 20
+    assert any("not CAN frames" in w for w in rep.warnings)

@@ -31,6 +31,7 @@ from .reader import Reader
 
 BLOCK_BYTES = 8 << 20
 MAX_LINE_BYTES = 1 << 12  # a CAN FD line is under 200 bytes
+MAX_TOKEN_BYTES = 160  # the longest field: an FD frame, 8 + 3 + 128 characters
 SHOW_LINES = 5
 CAN_ERR_FLAG = 0x20000000
 CAN_EFF_FLAG = 0x80000000
@@ -95,6 +96,8 @@ def fast_fields(block: bytes):
     lines = block.count(b"\n") + (0 if block.endswith(b"\n") else 1)
     k = len(tokens) // lines if lines else 0
     if k not in (3, 4) or len(tokens) != k * lines or lines < 2:
+        return None
+    if max(map(len, tokens)) > MAX_TOKEN_BYTES:  # the matrices are n x the longest token: never from a damaged line
         return None
     ts, frames = _char_matrix(tokens[0::k]), _char_matrix(tokens[2::k])
     if k == 4 and not np.isin(_char_matrix(tokens[3::k])[:, 0], (ord("R"), ord("T"))).all():
