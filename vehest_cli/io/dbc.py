@@ -272,6 +272,7 @@ class DbcDecoder:
         databases = list(databases)
         self.j1939_auto = j1939 is None
         self.j1939 = says_j1939(databases) if j1939 is None else bool(j1939)
+        self.tp_counts: dict | None = None  # J1939 transport-protocol sessions (io/j1939_tp.py), set by read_log
         self.buses = None if buses is None else np.asarray(sorted(buses), np.uint16)
         self.plans: dict[tuple[int, bool], MessagePlan] = {}
         self.by_name: dict[str, MessagePlan] = {}

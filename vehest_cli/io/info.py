@@ -93,5 +93,6 @@ def log_info(path: str | Path, config: Config, extra_dbc: list[Path] = (), progr
             "unknown_ids": sorted({f"0x{k[0]:X}" for k in d.unknown_ids}),
             "short_frames": dict(d.short_frames),
             "j1939": d.j1939, "j1939_from": "the DBC" if d.j1939_auto else "the config or --j1939",
+            "j1939_tp": getattr(d, "tp_counts", None),
         }
     return out

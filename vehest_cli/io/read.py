@@ -12,6 +12,7 @@ from ..errors import MissingChannelError
 from .dbc import DbcDecoder, load_databases
 from .formats import open_reader
 from .frames import FrameBatch
+from .j1939_tp import TpReassembler
 from .prefetch import prefetch
 from .reader import ReaderOptions
 from .sources import LogSource, Source
@@ -71,6 +72,7 @@ def read_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress:
     whole = reader.prepare(progress) is not None  # whole-file formats read now
     t0 = _guard_topics(reader) if whole else None
     guard = TimeGuard()
+    tp = TpReassembler() if decoder is not None and decoder.j1939 else None
 
     def deliver(batch: FrameBatch) -> None:
         nonlocal t0
@@ -84,6 +86,9 @@ def read_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress:
             frame_hook(batch)
         if decoder is not None:
             decoder.feed(batch)
+            whole_messages = tp.feed(batch) if tp is not None else None  # J1939 multi-packet messages
+            if whole_messages is not None:
+                decoder.feed(whole_messages)
 
     batches = prefetch(reader)
     if whole:  # every frame is read already: guard them first, so the start time is a frame's own
@@ -101,6 +106,9 @@ def read_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress:
             if progress is not None:
                 progress(reader.bytes_done, total)
     reader.report.warnings.extend(guard.warnings(path.name))
+    if tp is not None:
+        reader.report.warnings.extend(f"{path.name}: {w}" for w in tp.finish())
+        decoder.tp_counts = dict(tp.counts)
     if progress is not None:
         progress(total, total)
     return LogContent(path, reader, decoder, t0)
