@@ -106,3 +106,30 @@ def test_the_40_byte_ec1_of_the_real_tp_dbc_decodes_from_a_bam_session(tmp_path,
 
     t = pq.read_table(tmp_path / "raw" / "EC1.parquet").to_pydict()
     assert t["EngineSpeedAtPoint5"] == [600.0, 700.0, 800.0, 900.0, 1000.0]
+
+
+REAL_TP = REALDATA / "css-electronics" / "LOG" / "FCBF0606" / "00003482" / "00000001-60B621D9.MF4"
+
+
+@pytest.mark.skipif(not REAL_TP.is_file(), reason="../shared/realdata/css-electronics is not on this machine")
+def test_a_real_canedge_log_s_bam_sessions_all_complete(tmp_path):
+    """The CANedge log with transport-protocol traffic: every BAM it announces (counted from
+    its raw TP.CM frames) comes back whole, and EC1 decodes from each of its announcements."""
+    import pyarrow.parquet as pq
+
+    from vehest_cli.cli import main
+    from vehest_cli.io.formats import open_reader
+
+    frames = FrameBatch.concat(list(open_reader(REAL_TP)))
+    cm = frames.extended & (((frames.can_id >> 16) & 0xFF) == 0xEC) & (frames.data[:, 0] == 32)
+    announced = [int(d[5]) | int(d[6]) << 8 | int(d[7]) << 16 for d in frames.data[cm]]
+    tp = TpReassembler()
+    out = tp.feed(frames)
+    assert len(out) == len(announced) > 0 and tp.finish() == []
+    assert sorted((int(i) >> 8) & 0x3FFFF for i in out.can_id) == sorted(announced)
+    with pytest.raises(SystemExit) as exc:
+        main(["-q", "ingest", str(REAL_TP), "--dbc", str(TP_DBC), "--j1939", "--raw", "-o", str(tmp_path / "raw")])
+    assert exc.value.code == 0
+    ec1 = pq.read_table(tmp_path / "raw" / "EC1.parquet").to_pydict()
+    assert len(ec1["t_ns"]) == announced.count(0xFEE3)
+    assert all(500 < v < 3000 for v in ec1["EngineSpeedAtPoint5"])  # an engine speed, rpm
