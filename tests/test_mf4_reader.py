@@ -130,6 +130,25 @@ def test_an_empty_or_finalised_but_cut_mf4_is_a_clean_exit_3(tmp_path):
         list(open_reader(cut))
 
 
+def test_a_cut_finalised_mf4_on_the_command_line_prints_one_line_no_traceback(tmp_path, capfd):
+    import gc
+
+    from asammdf import MDF
+
+    from vehest_cli.cli import main
+
+    fin = tmp_path / "fin.mf4"
+    MDF(str(FILES[0])).save(str(fin), overwrite=True)
+    cut = tmp_path / "cut.mf4"
+    cut.write_bytes(fin.read_bytes()[: fin.stat().st_size // 2])
+    capfd.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["info", str(cut)])
+    gc.collect()
+    err = capfd.readouterr().err
+    assert exc.value.code == 3 and "asammdf cannot read" in err and "Traceback" not in err
+
+
 @settings(max_examples=15, derandomize=True, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(at=st.floats(0.0, 1.0), width=st.integers(1, 32), mask=st.integers(1, 255))

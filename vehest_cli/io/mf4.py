@@ -19,8 +19,10 @@ the file) is skipped with a warning.
 
 from __future__ import annotations
 
+import gc
 import io
 import logging
+import sys
 from collections.abc import Iterator
 
 import numpy as np
@@ -52,15 +54,29 @@ class Mf4Reader(Reader):
     def _open(self):
         asammdf = _asammdf()
         logging.getLogger("asammdf").setLevel(logging.CRITICAL)
+        # asammdf's half-built MDF4 raises in its __del__ when opening fails, which Python prints
+        # as a traceback on stderr: while opening, such errors from asammdf's objects are dropped
+        previous = sys.unraisablehook
+
+        def quiet(unraisable):
+            if "asammdf" not in getattr(unraisable.object, "__module__", "") + repr(unraisable.object):
+                previous(unraisable)
+
+        sys.unraisablehook = quiet
         try:
-            if self.src.local is not None:
-                return asammdf.MDF(str(self.src.local))
-            with self.src.open() as f:
-                return asammdf.MDF(io.BytesIO(f.read()))
-        except Exception as exc:  # noqa: BLE001 - asammdf raises many types on damaged files
-            what = "cut: a block lies past the end of the file" if "seek" in str(exc) else f"{type(exc).__name__}: {exc}"
-            raise LogFormatError(f"{self.path}: asammdf cannot read this MF4 file ({what}); nothing could be "
-                                 "recovered from it") from None
+            try:
+                if self.src.local is not None:
+                    return asammdf.MDF(str(self.src.local))
+                with self.src.open() as f:
+                    return asammdf.MDF(io.BytesIO(f.read()))
+            except Exception as exc:  # noqa: BLE001 - asammdf raises many types on damaged files
+                what = ("cut: a block lies past the end of the file" if "seek" in str(exc)
+                        else f"{type(exc).__name__}: {exc}")
+            gc.collect()  # the half-built object is garbage now: let it go while errors are quiet
+        finally:
+            sys.unraisablehook = previous
+        raise LogFormatError(f"{self.path}: asammdf cannot read this MF4 file ({what}); nothing could be "
+                             "recovered from it")
 
     def __iter__(self) -> Iterator[FrameBatch]:
         head = self.src.head(16)
