@@ -126,6 +126,8 @@ def wild_time_mcap(blob: bytes, rng) -> bytes:
 
 
 def blf_bomb(blob: bytes) -> bytes:
+    """``blob``'s header and then four containers that claim and inflate to 64 MiB each
+    (also the damage campaign's bomb case)."""
     from vehest_cli.io.blf import CONTAINER, OBJ_BASE
 
     head = struct.unpack_from("<L", blob, 4)[0]

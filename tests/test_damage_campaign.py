@@ -214,20 +214,11 @@ def test_hostile_length_fields_are_clean(name, tmp_path, at, value, wide):
 
 
 def test_a_blf_zip_bomb_container_is_bounded(tmp_path):
-    """Containers that claim 64 MB each and inflate to it (a few hundred KB of file)."""
-    import zlib
+    """Containers that claim 64 MB each and inflate to it (a few hundred KB of file), built by
+    the memory benchmark's own bomb maker."""
+    from benchmarks.bench_damage_memory import blf_bomb
 
-    from vehest_cli.io.blf import CONTAINER, OBJ_BASE
-
-    blf = _logs()["blf"]
-    head_size = struct.unpack_from("<L", blf, 4)[0]
-    zeros = zlib.compress(b"\0" * (64 << 20), 9)
-    obj = b""
-    for _ in range(4):
-        body = CONTAINER.pack(2, 64 << 20) + zeros
-        size = OBJ_BASE.size + len(body)
-        obj += OBJ_BASE.pack(b"LOBJ", 16, 1, size, 10) + body + b"\0" * (size % 4)
-    _case(tmp_path / "bomb.blf", blf[:head_size] + obj, "blf")
+    _case(tmp_path / "bomb.blf", blf_bomb(_logs()["blf"]), "blf")
 
 
 def test_wild_timestamps_in_every_format_are_bounded(tmp_path):

@@ -33,6 +33,12 @@ class State:
     quiet = False
 
 
+def _say_config(path, how: str) -> None:
+    """One line on stderr naming the config a command found (nothing when ``-c`` gave it)."""
+    if not State.quiet and how != "-c" and path is not None:
+        click.echo(f"config: {path} ({how})", err=True)
+
+
 def _load(config: str | None, pipeline: bool = True, near=None):
     """The config for a command (``jobs/configs.py``: ``-c``, ``$VEHEST_CONFIG``, the nearest
     ``vehest.yaml`` to the log, ``./vehest.yaml``, the built-in default), its pipeline parsed
@@ -42,8 +48,7 @@ def _load(config: str | None, pipeline: bool = True, near=None):
     from .jobs.configs import find
 
     path, how = find(config, near if not isinstance(near, str) or "://" not in near else None, builtin=pipeline)
-    if not State.quiet and how != "-c" and path is not None:
-        click.echo(f"config: {path or '(none)'} ({how})", err=True)
+    _say_config(path, how)
     if not pipeline:
         from .config import config_from_dict, load_config
 
@@ -295,8 +300,7 @@ def batch(inputs: tuple[str, ...], config: str | None, out_dir: Path, jobs: int,
     from .jobs.configs import find
 
     path, how = find(config, inputs[0] if "://" not in inputs[0] and not any(c in inputs[0] for c in "*?[") else None)
-    if not State.quiet and how != "-c":
-        click.echo(f"config: {path or '(none)'} ({how})", err=True)
+    _say_config(path, how)
     config = str(path) if path else None
     opts = BatchOptions(jobs, dask, dry_run, vehicle_pattern, overload_kg)
     if dry_run:
