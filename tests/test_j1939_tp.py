@@ -133,3 +133,15 @@ def test_a_real_canedge_log_s_bam_sessions_all_complete(tmp_path):
     ec1 = pq.read_table(tmp_path / "raw" / "EC1.parquet").to_pydict()
     assert len(ec1["t_ns"]) == announced.count(0xFEE3)
     assert all(500 < v < 3000 for v in ec1["EngineSpeedAtPoint5"])  # an engine speed, rpm
+
+
+def test_open_sessions_are_bounded_whatever_a_log_announces():
+    from vehest_cli.io.j1939_tp import MAX_OPEN
+
+    cm = bytes([32, 40, 0, 6, 0xFF, 0xE3, 0xFE, 0])
+    rows = [(k * 1e-4, 7 << 26 | 0xEC << 16 | (k >> 8 & 0xFF) << 8 | (k & 0xFF), cm) for k in range(MAX_OPEN + 1000)]
+    frames = _frames(rows)
+    frames.bus[:] = 1
+    tp = TpReassembler()
+    assert tp.feed(frames) is None
+    assert len(tp.sessions) == MAX_OPEN and tp.counts["invalid"] == 1000

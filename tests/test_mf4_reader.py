@@ -172,3 +172,17 @@ def test_byte_flips_in_a_real_mf4_are_clean(tmp_path, at, width, mask):
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old)
+
+
+def test_a_group_declaring_more_than_the_file_can_hold_is_skipped_with_a_warning(monkeypatch):
+    """The bound on what a group may inflate to (``INFLATE_LIMIT`` x the file): lowered here so
+    the real file's largest group is over it, as a hostile cycle count would be."""
+    from vehest_cli.io import mf4
+
+    path = max(FILES, key=lambda p: p.stat().st_size)
+    monkeypatch.setattr(mf4, "INFLATE_FLOOR", 0)
+    monkeypatch.setattr(mf4, "INFLATE_LIMIT", 0.001)
+    r = open_reader(path)
+    got = FrameBatch.concat(list(r))
+    assert len(got) < len(_asammdf_frames(path)[0])
+    assert any("more than the file can hold" in w for w in r.report.warnings)
