@@ -163,7 +163,7 @@ def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, ra
     cfg = _with_j1939(_load(config, pipeline=False, near=log_file), j1939)
     if rate is not None:  # validated like the file's resample.rate_hz (> 0, at most 100 kHz)
         cfg = cfg.with_overrides({"resample": {"rate_hz": rate}}, source="--rate")
-    if not cfg.sources.dbc and not dbc and not _name(log_file).lower().endswith(".mcap"):
+    if not cfg.sources.dbc and not dbc and not _name(log_file).lower().endswith((".mcap", ".mf4", ".mdf")):
         raise click.UsageError("CAN logs need a DBC: pass --dbc FILE or set sources.dbc in the config")
     if not raw and output.is_dir():
         raise click.UsageError(f"-o {output} is a folder; give a .parquet file (or use --raw for a folder)")

@@ -5,6 +5,7 @@ Layout (``../shared/docs/DESIGN.md`` section 2)::
     vehicle:   vehicle parameters, typed (``vehicles.py``): a preset merged under your values
     sources:   dbc files, MCAP time base, bus filter, J1939 matching
     channels:  canonical name -> {signal: MSG.SIG [, bus: N]} | {topic: /t, field: a.b.z}
+               | {mdf_channel: NAME [, mdf_group: N]}
     resample:  rate_hz, max_gap_s
     pipeline:  ordered steps (used by ``vehest estimate``)
     outputs:   writer options
@@ -45,6 +46,8 @@ class ChannelMap(_Strict):
     bus: int | None = Field(None, ge=0, description="restrict to this bus channel (1-based, as in CANoe)")
     topic: str | None = Field(None, description="MCAP topic")
     field: str | None = Field(None, description="dotted field path inside the topic's message, e.g. linear_acceleration.z")
+    mdf_channel: str | None = Field(None, description="channel name in an MF4 file of decoded signals (CANape, INCA)")
+    mdf_group: int | None = Field(None, ge=0, description="the MF4 data group holding mdf_channel, when several do")
     unit: str | None = Field(None, description="unit of the source; default: the DBC signal's unit, else SI")
     scale: float = 1.0
     offset: float = 0.0
@@ -53,8 +56,11 @@ class ChannelMap(_Strict):
 
     @model_validator(mode="after")
     def _one_source(self) -> "ChannelMap":
-        if (self.signal is None) == (self.topic is None):
-            raise ValueError("give exactly one of 'signal' (DBC MESSAGE.SIGNAL) or 'topic' (+ 'field')")
+        if sum(x is not None for x in (self.signal, self.topic, self.mdf_channel)) != 1:
+            raise ValueError("give exactly one of 'signal' (DBC MESSAGE.SIGNAL), 'topic' (+ 'field') or "
+                             "'mdf_channel' (an MF4 channel name)")
+        if self.mdf_group is not None and self.mdf_channel is None:
+            raise ValueError("'mdf_group' goes with 'mdf_channel'")
         if self.signal is not None and self.signal.count(".") != 1:
             raise ValueError(f"signal must be 'MESSAGE.SIGNAL', got '{self.signal}'")
         if self.topic is not None and not self.field:

@@ -65,6 +65,21 @@ class FrameBatch:
 
 
 @dataclass
+class TopicData:
+    """One source of sampled values: an MCAP topic, or a group of an MF4 file's decoded
+    channels (``schema == "mdf"``; topic ``mdf/<group>``, fields its channel names).
+    ``units``: a field's unit as the file declares it (MF4), when it has one."""
+
+    topic: str
+    schema: str
+    encoding: str
+    t_ns: np.ndarray
+    fields: dict[str, np.ndarray]
+    count: int
+    units: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
 class ReadReport:
     """What a reader saw besides the data frames it yielded."""
 

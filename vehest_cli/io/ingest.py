@@ -77,6 +77,7 @@ class TripBuilder:
         self.by_message: dict[str, list[tuple[str, str, ChannelMap]]] = {}
         self.warnings: list[str] = []
         self.dropped: list[str] = []  # channels with no valid sample, named in the metadata
+        self.mdf_catalog: dict[str, list[str]] = {}  # an MF4 reader's decoded-signal groups: every channel name
         for name, m in config.channels.items():
             if m.signal is not None:
                 msg, sig = m.signal.split(".")
@@ -128,43 +129,89 @@ class TripBuilder:
 
     # -- MCAP topics -------------------------------------------------------------------------
     def add_topics(self, topics: dict) -> None:
-        """One group per topic: all numeric fields, or the mapped ones."""
+        """One group per topic: all numeric fields, or the mapped ones (``topic:`` + ``field:``
+        for MCAP, ``mdf_channel:`` for an MF4 file's decoded signals)."""
         if self.all_signals:
+            mdf_names: dict[str, int] = {}
+            for td in topics.values():
+                if td.schema == "mdf":
+                    for f in td.fields:
+                        mdf_names[f] = mdf_names.get(f, 0) + 1
             for topic, td in sorted(topics.items()):
                 if not td.fields or td.t_ns.size == 0:
                     continue
-                specs = [ChannelSpec(f"{topic}:{f}", "continuous", "", f"{topic}:{f}") for f in td.fields]
-                group = self._group(specs, lambda rows, topic=topic: {f"{topic}:{k}": v for k, v in rows.items()})
+                if td.schema == "mdf":  # MF4 channels by their names, the group added only when two share one
+                    cols = {f: f if mdf_names[f] == 1 else f"{f}@{topic}" for f in td.fields}
+                else:
+                    cols = {f: f"{topic}:{f}" for f in td.fields}
+                specs = [ChannelSpec(c, "continuous", td.units.get(f, ""), f"{topic}:{f}") for f, c in cols.items()]
+                group = self._group(specs, lambda rows, cols=cols: {cols[k]: v for k, v in rows.items()})
                 group.push(td.t_ns, td.fields)
                 self.groups[("topic", topic)] = group
             return
-        by_topic: dict[str, list[tuple[str, ChannelMap]]] = {}
+        by_topic: dict[str, list[tuple[str, str, ChannelMap]]] = {}
         for name, m in self.config.channels.items():
             if m.topic is not None:
-                by_topic.setdefault(m.topic, []).append((name, m))
-        for topic, maps in by_topic.items():
-            td = topics.get(topic)
-            if td is None and not all(m.required for _, m in maps):
-                maps = [(n, m) for n, m in maps if m.required]
-                self.warnings.append(f"topic '{topic}' not in this log; its optional channels are left out")
-                if not maps:
-                    continue
-            if td is None:
-                close = difflib.get_close_matches(topic, list(topics), n=3, cutoff=0.3)
-                hint = (f"; closest topics: {', '.join(close)}" if close
-                        else f"; topics present: {', '.join(sorted(topics)[:12]) or 'none'}")
-                raise MissingChannelError(f"channels.{maps[0][0]}: topic '{topic}' is not in the log{hint}")
-            convs = []
-            for name, m in maps:
+                td = topics.get(m.topic)
+                if td is None:
+                    if not m.required:
+                        self.warnings.append(f"topic '{m.topic}' not in this log; optional channel {name} is left out")
+                        continue
+                    close = difflib.get_close_matches(m.topic, list(topics), n=3, cutoff=0.3)
+                    hint = (f"; closest topics: {', '.join(close)}" if close
+                            else f"; topics present: {', '.join(sorted(topics)[:12]) or 'none'}")
+                    raise MissingChannelError(f"channels.{name}: topic '{m.topic}' is not in the log{hint}")
                 if m.field not in td.fields:
                     close = difflib.get_close_matches(m.field, list(td.fields), n=3, cutoff=0.3)
                     hint = f"; closest fields: {', '.join(close)}" if close else ""
-                    raise MissingChannelError(f"channels.{name}: topic '{topic}' has no field '{m.field}'{hint}")
-                convs.append((name, m.field, conversion(m, "", name)))
+                    raise MissingChannelError(f"channels.{name}: topic '{m.topic}' has no field '{m.field}'{hint}")
+                by_topic.setdefault(m.topic, []).append((name, m.field, m))
+            elif m.mdf_channel is not None:
+                found = self._mdf_source(name, m, topics)
+                if found is not None:
+                    by_topic.setdefault(found[0], []).append((name, found[1], m))
+        for topic, maps in by_topic.items():
+            td = topics[topic]
+            convs = [(name, f, conversion(m, td.units.get(f, ""), name)) for name, f, m in maps]
             specs = [ChannelSpec(n, CANONICAL[n].kind, CANONICAL[n].unit, f"{topic}:{f}") for n, f, _ in convs]
             group = self._group(specs, lambda rows, convs=convs: {n: conv(rows[f]) for n, f, conv in convs})
             group.push(td.t_ns, {f: td.fields[f] for _, f, _ in convs})
             self.groups[("topic", topic)] = group
+
+    def _mdf_source(self, name: str, m: ChannelMap, topics: dict) -> tuple[str, str] | None:
+        """The (group topic, channel) an ``mdf_channel:`` mapping names: the channel's full name,
+        or its name before a CANape ``\\`` source suffix; ``mdf_group`` picks among groups, else
+        the group sampling it fastest is taken, and the others are named in a warning."""
+        mdf = {t: td for t, td in topics.items() if td.schema == "mdf"}
+        found = [(t, f) for t, td in sorted(mdf.items()) for f in td.fields
+                 if f == m.mdf_channel or f.split("\\")[0] == m.mdf_channel]
+        if m.mdf_group is not None:
+            found = [(t, f) for t, f in found if t == f"mdf/{m.mdf_group}"]
+        if not found:
+            where = f" in group {m.mdf_group}" if m.mdf_group is not None else ""
+            if not m.required:
+                self.warnings.append(f"MF4 channel '{m.mdf_channel}'{where} not in this log; optional channel "
+                                     f"{name} is left out")
+                return None
+            every = sorted({f for names in self.mdf_catalog.values() for f in names})
+            if not every:
+                raise MissingChannelError(f"channels.{name}: mdf_channel '{m.mdf_channel}' needs an MF4 file of "
+                                          "decoded signals; this log has none (a bus log: map DBC signals instead)")
+            close = difflib.get_close_matches(m.mdf_channel, every, n=3, cutoff=0.3)
+            hint = f"; closest: {', '.join(close)}" if close else f"; channels present: {', '.join(every[:12])}"
+            raise MissingChannelError(f"channels.{name}: the MF4 file has no channel '{m.mdf_channel}'{where}{hint}")
+
+        def rate(t: str) -> float:
+            ts = mdf[t].t_ns
+            return (ts.size - 1) / ((ts[-1] - ts[0]) / 1e9) if ts.size > 1 and ts[-1] > ts[0] else 0.0
+
+        best = max(found, key=lambda tf: rate(tf[0]))
+        if len(found) > 1:
+            others = ", ".join(f"{t.split('/')[1]} ({rate(t):.3g} Hz)" for t, _ in found if (t, _) != best)
+            self.warnings.append(f"channels.{name}: MF4 channel '{m.mdf_channel}' is in several groups; took group "
+                                 f"{best[0].split('/')[1]} ({rate(best[0]):.3g} Hz), not {others}; set mdf_group: N "
+                                 "to choose")
+        return best
 
     # -- the table -----------------------------------------------------------------------------
     MOSTLY_MISSING = 0.5  # a channel missing on more of the grid than this is named in the warnings
@@ -280,14 +327,22 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
                        all_fields=all_signals)
     rep = content.report
     columns, stats, n = {}, {}, 0
+    builder.mdf_catalog = getattr(content.reader, "mdf_catalog", {})
     if builder.grid is not None:
         builder.add_topics(content.topics)
         columns, stats, n = builder.finish()
+    elif not all_signals:  # nothing read: a required mdf_channel the file lacks is named, with the closest
+        for name, m in config.channels.items():
+            if m.mdf_channel is not None:
+                builder._mdf_source(name, m, {})
     columns, stats, missing_warnings = builder.check_columns(columns, stats)
     if not columns:
         d = content.decoder
         if d is not None and rep.data_frames and d.frames_decoded == 0 and not content.topics:
             raise ConfigError(no_match_message(path, d))  # frames there, none the DBC knows: not damage
+        if d is None and rep.data_frames and not content.topics:
+            raise ConfigError(f"{path}: {rep.data_frames} CAN frames and no DBC to decode them: pass --dbc FILE or "
+                              "set sources.dbc in the config")
         if rep.truncated:
             raise LogFormatError(f"{path}: damaged before any usable data: {'; '.join(rep.warnings)}")
         what = "no data frames" if rep.data_frames == 0 and not content.topics else "nothing the DBC/mapping decodes"

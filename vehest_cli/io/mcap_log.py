@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import LogFormatError
 from .cdr_columns import decode_blocks, plausible
-from .frames import FrameBatch
+from .frames import FrameBatch, TopicData
 from .mcap_chunks import ChunkError, chunk_contents, top_records
 from .reader import Reader, ReaderOptions
 from .sources import Source
@@ -39,16 +39,6 @@ log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"
 RECORD_LIMIT = 256 * 1024 * 1024  # bound on a record's claimed size (crafted files)
 CAN_SCHEMAS = {"can_msgs/msg/Frame", "can_msgs/Frame", "vehest.CanFrame", "foxglove_can/CanFrame"}
-
-
-@dataclass
-class TopicData:
-    topic: str
-    schema: str
-    encoding: str
-    t_ns: np.ndarray
-    fields: dict[str, np.ndarray]
-    count: int
 
 
 @dataclass

@@ -9,6 +9,11 @@ read field by field with asammdf (``MDF.get(name, group, index)``: numpy arrays)
 ns) plus the records' float seconds.  Groups are merged in time order (stable), since several
 groups interleave in time.
 
+Files of decoded signals (CANape, INCA and other measurement tools write MDF this way): each
+group with a time master and no bus-logging channel becomes a topic ``mdf/<group>`` whose
+fields are its channels' physical values (asammdf applies the file's conversions), with the
+units the file declares; ``channels:`` maps them with ``{mdf_channel: NAME}``.
+
 Counted, not decoded: error and remote frames (as in BLF) and LIN frames (a warning says how
 many).  Damage: an unfinalised file (``UnFinMF``: the logger lost power or the card was pulled)
 is read as far as asammdf recovers it, with a warning; a file asammdf cannot open at all is
@@ -28,11 +33,12 @@ from collections.abc import Iterator
 import numpy as np
 
 from ..errors import LogFormatError
-from .frames import FrameBatch
+from .frames import FrameBatch, TopicData
 from .reader import Reader
 
 INFLATE_LIMIT = 200  # records may be deflated (DZ blocks); CAN data compresses 5-10x, not 200x
 INFLATE_FLOOR = 256 << 20
+BUS_GROUPS = ("CAN_DataFrame", "CAN_ErrorFrame", "CAN_RemoteFrame", "LIN_Frame")
 
 
 def _asammdf():
@@ -46,6 +52,12 @@ def _asammdf():
 class Mf4Reader(Reader):
     format = "mf4"
     suffixes = (".mf4", ".mdf")
+
+    def __init__(self, source, options=None):
+        super().__init__(source, options)
+        self._mdf = None
+        self.channel_counts: dict[str, int] = {}  # decoded-signal topics (as the MCAP reader's)
+        self.mdf_catalog: dict[str, list[str]] = {}  # decoded-signal group topic -> every channel name, read or not
 
     @staticmethod
     def sniff(head: bytes) -> bool:
@@ -78,29 +90,105 @@ class Mf4Reader(Reader):
         raise LogFormatError(f"{self.path}: asammdf cannot read this MF4 file ({what}); nothing could be "
                              "recovered from it")
 
-    def __iter__(self) -> Iterator[FrameBatch]:
+    def prepare(self, progress=None) -> int | None:
+        """Open the file; read its decoded-signal groups (if any) into ``topics``, one per
+        group (``mdf/<group>``, fields its channel names).  Their earliest time [ns], or
+        ``None`` for a bus log, whose frames are then streamed by ``__iter__``."""
+        if self._mdf is None:
+            self._mdf = self._open()
+            self._read_signals(self._mdf)
+        firsts = [int(td.t_ns.min()) for td in self.topics.values() if td.t_ns.size]
+        return min(firsts) if firsts else None
+
+    def _limit(self) -> int:
+        return max(INFLATE_FLOOR, INFLATE_LIMIT * max(self.bytes_total or 0, 1))
+
+    def _kind(self, group) -> str | None:
+        names = {ch.name for ch in group.channels}
+        return next((k for k in BUS_GROUPS if k in names), None)
+
+    def _read_signals(self, mdf) -> None:
+        """Decoded signals (CANape, INCA, any MDF of measured values): each group with a
+        master (time) channel and no bus-logging channel becomes a topic of physical values
+        (asammdf applies the file's conversions).  ``options.mdf_channels`` limits what is
+        read (names, or the part before a CANape ``\\`` source suffix); channels that are
+        not numbers (texts, arrays) are left out, and named when asked for."""
         head = self.src.head(16)
-        mdf = self._open()
+        if head.startswith(b"UnFinMF"):
+            self.report.truncated = True
+            self.report.warnings.append(f"{self.path.name}: an unfinalised MF4 (the logger did not close it: "
+                                        "power lost or card pulled?); read as far as its records go")
+        start = mdf.start_time
+        self.report.start_ns = int(start.timestamp() * 1_000_000) * 1000 if start is not None else 0
+        wanted = self.options.mdf_channels
+        masters = getattr(mdf, "masters_db", {})
+        for gi, group in enumerate(mdf.groups):
+            n = int(group.channel_group.cycles_nr)
+            if n == 0 or self._kind(group) is not None or gi not in masters:
+                continue
+            self.mdf_catalog[f"mdf/{gi}"] = [ch.name for i, ch in enumerate(group.channels) if i != masters[gi]]
+            picks = [(i, ch.name) for i, ch in enumerate(group.channels)
+                     if i != masters[gi] and (wanted is None or ch.name in wanted or ch.name.split("\\")[0] in wanted)]
+            if not picks:
+                continue
+            if n * max(int(group.channel_group.samples_byte_nr), 1) > self._limit():
+                self.report.warnings.append(f"{self.path.name}: group {gi} declares {n} records, more than the file "
+                                            "can hold; skipped (damaged?)")
+                continue
+            fields, units, t, skipped = {}, {}, None, []
+            for i, name in picks:
+                try:
+                    sig = mdf.get(name, group=gi, index=i)
+                except Exception as exc:  # noqa: BLE001 - one damaged channel: say so, keep the rest
+                    self.report.warnings.append(f"{self.path.name}: group {gi} channel {name} unreadable "
+                                                f"({type(exc).__name__}: {exc}); skipped")
+                    continue
+                values = np.asarray(sig.samples)
+                if values.ndim != 1 or values.dtype.kind not in "biuf":
+                    skipped.append(name)
+                    continue
+                if t is None:
+                    t = np.asarray(sig.timestamps, np.float64)
+                if values.size != t.size or name in fields:
+                    skipped.append(name)
+                    continue
+                fields[name] = values.astype(np.float64)
+                if sig.unit:
+                    units[name] = str(sig.unit)
+            if skipped and wanted is not None:
+                self.report.warnings.append(f"{self.path.name}: group {gi}: channels {', '.join(skipped[:10])} are "
+                                            "not numbers (text or arrays) and were left out")
+            if not fields:
+                continue
+            ok = np.isfinite(t)
+            if not ok.all():
+                self.report.warnings.append(f"{self.path.name}: group {gi}: {int((~ok).sum())} samples without a "
+                                            "valid time; skipped")
+                t = t[ok]
+                fields = {k: v[ok] for k, v in fields.items()}
+            topic = f"mdf/{gi}"
+            t_ns = self.report.start_ns + np.round(t * 1e9).astype(np.int64)
+            self.topics[topic] = TopicData(topic, "mdf", str(group.channel_group.acq_name or ""), t_ns, fields,
+                                           int(t_ns.size), units)
+            self.channel_counts[topic] = int(t_ns.size)
+
+    def __iter__(self) -> Iterator[FrameBatch]:
+        if self._mdf is None:
+            self.prepare()
+        mdf, self._mdf = self._mdf, None
         try:
-            if head.startswith(b"UnFinMF"):
-                self.report.truncated = True
-                self.report.warnings.append(f"{self.path.name}: an unfinalised MF4 (the logger did not close it: "
-                                            "power lost or card pulled?); read as far as its records go")
-            start = mdf.start_time
-            self.report.start_ns = int(start.timestamp() * 1_000_000) * 1000 if start is not None else 0
-            limit = max(INFLATE_FLOOR, INFLATE_LIMIT * max(self.bytes_total or 0, 1))
+            limit = self._limit()
             batches = []
             lin = 0
             for gi, group in enumerate(mdf.groups):
                 cg = group.channel_group
-                names = {ch.name for ch in group.channels}
                 n = int(cg.cycles_nr)
                 if n == 0:
                     continue
-                kind = next((k for k in ("CAN_DataFrame", "CAN_ErrorFrame", "CAN_RemoteFrame", "LIN_Frame")
-                             if k in names), None)
+                kind = self._kind(group)
                 if kind is None:
-                    self.report.other_objects += n
+                    if f"mdf/{gi}" not in self.topics:
+                        self.report.other_objects += n
                     continue
                 if n * max(int(cg.samples_byte_nr), 1) > limit:
                     self.report.warnings.append(f"{self.path.name}: group {gi} ({kind}) declares {n} records, more "

@@ -66,8 +66,9 @@ def read_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress:
     for m in config.channels.values():
         if m.topic is not None:
             fields.setdefault(m.topic, set()).add(m.field)
+    mdf = None if all_fields else frozenset(m.mdf_channel for m in config.channels.values() if m.mdf_channel)
     reader = open_reader(path, ReaderOptions(time_base=config.sources.mcap_time,
-                                             fields=fields if not all_fields else None))
+                                             fields=fields if not all_fields else None, mdf_channels=mdf))
     total = reader.bytes_total
     whole = reader.prepare(progress) is not None  # whole-file formats read now
     t0 = _guard_topics(reader) if whole else None

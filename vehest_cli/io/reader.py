@@ -33,11 +33,13 @@ class ReaderOptions:
 
     ``time_base``: MCAP ``log_time`` or ``header`` stamps; ``topics``: MCAP topics to decode
     (``None``: all); ``fields``: per topic, the only field paths needed (JSON topics then parse
-    only those)."""
+    only those); ``mdf_channels``: the only decoded-signal channels an MF4 reader reads
+    (``None``: all of them)."""
 
     time_base: str = "log_time"
     topics: frozenset[str] | None = None
     fields: dict[str, set[str]] | None = None
+    mdf_channels: frozenset[str] | None = None
 
 
 class Reader:

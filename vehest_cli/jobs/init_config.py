@@ -9,7 +9,9 @@ What it maps:
 * DBC signals of the messages the log actually carries, by name (J1939 names such as
   ``CCVS1.WheelBasedVehicleSpeed`` and ``EEC1.EngineSpeed``, and the common spellings of
   speed, engine speed, gear, brake, steering angle, wheel speeds, torque), each with its
-  message's rate in the log.
+  message's rate in the log;
+* MF4 files of decoded signals (CANape, INCA): the same name patterns on ``group.channel``
+  (the group's acquisition name, the channel name before its ``\\`` source suffix).
 
 Everything it could not map is listed in comments, with the canonical channels still to
 fill in; the file is valid as written (``tests/test_init_config.py`` loads and runs it).
@@ -59,7 +61,23 @@ def suggest(info: dict, dbc_signals: dict[str, list[str]]) -> tuple[dict[str, tu
     signals of the messages the log carries (``message -> [signal, ...]``)."""
     chosen: dict[str, tuple[dict, str]] = {}
     notes = []
+    mdf = [t for t in info.get("topics", []) if t.get("schema") == "mdf"]
+    for ch, patterns in SIGNALS.items():  # MF4 decoded signals: the same name patterns, group.channel
+        for pat in patterns:
+            hit = next(((t, f) for t in mdf for f in t.get("field_names") or []
+                        if re.search(pat, f"{t.get('encoding') or 'group'}.{f.split(chr(92))[0]}", re.IGNORECASE)),
+                       None)
+            if hit:
+                t, f = hit
+                chosen[ch] = ({"mdf_channel": f, "mdf_group": int(t["topic"].split("/")[1])},
+                              f"MF4 group {t['topic'].split('/')[1]} at {t['rate_hz']:g} Hz")
+                break
     for t in info.get("topics", []):
+        if t.get("schema") == "mdf":
+            names = t.get("field_names") or []
+            notes.append(f"MF4 group {t['topic'].split('/')[1]} ({t.get('encoding') or 'no name'}, {t['rate_hz']:g} "
+                         "Hz): " + ", ".join(names[:12]) + (" ..." if len(names) > 12 else ""))
+            continue
         m = ROS2.get(t.get("schema") or "")
         if t.get("schema") == "can_msgs/msg/Frame":
             notes.append(f"topic {t['topic']} carries CAN frames: its signals come from the DBC")
@@ -99,10 +117,10 @@ def render(log: str, info: dict, dbc: list[Path], chosen: dict, notes: list[str]
     if not chosen:
         lines.append("  {}                 # nothing recognised: map channels by hand (see the comments below)")
     for ch, (m, why) in chosen.items():
-        body = ", ".join(f"{k}: {_q(v)}" for k, v in m.items())
+        body = ", ".join(f"{k}: {v if isinstance(v, int) else _q(v)}" for k, v in m.items())
         lines.append(f"  {ch}: {{{body}, required: false}}    # {why} (to {CANONICAL[ch].unit})")
     missing = [c for c in CANONICAL if c not in chosen]
-    lines += ["", "# not mapped (add `NAME: {signal: MESSAGE.SIGNAL}` or `{topic: /t, field: a.b}`):",
+    lines += ["", "# not mapped (add `NAME: {signal: MESSAGE.SIGNAL}`, `{topic: /t, field: a.b}` or `{mdf_channel: C}`):",
               "#   " + ", ".join(missing)]
     for n in notes:
         lines.append(f"# {n}")

@@ -72,6 +72,37 @@ def write_trc(frames: DemoFrames, path: Path, start_s: float = START_UNIX_S) -> 
                 w.on_message_received(m)
 
 
+def write_mf4_signals(frames: DemoFrames, path: Path, dbc: Path, start_s: float = START_UNIX_S,
+                      source: str = "CAN1") -> None:
+    """An MF4 of decoded signals, as a measurement tool (Vector CANape, ETAS INCA) records a
+    bus: each DBC message one data group (its raster) with its own time master, each signal a
+    channel ``SIGNAL\\SOURCE`` (CANape's device suffix) in the DBC's unit.  Frames are decoded
+    by cantools and written by asammdf, no vehest code in between."""
+    import cantools
+    from asammdf import MDF, Signal
+
+    db = cantools.database.load_file(str(dbc))
+    by_id = {(m.frame_id, m.is_extended_frame): m for m in db.messages}
+    rows: dict[str, tuple[list, list]] = {}
+    for t, fid, ext, d in zip(frames.t_ns.tolist(), frames.can_id.tolist(), frames.extended.tolist(), frames.data):
+        msg = by_id.get((fid, ext))
+        if msg is None:
+            continue
+        times, values = rows.setdefault(msg.name, ([], []))
+        times.append(t / 1e9)
+        values.append(msg.decode(bytes(d), decode_choices=False, scaling=True))
+    mdf = MDF(version="4.10")
+    mdf.header.start_time = datetime.fromtimestamp(start_s, tz=timezone.utc)
+    for name, (times, values) in rows.items():
+        msg = db.get_message_by_name(name)
+        t = np.asarray(times)
+        sigs = [Signal(np.asarray([v.get(s.name, np.nan) for v in values], np.float64), t,
+                       name=f"{s.name}\\{source}", unit=s.unit or "") for s in msg.signals]
+        mdf.append(sigs, acq_name=name, comment=f"raster of {name}")
+    mdf.save(str(path), overwrite=True)
+    mdf.close()
+
+
 def _imu_rows(frames: DemoFrames, imu_hz: float):
     """(time s, ax, ay, az, wx, wy, wz) rows of the IMU topic: the simulated IMU when the
     frames carry one (``truth["imu"]``), else a synthetic signal (demo bus)."""
