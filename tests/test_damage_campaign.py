@@ -51,7 +51,7 @@ def _logs() -> dict[str, bytes]:
     from vehest_cli.sim.demo_bus import demo_frames
     from vehest_cli.sim.writers import write_asc, write_blf, write_candump, write_mcap, write_mcap_ros2, write_trc
 
-    frames = demo_frames(duration_s=10.0, seed=7)
+    frames = demo_frames(duration_s=5.0, seed=7)  # 5 s: damage is placed by fraction, the size does not matter
     out = {}
     with tempfile.TemporaryDirectory() as d:
         for name, write in (("blf", write_blf), ("asc", write_asc), ("mcap_json", write_mcap),

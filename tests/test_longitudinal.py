@@ -327,7 +327,7 @@ def test_calibrate_then_estimate_with_the_model(tmp_path, capsys):
 
     logs, rows = [], ["file,total_mass_kg"]
     for seed, payload in ((11, 90.0), (12, 250.0), (13, 375.0)):
-        log, _, truth, _ = _simulate(tmp_path, payload, seed, gain=0.04)
+        log, _, truth, _ = _simulate(tmp_path, payload, seed, gain=0.04, length_scale=0.5)
         logs.append(log)
         rows.append(f"{log.name},{truth['masses']['total_kg']}")
     (tmp_path / "masses.csv").write_text("\n".join(rows) + "\n")
@@ -343,7 +343,7 @@ def test_calibrate_then_estimate_with_the_model(tmp_path, capsys):
     cfg["sources"]["dbc"] = [str(REPO / "configs" / "vehest_demo.dbc")]
     cfg["pipeline"] = [{"estimator": "longitudinal", "model": str(tmp_path / "model")}]
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
-    log, _, truth, _ = _simulate(tmp_path, 200.0, 14, gain=0.04)
+    log, _, truth, _ = _simulate(tmp_path, 200.0, 14, gain=0.04, length_scale=0.5)
     capsys.readouterr()
     with pytest.raises(SystemExit) as exc:
         main(["estimate", str(log), "-c", str(tmp_path / "c.yaml"), "-o", str(tmp_path / "out"), "--json"])

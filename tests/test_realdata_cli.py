@@ -158,14 +158,23 @@ def test_an_mcap_through_info_and_ingest_matches_the_mcap_library(path, tmp_path
 def test_batch_over_every_folder_accounts_for_every_file(tmp_path, capsys):
     import pandas as pd
 
-    code, out, err = _run(capsys, "batch", REALDATA, "-c", REPO / "configs" / "default.yaml", "-o", tmp_path / "out",
-                          "-j", "2")
-    assert code == 1, err  # the demo DBC decodes none of these buses: failed trips, each with its reason
+    dbc = REALDATA / "css-electronics" / "dbc_files" / "CSS-Electronics-SAE-J1939-DEMO.dbc"
+    if not dbc.is_file():
+        pytest.skip(f"{dbc} is not on this machine")
+    cfg = tmp_path / "vehest.yaml"  # the J1939 demo DBC: one CANedge truck decodes, the other buses do not
+    cfg.write_text(f"vehicle: {{preset: light_truck}}\nsources:\n  dbc: ['{dbc}']\nchannels:\n"
+                   "  speed: {signal: CCVS1.WheelBasedVehicleSpeed, required: false}\n"
+                   "  engine_speed: {signal: EEC1.EngineSpeed, required: false}\n"
+                   "pipeline:\n  - longitudinal: {optional: true}\n")
+    code, out, err = _run(capsys, "batch", REALDATA, "-c", cfg, "-o", tmp_path / "out", "-j", "2")
+    assert code == 1, err  # trips whose bus the DBC does not decode failed, each with its reason
     fleet = pd.read_parquet(tmp_path / "out" / "fleet.parquet")
     logs = [p for p in LOGS if p.is_relative_to(REALDATA)]
     tried = fleet[fleet["status"] != "unsupported"]
     assert len(tried) == len(logs)
-    assert tried["status"].isin(["done", "failed"]).all()
+    assert tried["status"].isin(["ok", "failed"]).all()
+    ok = tried.loc[tried["status"] == "ok", "source"].tolist()
+    assert any("FCBF0606" in s for s in ok) and all("css-electronics" in s for s in ok)
     assert (tried.loc[tried["status"] == "failed", "error"].str.len() > 0).all()
     others = [p for p in REALDATA.rglob("*") if p.is_file() and p not in logs]
     assert (fleet["status"] == "unsupported").sum() == len(others)
