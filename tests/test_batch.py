@@ -36,13 +36,14 @@ def _fleet(tmp_path, n_good: int = 2):
 
 
 def _strict_config(tmp_path):
-    """The default config with the suspension accelerometers required (no terrain: faster)."""
+    """The default config with the suspension accelerometers required, and three quick steps:
+    these tests are of the batch's bookkeeping, the estimators have their own."""
     import yaml
 
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
     cfg["sources"]["dbc"] = [str(REPO / "configs" / "vehest_demo.dbc")]
     cfg["channels"]["accel_z_body"]["required"] = True
-    cfg["pipeline"] = [p for p in cfg["pipeline"] if "terrain" not in p]
+    cfg["pipeline"] = [p for p in cfg["pipeline"] if next(iter(p)) in ("prefilter", "rls", "ekf", "fusion")]
     p = tmp_path / "strict.yaml"
     p.write_text(yaml.safe_dump(cfg))
     return p
