@@ -20,6 +20,20 @@ def realdata(*parts: str) -> Path:
     return p
 
 
+def run_cli(capsys, *args) -> tuple[int, str, str]:
+    """``vehest -q ARGS`` in this process: (exit code, stdout, stderr)."""
+    from vehest_cli.cli import main
+
+    capsys.readouterr()
+    try:
+        main(["-q", *map(str, args)])
+        code = 0
+    except SystemExit as exc:
+        code = exc.code or 0
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
 @pytest.fixture(scope="session")
 def demo_frames():
     from vehest_cli.sim.demo_bus import demo_frames as make

@@ -14,13 +14,12 @@ import pytest
 import yaml
 from asammdf import MDF, Signal
 
-from vehest_cli.cli import main
 from vehest_cli.config import Config, load_config
 from vehest_cli.errors import ConfigError, MissingChannelError
 from vehest_cli.io.ingest import ingest_log
 from vehest_cli.sim.writers import write_blf, write_mf4_signals
 
-from .conftest import DEFAULT_CONFIG, DEMO_DBC
+from .conftest import DEFAULT_CONFIG, DEMO_DBC, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -117,22 +116,11 @@ def test_a_mapping_gives_exactly_one_source():
         Config.model_validate({"channels": {"speed": {"signal": "A.B", "mdf_group": 2}}})
 
 
-def _main(capsys, *args) -> tuple[int, str, str]:
-    capsys.readouterr()
-    try:
-        main(["-q", *map(str, args)])
-        code = 0
-    except SystemExit as exc:
-        code = exc.code or 0
-    out = capsys.readouterr()
-    return code, out.out, out.err
-
-
 def test_cli_ingest_and_info_need_no_dbc_for_decoded_signals(signal_mf4, tmp_path, capsys):
-    code, out, err = _main(capsys, "ingest", signal_mf4 / "canape.mf4", "-o", tmp_path / "t.parquet", "--json")
+    code, out, err = run_cli(capsys, "ingest", signal_mf4 / "canape.mf4", "-o", tmp_path / "t.parquet", "--json")
     assert code == 0, err
     assert "VehSpeed\\CAN1" in json.loads(out)["channels"]
-    code, out, err = _main(capsys, "info", signal_mf4 / "canape.mf4", "--json")
+    code, out, err = run_cli(capsys, "info", signal_mf4 / "canape.mf4", "--json")
     assert code == 0, err
     info = json.loads(out)
     topics = {t["topic"]: t for t in info["topics"]}
@@ -143,13 +131,13 @@ def test_cli_ingest_and_info_need_no_dbc_for_decoded_signals(signal_mf4, tmp_pat
 def test_a_bus_mf4_without_a_dbc_is_exit_2(demo_logs, tmp_path, capsys):
     with pytest.raises(ConfigError, match="no DBC"):
         ingest_log(demo_logs["mf4"], Config())
-    code, _, err = _main(capsys, "ingest", demo_logs["mf4"], "-o", tmp_path / "t.parquet")
+    code, _, err = run_cli(capsys, "ingest", demo_logs["mf4"], "-o", tmp_path / "t.parquet")
     assert code == 2 and "--dbc" in err and "Traceback" not in err
     assert not (tmp_path / "t.parquet").exists()
 
 
 def test_init_config_maps_decoded_signals_as_the_hand_written_config_does(signal_mf4, tmp_path, capsys):
-    code, text, err = _main(capsys, "init-config", signal_mf4 / "canape.mf4")
+    code, text, err = run_cli(capsys, "init-config", signal_mf4 / "canape.mf4")
     assert code == 0, err
     got = yaml.safe_load(text)["channels"]
     want = yaml.safe_load(DEFAULT_CONFIG.read_text())["channels"]

@@ -23,9 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vehest_cli.cli import main
-
-from .conftest import REALDATA, REPO
+from .conftest import REALDATA, REPO, run_cli
 
 CAN_SUFFIXES = (".blf", ".asc", ".asc.gz", ".trc", ".log", ".mf4")
 LOGS = sorted(
@@ -36,17 +34,6 @@ LOGS = sorted(
 
 def _id(p: Path) -> str:
     return str(p.relative_to(REALDATA if p.is_relative_to(REALDATA) else REPO))
-
-
-def _run(capsys, *args) -> tuple[int, str, str]:
-    capsys.readouterr()
-    try:
-        main(["-q", *map(str, args)])
-        code = 0
-    except SystemExit as exc:
-        code = exc.code or 0
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def _reference_frames(path: Path) -> list[tuple[float, int, bool, bytes]]:
@@ -98,7 +85,7 @@ def _dbc_for(ident: int, extended: bool, path: Path) -> Path:
 @pytest.mark.parametrize("path", [p for p in LOGS if not p.name.lower().endswith(".mcap")], ids=_id)
 def test_a_can_log_through_info_and_ingest_matches_the_reference(path, tmp_path, capsys):
     ref = _reference_frames(path)
-    code, out, err = _run(capsys, "info", path, "--json")
+    code, out, err = run_cli(capsys, "info", path, "--json")
     assert code == 0, err
     info = json.loads(out)
     assert info["data_frames"] == len(ref)
@@ -110,7 +97,7 @@ def test_a_can_log_through_info_and_ingest_matches_the_reference(path, tmp_path,
     (ident, ext), _ = ids.most_common(1)[0]
     want = [(t, d[0]) for t, i, e, d in ref if i == ident and e == ext and d]
     dbc = _dbc_for(ident, ext, tmp_path / "ref.dbc")
-    code, out, err = _run(capsys, "ingest", path, "--dbc", dbc, "--raw", "-o", tmp_path / "raw", "--json", "--no-j1939")
+    code, out, err = run_cli(capsys, "ingest", path, "--dbc", dbc, "--raw", "-o", tmp_path / "raw", "--json", "--no-j1939")
     assert code == 0, err
     import pandas as pd
 
@@ -125,7 +112,7 @@ def test_a_can_log_through_info_and_ingest_matches_the_reference(path, tmp_path,
     rel_ref = t_ref[order] - t_ref[order][0]
     assert np.abs(rel_got - rel_ref).max() < 2e-6
     # the table: one column, the same values where the grid has them
-    code, out, err = _run(capsys, "ingest", path, "--dbc", dbc, "-o", tmp_path / "t.parquet", "--json", "--no-j1939")
+    code, out, err = run_cli(capsys, "ingest", path, "--dbc", dbc, "-o", tmp_path / "t.parquet", "--json", "--no-j1939")
     assert code == 0, err
     assert json.loads(out)["channels"] and json.loads(out)["rows"] > 0
 
@@ -137,14 +124,14 @@ def test_an_mcap_through_info_and_ingest_matches_the_mcap_library(path, tmp_path
 
     with open(path, "rb") as f:
         counts = Counter(ch.topic for _, ch, _ in make_reader(f).iter_messages())
-    code, out, err = _run(capsys, "info", path, "--json")
+    code, out, err = run_cli(capsys, "info", path, "--json")
     assert code == 0, err
     info = json.loads(out)
     listed = {t["topic"]: t["count"] for t in info["topics"]}
     assert {k: v for k, v in listed.items() if v} == dict(counts)
     can_topics = [t for t in info["topics"] if t["schema"] in ("can_msgs/msg/Frame", "vehest.CanFrame")]
     dbc = [] if not can_topics else ["--dbc", REPO / "configs" / "vehest_demo.dbc"]
-    code, out, err = _run(capsys, "ingest", path, *dbc, "-o", tmp_path / "t.parquet", "--json")
+    code, out, err = run_cli(capsys, "ingest", path, *dbc, "-o", tmp_path / "t.parquet", "--json")
     numeric = any(t["fields"] and t["count"] for t in info["topics"])
     if numeric or info["data_frames"]:
         assert code == 0, err
@@ -166,7 +153,7 @@ def test_batch_over_every_folder_accounts_for_every_file(tmp_path, capsys):
                    "  speed: {signal: CCVS1.WheelBasedVehicleSpeed, required: false}\n"
                    "  engine_speed: {signal: EEC1.EngineSpeed, required: false}\n"
                    "pipeline:\n  - longitudinal: {optional: true}\n")
-    code, out, err = _run(capsys, "batch", REALDATA, "-c", cfg, "-o", tmp_path / "out", "-j", "2")
+    code, out, err = run_cli(capsys, "batch", REALDATA, "-c", cfg, "-o", tmp_path / "out", "-j", "2")
     assert code == 1, err  # trips whose bus the DBC does not decode failed, each with its reason
     fleet = pd.read_parquet(tmp_path / "out" / "fleet.parquet")
     logs = [p for p in LOGS if p.is_relative_to(REALDATA)]
