@@ -101,3 +101,52 @@ def test_a_dbc_that_matches_nothing_is_exit_2_with_the_ids_on_both_sides(tmp_pat
     err = capsys.readouterr().err
     assert exc.value.code == 2 and "Traceback" not in err
     assert "0xCF00400" in err and "0x18F00417" in err and "0xCF004FE" in err and "--j1939" in err
+
+
+def _two_senders(path):
+    """EEC1 every 10 ms from the engine (SA 0, 800 -> 1795 rpm) and every 20 ms from a second
+    sender (SA 0x17, a constant 1500 rpm): one parameter group, two ECUs."""
+    lines = []
+    for k in range(200):
+        for sa, rpm in ((0x00, 800 + 5 * k), (0x17, 1500)):
+            if sa == 0x17 and k % 2:
+                continue
+            data = bytes([0xF0, 0x7D, 0x7D]) + int(rpm / 0.125).to_bytes(2, "little") + bytes([0x00, 0xF0, 0x7D])
+            lines.append(f"({1700000000 + k * 0.01 + sa * 1e-5:.6f}) can0 {0x0CF00400 | sa:08X}#{data.hex().upper()}")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_one_parameter_group_from_two_senders_is_never_interleaved(tmp_path, capsys):
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from vehest_cli.config import Config
+    from vehest_cli.errors import ConfigError
+    from vehest_cli.io.ingest import ingest_log
+
+    from .conftest import run_cli
+
+    _two_senders(tmp_path / "truck.log")
+    dbc = tmp_path / "j.dbc"
+    dbc.write_text(J1939_DBC)
+    trip = ingest_log(tmp_path / "truck.log", Config.model_validate({"sources": {"dbc": [str(dbc)]}}))
+    assert {"EEC1.EngineSpeed@sa0", "EEC1.EngineSpeed@sa23"} <= set(trip.channels)
+    assert np.nanmax(np.abs(trip.columns["EEC1.EngineSpeed@sa23"] - 1500)) < 1e-9
+    t = trip.columns["t"]
+    sa0 = trip.columns["EEC1.EngineSpeed@sa0"]
+    ok = np.isfinite(sa0)
+    np.testing.assert_allclose(sa0[ok], 800 + 500 * t[ok], atol=1e-6)  # the engine's ramp, no 1500 in it
+
+    mapped = {"sources": {"dbc": [str(dbc)]}, "channels": {"engine_speed": {"signal": "EEC1.EngineSpeed"}}}
+    with pytest.raises(ConfigError, match=r"source addresses 0, 23.*source_address"):
+        ingest_log(tmp_path / "truck.log", Config.model_validate(mapped))
+    mapped["channels"]["engine_speed"]["source_address"] = 23
+    trip = ingest_log(tmp_path / "truck.log", Config.model_validate(mapped))
+    assert np.nanmax(np.abs(trip.columns["engine_speed"] - 1500 * np.pi / 30)) < 1e-9
+
+    code, _, err = run_cli(capsys, "ingest", tmp_path / "truck.log", "--dbc", dbc, "--raw", "-o", tmp_path / "raw")
+    assert code == 0, err
+    raw = pq.read_table(tmp_path / "raw" / "EEC1.parquet").to_pydict()
+    assert len(raw["EngineSpeed"]) == 300
+    assert [v for v, sa in zip(raw["EngineSpeed"], raw["source_address"]) if sa == 0] == [800.0 + 5 * k for k in range(200)]
+    assert {v for v, sa in zip(raw["EngineSpeed"], raw["source_address"]) if sa == 0x17} == {1500.0}

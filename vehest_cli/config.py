@@ -44,6 +44,8 @@ class ChannelMap(_Strict):
 
     signal: str | None = Field(None, description="DBC 'MESSAGE.SIGNAL'")
     bus: int | None = Field(None, ge=0, description="restrict to this bus channel (1-based, as in CANoe)")
+    source_address: int | None = Field(None, ge=0, le=255, description="J1939: only frames from this sender "
+                                       "(the id's low byte), when several ECUs send the parameter group")
     topic: str | None = Field(None, description="MCAP topic")
     field: str | None = Field(None, description="dotted field path inside the topic's message, e.g. linear_acceleration.z")
     mdf_channel: str | None = Field(None, description="channel name in an MF4 file of decoded signals (CANape, INCA)")
@@ -59,6 +61,8 @@ class ChannelMap(_Strict):
         if sum(x is not None for x in (self.signal, self.topic, self.mdf_channel)) != 1:
             raise ValueError("give exactly one of 'signal' (DBC MESSAGE.SIGNAL), 'topic' (+ 'field') or "
                              "'mdf_channel' (an MF4 channel name)")
+        if self.source_address is not None and self.signal is None:
+            raise ValueError("'source_address' goes with 'signal' (a J1939 parameter group)")
         if self.mdf_group is not None and self.mdf_channel is None:
             raise ValueError("'mdf_group' goes with 'mdf_channel'")
         if self.signal is not None and self.signal.count(".") != 1:

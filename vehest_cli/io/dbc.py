@@ -255,16 +255,22 @@ class DecodedMessage:
     values: dict[str, np.ndarray]
     units: dict[str, str]
     choices: dict[str, dict[int, str]]
+    source_address: np.ndarray | None = None  # J1939: each frame's sender
 
 
-Sink = Callable[["MessagePlan", int, np.ndarray, np.ndarray, np.ndarray], None]
+Sink = Callable[["MessagePlan", int, np.ndarray, np.ndarray, np.ndarray, "int | None"], None]
 
 
 class DbcDecoder:
     """Streaming frame router: ``feed`` frame batches; the frames of each DBC message go to
-    ``sink(plan, bus, t_ns, data, lengths)`` (still encoded: the aligner decodes them when it
-    processes), or, with ``keep=True``, are decoded and kept for ``result()``.  Without
+    ``sink(plan, bus, t_ns, data, lengths, source)`` (still encoded: the aligner decodes them
+    when it processes), or, with ``keep=True``, are decoded and kept for ``result()``.  Without
     either it only counts (``vehest info``).
+
+    With J1939 matching, a parameter group sent by several ECUs (CCVS1 from the engine and from
+    the instrument cluster, ERC1 from the engine brake, SA 15, and from the driveline retarder,
+    SA 16) reaches the sink once per source address (``source``, the id's low byte; ``None``
+    for 11-bit frames and without J1939), so their values are never interleaved.
     """
 
     def __init__(self, databases, j1939: bool | None = None, buses: list[int] | None = None,
@@ -291,6 +297,7 @@ class DbcDecoder:
         self.seen_slots: dict[tuple[str, int], int] = {}
         self._t: dict[tuple[str, int], list[np.ndarray]] = {}
         self._v: dict[tuple[str, int], dict[str, list[np.ndarray]]] = {}
+        self._sa: dict[tuple[str, int], list[np.ndarray]] = {}  # J1939: each kept frame's source address
         self.frames_seen = 0
         self.frames_decoded = 0
         self.short_frames: dict[str, int] = {}
@@ -307,13 +314,17 @@ class DbcDecoder:
             fid = np.where(batch.extended, pgn_of(batch.can_id), batch.can_id).astype(np.uint64)
         key = fid | (batch.extended.astype(np.uint64) << np.uint64(32)) | (
             batch.bus.astype(np.uint64) << np.uint64(33))
+        if self.j1939:  # source address + 1 (0: no source) in bits 49-57
+            src = np.where(batch.extended, (batch.can_id.astype(np.uint64) & np.uint64(0xFF)) + np.uint64(1), 0)
+            key |= src.astype(np.uint64) << np.uint64(49)
         order = np.argsort(key, kind="stable")
         skey = key[order]
         starts = np.flatnonzero(np.r_[True, skey[1:] != skey[:-1]])
         ends = np.r_[starts[1:], skey.size]
         for a, e in zip(starts, ends):
             k = int(skey[a])
-            fid_k, ext_k, bus_k = k & 0xFFFFFFFF, bool((k >> 32) & 1), k >> 33
+            fid_k, ext_k, bus_k = k & 0xFFFFFFFF, bool((k >> 32) & 1), (k >> 33) & 0xFFFF
+            src_k = (k >> 49) - 1 if k >> 49 else None
             plan = self.plans.get((fid_k, ext_k))
             rows = order[a:e]
             if plan is None:
@@ -328,11 +339,13 @@ class DbcDecoder:
             if short:
                 self.short_frames[plan.name] = self.short_frames.get(plan.name, 0) + short
             if self.sink is not None:
-                self.sink(plan, bus_k, batch.t_ns[rows], batch.data[rows], lengths)
+                self.sink(plan, bus_k, batch.t_ns[rows], batch.data[rows], lengths, src_k)
             if not self.keep:
                 continue
             values, _ = plan.decode(batch.data[rows], lengths)
             self._t.setdefault(slot, []).append(batch.t_ns[rows])
+            if src_k is not None:
+                self._sa.setdefault(slot, []).append(np.full(len(rows), src_k, np.uint8))
             store = self._v.setdefault(slot, {s.name: [] for s in plan.signals})
             for name, v in values.items():
                 store[name].append(v)
@@ -341,9 +354,17 @@ class DbcDecoder:
         out = {}
         for slot, ts in self._t.items():
             plan = self.by_name[slot[0]]
+            t_ns = np.concatenate(ts)
+            values = {n: np.concatenate(v) for n, v in self._v[slot].items()}
+            sa = np.concatenate(self._sa[slot]) if slot in self._sa else None
+            if sa is not None and sa.size != t_ns.size:  # some frames 11-bit: no source for any
+                sa = None
+            if t_ns.size > 1 and (np.diff(t_ns) < 0).any():  # several J1939 sources of one batch, each in order
+                order = np.argsort(t_ns, kind="stable")
+                t_ns, values = t_ns[order], {n: v[order] for n, v in values.items()}
+                sa = sa[order] if sa is not None else None
             out[slot] = DecodedMessage(
-                message=slot[0], bus=slot[1], t_ns=np.concatenate(ts),
-                values={n: np.concatenate(v) for n, v in self._v[slot].items()},
+                message=slot[0], bus=slot[1], t_ns=t_ns, values=values, source_address=sa,
                 units={s.name: s.unit for s in plan.signals},
                 choices={s.name: s.choices for s in plan.signals if s.choices},
             )

@@ -91,18 +91,24 @@ class TripBuilder:
                             self.config.resample.duplicates)
 
     # -- CAN ---------------------------------------------------------------------------------
-    def can_sink(self, plan, bus: int, t_ns: np.ndarray, data: np.ndarray, lengths: np.ndarray) -> None:
-        key = ("can", plan.name, bus)
+    def can_sink(self, plan, bus: int, t_ns: np.ndarray, data: np.ndarray, lengths: np.ndarray,
+                 source: int | None = None) -> None:
+        key = ("can", plan.name, bus, source)
         if key not in self.groups:
-            self.groups[key] = self._can_group(plan, bus)
+            self.groups[key] = self._can_group(plan, bus, source)
         group = self.groups[key]
         if group is not None:
             group.push(t_ns, {"data": data, "length": lengths})
 
-    def _can_group(self, plan, bus: int) -> GroupAligner | None:
+    @staticmethod
+    def _where(bus: int, source: int | None) -> str:
+        return f"@bus{bus}" + (f"@sa{source}" if source is not None else "")
+
+    def _can_group(self, plan, bus: int, source: int | None = None) -> GroupAligner | None:
+        where = self._where(bus, source)
         if self.all_signals:
-            specs = [ChannelSpec(f"{plan.name}.{s.name}@bus{bus}", signal_kind(s), s.unit,
-                                 f"{plan.name}.{s.name}@bus{bus}") for s in plan.signals]
+            specs = [ChannelSpec(f"{plan.name}.{s.name}{where}", signal_kind(s), s.unit,
+                                 f"{plan.name}.{s.name}{where}") for s in plan.signals]
             names = [sp.name for sp in specs]
 
             def decode_all(rows):
@@ -110,14 +116,15 @@ class TripBuilder:
                 return dict(zip(names, values.values()))
 
             return self._group(specs, decode_all)
-        wanted = [(c, sig, m) for c, sig, m in self.by_message.get(plan.name, []) if m.bus in (None, bus)]
+        wanted = [(c, sig, m) for c, sig, m in self.by_message.get(plan.name, [])
+                  if m.bus in (None, bus) and m.source_address in (None, source)]
         if not wanted:
             return None
         sigs = {s.name: s for s in plan.signals}
         specs, convs = [], []
         for c, sig, m in wanted:
             kind = "discrete" if sigs[sig].choices else CANONICAL[c].kind
-            specs.append(ChannelSpec(c, kind, CANONICAL[c].unit, f"{plan.name}.{sig}@bus{bus}"))
+            specs.append(ChannelSpec(c, kind, CANONICAL[c].unit, f"{plan.name}.{sig}{where}"))
             convs.append((c, sig, conversion(m, sigs[sig].unit, c)))
         needed = {sig for _, sig, _ in wanted}
 
@@ -256,14 +263,20 @@ class TripBuilder:
                 absent.setdefault(msg, []).append(name)
                 continue
             if not slots:
-                seen = sorted({f"{k[1]} (bus {k[2]})" for k in self.groups if k[0] == "can"})
+                seen = sorted({f"{k[1]} (bus {k[2]}" + (f", source {k[3]})" if k[3] is not None else ")")
+                               for k in self.groups if k[0] == "can"})
                 where = f" on bus {m.bus}" if m.bus is not None else ""
+                where += f" from source address {m.source_address}" if m.source_address is not None else ""
                 raise MissingChannelError(
                     f"channels.{name}: the log has no frames of message '{msg}'{where}; "
                     f"messages present: {', '.join(seen[:12]) or 'none'}")
-            if len(slots) > 1:
+            if len({k[2] for k in slots}) > 1:
                 raise ConfigError(f"channels.{name}: message '{msg}' is on buses "
                                   f"{', '.join(str(k[2]) for k in slots)}; add 'bus: N' to the mapping")
+            if len(slots) > 1:  # J1939: one parameter group from several ECUs
+                raise ConfigError(f"channels.{name}: J1939 message '{msg}' comes from source addresses "
+                                  f"{', '.join(str(k[3]) for k in slots)} (vehest info shows which ECU sends "
+                                  "what); add 'source_address: N' to the mapping")
         if absent:
             self.warnings.append("optional channels left out, their messages are not in this log: " + "; ".join(
                 f"{msg} ({', '.join(names)})" for msg, names in absent.items()))
@@ -274,18 +287,24 @@ class TripBuilder:
         n, columns, stats = assemble([g for g in self.groups.values() if g is not None])
         if not self.all_signals:
             return columns, stats, n
-        buses: dict[str, set[str]] = {}
+        # MESSAGE.SIGNAL@busN@saS: the bus kept only for messages on several buses, the J1939
+        # source address only for messages from several senders
+        places: dict[str, set[tuple[str, str]]] = {}
         for name in columns:
             if "@bus" in name:
-                base, bus = name.rsplit("@", 1)
-                buses.setdefault(base.split(".")[0], set()).add(bus)
+                base, *tags = name.split("@")
+                places.setdefault(base.split(".")[0], set()).add(
+                    (tags[0], tags[1] if len(tags) > 1 else ""))
         out_cols, out_stats = {}, {}
         for name, col in columns.items():
             new = name
             if "@bus" in name:
-                base = name.rsplit("@", 1)[0]
-                if len(buses[base.split(".")[0]]) == 1:
-                    new = base
+                base, *tags = name.split("@")
+                seen = places[base.split(".")[0]]
+                keep_bus = len({b for b, _ in seen}) > 1
+                keep_sa = len({sa for _, sa in seen}) > 1
+                new = base + (f"@{tags[0]}" if keep_bus else "") + (
+                    f"@{tags[1]}" if keep_sa and len(tags) > 1 else "")
             out_cols[new] = col
             out_stats[new] = stats[name]
         return out_cols, out_stats, n

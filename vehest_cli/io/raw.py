@@ -15,6 +15,8 @@ per message is what pandas (``pd.read_parquet(OUT / "VEHICLE_CCVS.parquet")``), 
 (``pl.read_parquet``) and DuckDB (``SELECT * FROM 'OUT/VEHICLE_CCVS.parquet'``, or
 ``read_parquet('OUT/*.parquet', union_by_name=true)`` for all of them) read most naturally.
 Signals absent from a frame (multiplexed pages) are NULL; every field carries its unit.
+With J1939 matching, 29-bit messages have a ``source_address`` column (the sender of each
+frame: a parameter group may come from several ECUs).
 
 The folder is built beside the output and renamed into place: a failed run leaves no
 half-written folder.
@@ -46,7 +48,8 @@ def safe_name(name: str, limit: int = 100) -> str:
     return out[:limit]
 
 
-def _table(t_ns: np.ndarray, t0_ns: int, columns: dict[str, np.ndarray], units: dict[str, str]):
+def _table(t_ns: np.ndarray, t0_ns: int, columns: dict[str, np.ndarray], units: dict[str, str],
+           source: np.ndarray | None = None):
     import pyarrow as pa
 
     order = np.argsort(t_ns, kind="stable")
@@ -54,6 +57,9 @@ def _table(t_ns: np.ndarray, t0_ns: int, columns: dict[str, np.ndarray], units: 
                       pa.field("t_ns", pa.int64(), metadata={"unit": "ns since the epoch"})], []
     arrays.append(pa.array((t_ns[order] - t0_ns) / 1e9))
     arrays.append(pa.array(t_ns[order].astype(np.int64)))
+    if source is not None:  # J1939: the sender of each frame
+        fields.append(pa.field("source_address", pa.uint8()))
+        arrays.append(pa.array(np.asarray(source, np.uint8)[order]))
     for name, v in columns.items():
         v = np.asarray(v, np.float64)[order]
         arrays.append(pa.array(v, mask=np.isnan(v)))
@@ -86,15 +92,15 @@ def ingest_raw(path: Source, config: Config, out_dir: Path, extra_dbc=(), progre
         for (msg, _bus) in decoded:
             buses[msg] = buses.get(msg, 0) + 1
         used: set[str] = set()
-        items = [((f"{msg}@bus{bus}" if buses[msg] > 1 else msg), m.t_ns, m.values, m.units)
+        items = [((f"{msg}@bus{bus}" if buses[msg] > 1 else msg), m.t_ns, m.values, m.units, m.source_address)
                  for (msg, bus), m in sorted(decoded.items())]
-        items += [(f"topic_{topic}", td.t_ns, td.fields, {}) for topic, td in sorted(topics.items())]
-        for name, t_ns, values, units in items:
+        items += [(f"topic_{topic}", td.t_ns, td.fields, {}, None) for topic, td in sorted(topics.items())]
+        for name, t_ns, values, units, source in items:
             fname = safe_name(name)
             while fname in used:
                 fname += "_"
             used.add(fname)
-            pq.write_table(_table(t_ns, t0, values, units), work / f"{fname}.parquet", compression="zstd")
+            pq.write_table(_table(t_ns, t0, values, units, source), work / f"{fname}.parquet", compression="zstd")
             index["files"][f"{fname}.parquet"] = {"name": name, "rows": int(t_ns.size),
                                                   "columns": list(values), "units": dict(units)}
         (work / "index.json").write_text(json.dumps(index, indent=1))
