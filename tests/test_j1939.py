@@ -10,6 +10,8 @@ import pytest
 
 from vehest_cli.io.dbc import pgn_of, sa_of, says_j1939
 
+from .conftest import REPO
+
 J1939_DBC = '''VERSION ""
 NS_ :
 BS_:
@@ -150,3 +152,35 @@ def test_one_parameter_group_from_two_senders_is_never_interleaved(tmp_path, cap
     assert len(raw["EngineSpeed"]) == 300
     assert [v for v, sa in zip(raw["EngineSpeed"], raw["source_address"]) if sa == 0] == [800.0 + 5 * k for k in range(200)]
     assert {v for v, sa in zip(raw["EngineSpeed"], raw["source_address"]) if sa == 0x17} == {1500.0}
+
+
+def test_j1939_error_and_not_available_values_are_missing_not_numbers(tmp_path):
+    """SAE J1939-71 parameter ranges: a byte of 0xFB..0xFF, a word of 0xFB00..0xFFFF and a 2-bit
+    state of 2 (error) or 3 (not available) are not data; the top valid values are."""
+    import numpy as np
+
+    from vehest_cli.io.dbc import DbcDecoder, j1939_valid_limit, load_databases
+    from vehest_cli.io.frames import FrameBatch
+
+    assert (j1939_valid_limit(8), j1939_valid_limit(16), j1939_valid_limit(2), j1939_valid_limit(4)) == \
+        (0xFB, 0xFB00, 2, 14)
+    plan = DbcDecoder(load_databases([REPO / "configs" / "j1939-truck.dbc"])).by_name["EEC1"]
+    assert plan.j1939
+    torque = [0x00, 0xFA, 0xFB, 0xFE, 0xFF]  # -125 %, 125 %, reserved, error, not available
+    speed = [0x0000, 0xFAFF, 0xFB00, 0xFE00, 0xFFFF]
+    data = np.zeros((5, 8), np.uint8)
+    data[:, 2] = torque
+    data[:, 3] = [s & 0xFF for s in speed]
+    data[:, 4] = [s >> 8 for s in speed]
+    values, _ = plan.decode(data, np.full(5, 8))
+    np.testing.assert_array_equal(values["ActualEngPercentTorque"], [-125, 125, np.nan, np.nan, np.nan])
+    np.testing.assert_array_equal(values["EngSpeed"], [0, 0xFAFF * 0.125, np.nan, np.nan, np.nan])
+    ccvs = DbcDecoder(load_databases([REPO / "configs" / "j1939-truck.dbc"])).by_name["CCVS1"]
+    data = np.zeros((4, 8), np.uint8)
+    data[:, 3] = [0 << 4, 1 << 4, 2 << 4, 3 << 4]  # BrakeSwitch: bits 5-6 of byte 4
+    values, _ = ccvs.decode(data, np.full(4, 8))
+    np.testing.assert_array_equal(values["BrakeSwitch"], [0, 1, np.nan, np.nan])
+    # the same DBC matched exactly (no J1939): raw values are values, as cantools gives them
+    plain = DbcDecoder(load_databases([REPO / "configs" / "j1939-truck.dbc"]), j1939=False).by_name["CCVS1"]
+    values, _ = plain.decode(data, np.full(4, 8))
+    np.testing.assert_array_equal(values["BrakeSwitch"], [0, 1, 2, 3])

@@ -42,6 +42,22 @@ _CHANNELS = [
     Channel("brake", "0/1", "discrete", "brake pedal state"),
     Channel("clutch", "0/1", "discrete", "clutch switch state"),
     Channel("steering_angle", "rad", "continuous", "road-wheel or steering-wheel angle"),
+    # heavy vehicles (J1939 parameter groups, SPN numbers from SAE J1939-71)
+    Channel("engine_torque_fraction", "-", "continuous",
+            "actual (indicated) engine torque / reference torque (EEC1, SPN 513 in %)"),
+    Channel("friction_torque_fraction", "-", "continuous",
+            "nominal friction torque / reference torque (EEC3, SPN 514 in %)"),
+    Channel("engine_reference_torque", "N m", "continuous", "engine reference torque (EC1, SPN 544)"),
+    Channel("engine_brake_torque_fraction", "-", "continuous",
+            "engine brake (engine retarder) torque / its reference, negative when braking (ERC1 from SA 15)"),
+    Channel("engine_brake_reference_torque", "N m", "continuous", "engine brake reference torque (RC from SA 15)"),
+    Channel("retarder_torque_fraction", "-", "continuous",
+            "driveline retarder torque / its reference, negative when braking (ERC1, SPN 520, from SA 16)"),
+    Channel("retarder_reference_torque", "N m", "continuous", "driveline retarder reference torque (RC, SPN 556)"),
+    Channel("gear_ratio", "-", "continuous", "actual gearbox ratio, input / output speed (ETC2, SPN 526)"),
+    Channel("output_shaft_speed", "rad/s", "continuous", "gearbox output shaft speed (ETC1, SPN 191)"),
+    Channel("vehicle_weight_reported", "kg", "continuous",
+            "gross combination weight the vehicle reports, from air-suspension pressure (CVW, SPN 1760)"),
 ]
 
 CANONICAL: dict[str, Channel] = {c.name: c for c in _CHANNELS}
@@ -97,6 +113,9 @@ UNITS: dict[str, tuple[str, float, float]] = {
     "mm": ("m", 1e-3, 0.0),
     "cm": ("m", 1e-2, 0.0),
     "degC": ("K", 1.0, 273.15),
+    # mass
+    "kg": ("kg", 1.0, 0.0),
+    "t": ("kg", 1000.0, 0.0),
 }
 
 

@@ -92,6 +92,17 @@ def pgn_of(frame_id: np.ndarray | int):
     return np.where(pf < 240, pgn & 0x3FF00, pgn).astype(np.uint32)
 
 
+def j1939_valid_limit(length_bits: int) -> int:
+    """The first raw value that is not data, for a J1939 parameter of ``length_bits`` (SAE
+    J1939-71, parameter ranges): of a byte or more, ``0xFB`` in the top byte and above are
+    reserved, error (``0xFE..``) or not available (``0xFF..``); of 2 to 7 bits the top two
+    values are error and not available (a 2-bit state: 0 off, 1 on, 2 error, 3 not
+    available).  A 1-bit signal is always data."""
+    if length_bits >= 8:
+        return 0xFB << (length_bits - 8)
+    return (1 << length_bits) - 2 if length_bits >= 2 else 2
+
+
 @dataclass
 class SignalPlan:
     name: str
@@ -184,6 +195,7 @@ class MessagePlan:
     length: int
     signals: list[SignalPlan]
     senders: list[str] = field(default_factory=list)
+    j1939: bool = False  # J1939 parameter ranges: "error" and "not available" raw values are NaN
 
     @property
     def need_bytes(self) -> int:
@@ -218,6 +230,8 @@ class MessagePlan:
                 continue
             ok = self._valid(s, le, be, lengths, raws, valid)
             short |= lengths < s.need_bytes
+            if self.j1939 and not (s.signed or s.is_float or s.is_multiplexer):
+                ok = ok & (raws[s.name] < np.uint64(j1939_valid_limit(s.length)))
             values[s.name] = np.where(ok, s.physical(raws[s.name]), np.nan)
         return values, int(short.sum())
 
@@ -290,6 +304,7 @@ class DbcDecoder:
                 fid = plan.frame_id
                 if self.j1939 and plan.extended:
                     fid = int(pgn_of(fid))
+                    plan.j1939 = True
                 self.plans[(fid, plan.extended)] = plan
                 self.by_name[plan.name] = plan
         self.sink = sink
