@@ -51,6 +51,20 @@ VEHICLE_PRESETS = {
                     "final_drive": 3.9, "cda_m2": 1.9, "rolling_resistance": 0.012, "nominal_total_mass_kg": 2630.0,
                     "quarter_car": {"sprung_kg": 575.0, "unsprung_kg": 82.0, "spring_npm": 92_500.0,
                                     "damper_nspm": 6_400.0, "tyre_npm": 400_000.0, "tyre_damping_nspm": 300.0}},
+    # A 4x2 tractor with a 3-axle semitrailer (EU long haul): curb about 15 t, legal gross 40-44 t.
+    # 12-speed AMT (ratios of a ZF TraXon 12TX direct drive), 2.64 axle, 315/70 R22.5 tyres
+    # (dynamic radius 0.50 m); CdA of a tractor-trailer (Cd 0.6, 9.9 m^2); rolling resistance of
+    # EU-label B/C truck tyres; all 18 wheels' inertia (about 11 kg m^2 each); engine and flywheel
+    # of a 13 l engine; reference torques for when the bus does not send EC1 / RC.  The nominal
+    # mass (25 t) only bounds plausibility: 15 to 50 t pass.  No ride or terrain model: trucks
+    # carry no suspension accelerometers on the bus.
+    "tractor_semitrailer": {"wheel_radius_m": 0.50,
+                            "gear_ratios": [16.69, 12.92, 9.93, 7.67, 5.90, 4.57, 3.66, 2.83, 2.17, 1.68, 1.29, 1.00],
+                            "final_drive": 2.64, "driveline_efficiency": 0.95, "wheel_inertia_kgm2": 200.0,
+                            "engine_inertia_kgm2": 3.9, "cda_m2": 5.9, "rolling_resistance": 0.0055,
+                            "nominal_total_mass_kg": 25_000.0, "unsprung_mass_kg": 0.0,
+                            "engine_reference_torque_nm": 2600.0, "retarder_reference_torque_nm": 3500.0,
+                            "engine_brake_reference_torque_nm": 2600.0},
 }
 
 
@@ -114,7 +128,8 @@ class QuarterCarParams(_Strict):
 class VehicleConfig(_Strict):
     """``vehicle:``; every value optional here, each estimator says what it lacks."""
 
-    preset: str | None = Field(None, description="altima | bmw325 | light_truck: spec-sheet values under yours")
+    preset: str | None = Field(None, description="altima | bmw325 | light_truck | tractor_semitrailer: spec-sheet "
+                                       "values under yours")
     # ride (Pence et al.)
     spring_front_npm: float | None = Field(None, gt=0, description="spring rate per front corner")
     spring_rear_npm: float | None = Field(None, gt=0, description="spring rate per rear corner")
@@ -136,6 +151,10 @@ class VehicleConfig(_Strict):
     air_density_kgpm3: float | None = Field(None, gt=0, validation_alias=AliasChoices("air_density_kgpm3",
                                                                                          "air_density"))
     nominal_total_mass_kg: float | None = Field(None, gt=0)
+    engine_reference_torque_nm: float | None = Field(None, gt=0, description="J1939 EC1 SPN 544, when the bus "
+                                                     "does not send it")
+    retarder_reference_torque_nm: float | None = Field(None, gt=0, description="J1939 RC SPN 556 (driveline)")
+    engine_brake_reference_torque_nm: float | None = Field(None, gt=0, description="J1939 RC of the engine brake")
     # terrain (Ward and Iagnemma)
     quarter_car: QuarterCarParams | None = None
 

@@ -345,6 +345,9 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
     content = read_log(path, config, extra_dbc, progress, sink=builder.can_sink, on_start=builder.start,
                        all_fields=all_signals)
     rep = content.report
+    d = content.decoder
+    if d is not None and rep.data_frames and d.frames_decoded == 0 and not content.topics:
+        raise ConfigError(no_match_message(path, d))  # frames there, none the DBC knows: not damage
     columns, stats, n = {}, {}, 0
     builder.mdf_catalog = getattr(content.reader, "mdf_catalog", {})
     if builder.grid is not None:

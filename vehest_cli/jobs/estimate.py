@@ -15,9 +15,10 @@ from ..report.html import ReportInputError, read_truth_file
 from ..report.outputs import rounded, summary, write_outputs
 from ..report.quality import data_quality, overview
 
-NO_ESTIMATOR = ("no estimator could run: the trip lacks the suspension accelerometers "
-                "(accel_z_body, accel_z_fl ... accel_z_rr) and the longitudinal channels "
-                "(speed, accel_x, wheel_torque or engine_torque + gear)")
+NO_ESTIMATOR = ("no estimator could run on this trip (each step's reason is in the warnings before this one): a mass "
+                "needs the suspension accelerometers (accel_z_body, accel_z_fl ... accel_z_rr), or driving with the "
+                "longitudinal channels: speed, a grade source (accel_x) and a torque (wheel_torque, or engine_torque "
+                "or J1939's engine_torque_fraction, with gear or gear_ratio)")
 
 
 def load_trip(path: Source, cfg: Config, extra_dbc: list[Path], progress=None):

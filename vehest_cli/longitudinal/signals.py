@@ -8,7 +8,11 @@ selection's margins take care of.
 
 * **Wheel torque** ``T_w``: the ``wheel_torque`` channel, or
   ``engine_torque * i_g(gear) * i_f * eta`` with the configured ratios and efficiency (NaN in
-  neutral, reverse or an unknown gear).
+  neutral, reverse or an unknown gear; ``eta`` divides instead of multiplying when the torque
+  is negative, on overrun).  Heavy vehicles on J1939: the flywheel torque from the percent
+  torques, ``(actual - friction) * reference`` plus the engine brake, the gearbox's reported
+  ratio (ETC2) where it has one, and a driveline retarder after the gearbox
+  (:func:`wheel_torque`).
 * **Acceleration** ``x'' = d/dt LP(speed)`` (central differences of the filtered speed).
 * **Grade**: an accelerometer along the body axis feels ``x'' + g sin(alpha)``, so
   ``alpha = asin((LP(accel_x) - x'') / g)``, low-passed once more (``grade_lowpass_hz``,
@@ -45,6 +49,10 @@ class Powertrain:
     rolling_resistance: float = 0.011
     rotating_mass_kg: float | None = None  # used when the gear is unknown
     air_density: float = 1.2
+    # heavy vehicles (J1939): used when the bus does not send EC1 / RC
+    engine_reference_torque_nm: float | None = None
+    retarder_reference_torque_nm: float | None = None
+    engine_brake_reference_torque_nm: float | None = None
 
     def fingerprint(self) -> dict:
         """The values a calibrated model depends on (compared when it is loaded)."""
@@ -79,22 +87,104 @@ def overall_ratio(gear: np.ndarray, pt: Powertrain) -> np.ndarray:
     return out
 
 
+def driveline_ratio(cols: dict, pt: Powertrain) -> np.ndarray | None:
+    """``i_g * i_f`` per sample: the gearbox's reported ratio (``gear_ratio``, J1939 ETC2) times
+    the final drive where it is valid, else the configured ratio of the engaged ``gear``;
+    ``None`` when neither source exists."""
+    ratio = None
+    if "gear" in cols:
+        ratio = overall_ratio(np.asarray(cols["gear"], float), pt)
+    if "gear_ratio" in cols and pt.final_drive is not None:
+        gr = np.asarray(cols["gear_ratio"], float)
+        reported = np.where(np.isfinite(gr) & (gr > 0.2), gr * pt.final_drive, np.nan)
+        ratio = reported if ratio is None else np.where(np.isfinite(reported), reported, ratio)
+    return ratio
+
+
+def _reference(cols: dict, channel: str, configured: float | None, what: str) -> tuple[float, str]:
+    """A reference torque: the median the bus sent (it is a constant, sent seldom), else the
+    configured value."""
+    if channel in cols:
+        v = np.asarray(cols[channel], float)
+        v = v[np.isfinite(v) & (v > 0)]
+        if v.size:
+            return float(np.median(v)), f"{channel} from the bus"
+    if configured is not None:
+        return float(configured), f"vehicle.{channel}_nm"
+    raise MissingChannelError(f"longitudinal: {what} is a fraction of the {channel.replace('_', ' ')}, which the "
+                              f"log does not carry: map {channel} (J1939 EC1 / RC) or set vehicle.{channel}_nm")
+
+
+def flywheel_torque(cols: dict, pt: Powertrain) -> tuple[np.ndarray, list[str]] | None:
+    """Net engine torque at the flywheel [N m] and how it was made, or ``None``.
+
+    ``engine_torque`` when mapped; else, from J1939 (SAE J1939-71, EEC1/EEC3/EC1)::
+
+        T_e = (engine_torque_fraction - friction_torque_fraction) * T_ref
+
+    (the actual percent torque is *indicated* torque; without EEC3 the friction is taken as
+    zero, which overstates the force, and a note says so), plus the engine brake,
+    ``engine_brake_torque_fraction * T_ref,eb`` (negative when braking)."""
+    how: list[str] = []
+    if "engine_torque" in cols:
+        te = np.asarray(cols["engine_torque"], float)
+        how.append("engine_torque")
+    elif "engine_torque_fraction" in cols:
+        ref, src = _reference(cols, "engine_reference_torque", pt.engine_reference_torque_nm, "engine_torque_fraction")
+        frac = np.asarray(cols["engine_torque_fraction"], float)
+        if "friction_torque_fraction" in cols:
+            fr = np.asarray(cols["friction_torque_fraction"], float)
+            how.append(f"(engine_torque_fraction - friction_torque_fraction) x {ref:.0f} N m ({src})")
+        else:
+            fr = np.zeros_like(frac)
+            how.append(f"engine_torque_fraction x {ref:.0f} N m ({src}); no friction_torque_fraction (J1939 EEC3): "
+                       "friction taken as zero, the force and the mass come out high")
+        te = (frac - fr) * ref
+    else:
+        return None
+    if "engine_brake_torque_fraction" in cols:
+        ref, src = _reference(cols, "engine_brake_reference_torque", pt.engine_brake_reference_torque_nm,
+                              "engine_brake_torque_fraction")
+        eb = np.asarray(cols["engine_brake_torque_fraction"], float)
+        te = te + np.where(np.isfinite(eb), eb, 0.0) * ref
+        how.append(f"+ engine brake x {ref:.0f} N m ({src})")
+    return te, how
+
+
+def _through(torque: np.ndarray, ratio: np.ndarray, eta: float) -> np.ndarray:
+    """Torque through a gear of ``ratio`` with efficiency ``eta``: losses oppose the flow, so
+    a driving torque arrives times ``eta`` and an overrun (braking) one divided by it."""
+    return torque * ratio * np.where(torque >= 0, eta, 1.0 / eta)
+
+
 def wheel_torque(cols: dict, pt: Powertrain) -> tuple[np.ndarray, str]:
-    """``(T_w, how)``: the channel, or the engine torque through the gearbox."""
+    """``(T_w, how)``: the ``wheel_torque`` channel, or the flywheel torque through the gearbox
+    and final drive (``i_g i_f``: the reported ratio or the configured gear's), plus a driveline
+    retarder after the gearbox (``retarder_torque_fraction * T_ref,r * i_f``, negative)."""
     if "wheel_torque" in cols:
         return np.asarray(cols["wheel_torque"], float), "wheel_torque channel"
-    if "engine_torque" in cols and "gear" in cols:
-        if not pt.gear_ratios or pt.final_drive is None:
+    engine = flywheel_torque(cols, pt)
+    if engine is not None:
+        ratio = driveline_ratio(cols, pt)
+        if ratio is None or pt.final_drive is None or (not pt.gear_ratios and "gear_ratio" not in cols):
             raise MissingChannelError(
-                "longitudinal: wheel torque from engine_torque needs vehicle.gear_ratios and vehicle.final_drive "
-                "in the config (or map a wheel_torque channel)")
-        ratio = overall_ratio(np.asarray(cols["gear"], float), pt)
-        return (np.asarray(cols["engine_torque"], float) * ratio * pt.driveline_efficiency,
-                "engine_torque x gear ratio x final drive x efficiency")
-    have = [c for c in ("engine_torque", "gear") if c in cols]
+                "longitudinal: wheel torque from the engine needs the gearbox ratio: map gear (with "
+                "vehicle.gear_ratios) or gear_ratio (J1939 ETC2), and set vehicle.final_drive (or map a "
+                "wheel_torque channel)")
+        te, how = engine
+        tw = _through(te, ratio, pt.driveline_efficiency)
+        how.append("x gear ratio x final drive x efficiency")
+        if "retarder_torque_fraction" in cols:
+            ref, src = _reference(cols, "retarder_reference_torque", pt.retarder_reference_torque_nm,
+                                  "retarder_torque_fraction")
+            rt = np.asarray(cols["retarder_torque_fraction"], float)
+            tw = tw + _through(np.where(np.isfinite(rt), rt, 0.0) * ref, pt.final_drive, pt.driveline_efficiency)
+            how.append(f"+ driveline retarder x {ref:.0f} N m ({src}) x final drive")
+        return tw, " ".join(how)
+    have = [c for c in ("engine_torque", "engine_torque_fraction", "gear", "gear_ratio") if c in cols]
     raise MissingChannelError(
-        "longitudinal: needs wheel_torque, or engine_torque and gear (the trip has "
-        f"{', '.join(have) if have else 'neither'}); map one in the config, e.g.\n"
+        "longitudinal: needs wheel_torque, or engine_torque (or J1939 engine_torque_fraction) and gear or gear_ratio "
+        f"(the trip has {', '.join(have) if have else 'none of them'}); map one in the config, e.g.\n"
         "  channels:\n    wheel_torque: {signal: MESSAGE.SIGNAL}")
 
 
@@ -121,8 +211,8 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
         raise MissingChannelError(
             "longitudinal: the road grade needs accel_x (the IMU's longitudinal acceleration); map it, or set "
             "assume_flat: true in the longitudinal step for flat routes")
-    ratio = overall_ratio(np.asarray(cols["gear"], float), pt) / pt.wheel_radius_m if "gear" in cols \
-        else np.full(v.shape, np.nan)
+    ratio = driveline_ratio(cols, pt)
+    ratio = ratio / pt.wheel_radius_m if ratio is not None else np.full(v.shape, np.nan)
     factor = max(1, int(round(fs_hz / rate_hz)))
     pick = slice(None, None, factor)
     raw = {k: np.asarray(cols[k], float) for k in ("brake", "clutch", "gear", "yaw_rate", "steering_angle",
@@ -162,9 +252,11 @@ def powertrain(params: dict) -> Powertrain:
     """The force model's vehicle values from the merged ``vehicle:`` parameters."""
     if "wheel_radius_m" not in params:
         raise ConfigError("vehicle: longitudinal estimation needs wheel_radius_m (and gear_ratios, final_drive, "
-                          "cda_m2, rolling_resistance ...), or vehicle.preset: altima | bmw325 | light_truck")
+                          "cda_m2, rolling_resistance ...), or vehicle.preset: altima | bmw325 | light_truck | "
+                          "tractor_semitrailer")
     keys = ("driveline_efficiency", "final_drive", "wheel_inertia_kgm2", "engine_inertia_kgm2", "cda_m2",
-            "rolling_resistance", "rotating_mass_kg", "air_density")
+            "rolling_resistance", "rotating_mass_kg", "air_density", "engine_reference_torque_nm",
+            "retarder_reference_torque_nm", "engine_brake_reference_torque_nm")
     kw = {k: params[k] for k in keys if k in params and params[k] is not None}
     try:
         return Powertrain(float(params["wheel_radius_m"]), gear_ratios=tuple(float(g) for g in

@@ -115,6 +115,12 @@ def _mass(summ: dict) -> dict:
     c = m.get("consistency")
     if c:
         out["consistency"] = {"difference_kg": _kg(c["difference_kg"]), "z": _f(c["z"], 1), "limit_z": f"{c['limit_z']:g}"}
+    r = summ.get("reported_weight")
+    out["reported"] = None
+    if r:
+        out["reported"] = {"value_kg": _kg(r["value_kg"]), "min_kg": _kg(r["min_kg"]), "max_kg": _kg(r["max_kg"]),
+                           "difference_kg": _kg(r["difference_kg"]) if r["difference_kg"] is not None else None,
+                           "difference_pct": _f(r["difference_pct"], 1) if r["difference_pct"] is not None else None}
     return out
 
 

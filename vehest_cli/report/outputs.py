@@ -56,8 +56,30 @@ def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], warnings
             terrain: dict | None = None, mass: dict | None = None) -> dict:
     """summary.json's content; ``mass``: the fusion step's section (``None``: no fusion ran)."""
     estimates = {k: r.summary() for k, r in results.items()}
+    mass = mass if mass is not None else NO_FUSION
     return {"schema": SCHEMA, "trip": trip_info(cols, meta), "estimates": estimates,
-            "mass": mass if mass is not None else NO_FUSION, "terrain": terrain, "warnings": list(warnings)}
+            "mass": mass, "reported_weight": reported_weight(cols, mass.get("total_kg")), "terrain": terrain,
+            "warnings": list(warnings)}
+
+
+def reported_weight(cols: dict, total_kg: float | None) -> dict | None:
+    """What the vehicle says it weighs (``vehicle_weight_reported``: J1939 CVW, from the air
+    suspension's pressures) beside vehest's total: the median over the trip, its range and
+    the difference; ``None`` when the trip has no such channel."""
+    if "vehicle_weight_reported" not in cols:
+        return None
+    v = np.asarray(cols["vehicle_weight_reported"], float)
+    v = v[np.isfinite(v) & (v > 0)]
+    if not v.size:
+        return None
+    value = float(np.median(v))
+    out = {"value_kg": value, "min_kg": float(v.min()), "max_kg": float(v.max()), "samples": int(v.size),
+           "source": "vehicle_weight_reported (J1939 CVW gross combination weight)",
+           "difference_kg": None, "difference_pct": None}
+    if total_kg is not None:
+        out["difference_kg"] = float(total_kg) - value
+        out["difference_pct"] = 100.0 * (float(total_kg) - value) / value
+    return out
 
 
 NO_FUSION = {"total_kg": None, "std_kg": None, "interval_95_kg": None, "method": "none: no fusion step ran",

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field
 
 from ..artifacts import ArtifactError
@@ -95,12 +96,29 @@ class LongitudinalOptions(StepOptions):
 
 
 def has_longitudinal_channels(channels) -> bool:
-    """Speed, the IMU's accel_x and a torque: what the default pipeline's longitudinal step needs."""
-    return ("speed" in channels and "accel_x" in channels
-            and ("wheel_torque" in channels or ("engine_torque" in channels and "gear" in channels)))
+    """Speed, the IMU's accel_x and a torque: what the default pipeline's longitudinal step needs
+    (an engine torque, or J1939's percent torque, with a gear or the gearbox's ratio will do)."""
+    engine = "engine_torque" in channels or "engine_torque_fraction" in channels
+    ratio = "gear" in channels or "gear_ratio" in channels
+    return "speed" in channels and "accel_x" in channels and ("wheel_torque" in channels or (engine and ratio))
 
 
 RANKS = {"longitudinal_hybrid": 0, "longitudinal": 1}
+
+
+def standing_still(cols: dict, min_speed_mps: float | None) -> str | None:
+    """Why a trip cannot give a mass from its dynamics when the vehicle never drove (a parked or
+    idling truck: the usual short logger file), else ``None``."""
+    if "speed" not in cols:
+        return None
+    v = np.asarray(cols["speed"], float)
+    v = v[np.isfinite(v)]
+    top = float(v.max()) if v.size else 0.0
+    if top >= (min_speed_mps or 0.5):
+        return None
+    dur = float(cols["t"][-1] - cols["t"][0]) if len(cols.get("t", [])) > 1 else 0.0
+    return (f"the vehicle did not drive (top speed {3.6 * top:.1f} km/h over {dur:.0f} s, the selection needs "
+            f"{3.6 * (min_speed_mps or 0.5):.0f} km/h): a mass from the powertrain needs driving")
 
 
 class LongitudinalStep(Step):
@@ -114,6 +132,9 @@ class LongitudinalStep(Step):
         return [LongitudinalOptions()] if has_longitudinal_channels(channels) else []
 
     def run(self, trip, st: LongitudinalOptions, context) -> StepResult:
+        still = standing_still(trip.columns, st.selection.min_speed_mps)
+        if still:
+            raise StepUnavailable(MissingChannelError(f"longitudinal: {still}"))
         try:
             return StepResult(estimates={k: Estimate(r, "powertrain", RANKS.get(k, 5))
                                          for k, r in run_longitudinal(trip.columns, trip.rate_hz, context.vehicle,
@@ -129,7 +150,8 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions)
     sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat)
     sel = select(sig, st.rules())
     if st.model == "physical":
-        models = {"longitudinal": physical_model(pt, Uncertainty(**st.uncertainty.model_dump()), "gear" in cols)}
+        models = {"longitudinal": physical_model(pt, Uncertainty(**st.uncertainty.model_dump()),
+                                                     "gear" in cols or "gear_ratio" in cols)}
     else:
         models = load_model(Path(st.model), pt, st.signal_settings(), hybrid=st.hybrid)
     out = {}
