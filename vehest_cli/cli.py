@@ -264,9 +264,17 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
         lo, hi = m["interval_95_kg"]
         table.add_row("[bold]total (fused)[/bold]", "total_mass", f"[bold]{m['total_kg']:.0f}[/bold]",
                       f"{lo:.0f}-{hi:.0f}", "", "", "; ".join(m.get("flags", [])))
-    con.print(table)
+    if table.row_count:
+        con.print(table)
+    else:
+        con.print("no estimator ran on this trip (the warnings say why; summary.json keeps them)")
     con.print(f"no total mass: {m['method'].removeprefix('none: ')}" if m["total_kg"] is None else
               f"total mass {m['total_kg']:.0f} kg ({m['method']})")
+    r = summ.get("reported_weight")
+    if r:
+        diff = (f"; vehest's total differs by {r['difference_kg']:+.0f} kg ({r['difference_pct']:+.1f} %)"
+                if r["difference_kg"] is not None else "")
+        con.print(f"the vehicle reports {r['value_kg']:.0f} kg (J1939 CVW){diff}")
     ter = summ.get("terrain")
     if ter:
         con.print("terrain: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in ter["fractions"].items())
