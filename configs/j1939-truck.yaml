@@ -34,11 +34,13 @@ channels:               # all optional: a truck that does not send a group just 
   wheel_speed_fr: {signal: HRW.FrontAxleRightWheelSpeed, required: false}
   wheel_speed_rl: {signal: HRW.RearAxleLeftWheelSpeed, required: false}
   wheel_speed_rr: {signal: HRW.RearAxleRightWheelSpeed, required: false}
+  altitude: {signal: VDS.Altitude, required: false}                  # SPN 580: the grade without an IMU
   vehicle_weight_reported: {signal: CVW.GrossCombinationVehicleWeight, required: false}  # SPN 1760
 resample:
   rate_hz: 20               # J1939's fastest groups of interest are 20 ms (EEC1) to 100 ms (CCVS1, ETC2)
   max_gap_s: 1.0
 pipeline:
   # total mass from the powertrain: flywheel torque (actual - friction) x reference, plus the engine
-  # brake, through the reported gear ratio and the axle, plus the driveline retarder
+  # brake, through the reported gear ratio and the axle, plus the driveline retarder; the grade
+  # from accel_x (VDC2) where the truck has it, else from GNSS altitude (VDS)
   - longitudinal: {optional: true}

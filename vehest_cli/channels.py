@@ -54,8 +54,9 @@ _CHANNELS = [
     Channel("retarder_torque_fraction", "-", "continuous",
             "driveline retarder torque / its reference, negative when braking (ERC1, SPN 520, from SA 16)"),
     Channel("retarder_reference_torque", "N m", "continuous", "driveline retarder reference torque (RC, SPN 556)"),
-    Channel("gear_ratio", "-", "continuous", "actual gearbox ratio, input / output speed (ETC2, SPN 526)"),
+    Channel("gear_ratio", "-", "discrete", "actual gearbox ratio, input / output speed (ETC2, SPN 526); held"),
     Channel("output_shaft_speed", "rad/s", "continuous", "gearbox output shaft speed (ETC1, SPN 191)"),
+    Channel("altitude", "m", "continuous", "height above sea level from a GNSS receiver (J1939 VDS, SPN 580)"),
     Channel("vehicle_weight_reported", "kg", "continuous",
             "gross combination weight the vehicle reports, from air-suspension pressure (CVW, SPN 1760)"),
 ]

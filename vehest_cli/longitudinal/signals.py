@@ -33,6 +33,7 @@ from ..channels import G0
 from ..dsp.filters import lowpass
 from ..dsp.runs import true_runs
 from ..errors import ConfigError, MissingChannelError
+from .grade import FLAT_CORR_M, FLAT_GRADE_SD, GradeEstimate, distance_m, grade_from_altitude
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,8 @@ class LongSignals:
     raw: dict  # unfiltered discrete channels for the selection (brake, clutch, gear, yaw ...)
     fs_hz: float
     notes: list[str]
+    grade_source: GradeEstimate | None = None  # where the grade came from and its error (grade.py)
+    distance: np.ndarray | None = None  # m along the road
 
 
 def overall_ratio(gear: np.ndarray, pt: Powertrain) -> np.ndarray:
@@ -188,9 +191,16 @@ def wheel_torque(cols: dict, pt: Powertrain) -> tuple[np.ndarray, str]:
         "  channels:\n    wheel_torque: {signal: MESSAGE.SIGNAL}")
 
 
+GRADE_SOURCES = ("auto", "accel_x", "altitude", "flat")
+
+
 def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, grade_lowpass_hz: float = 0.2,
-           rate_hz: float = 10.0, assume_flat: bool = False) -> LongSignals:
-    """All derived signals, filtered at ``fs_hz`` and decimated to ``rate_hz``."""
+           rate_hz: float = 10.0, assume_flat: bool = False, grade: str = "auto") -> LongSignals:
+    """All derived signals, filtered at ``fs_hz`` and decimated to ``rate_hz``.
+
+    The grade (``grade="auto"``): from ``accel_x`` (an IMU), else from GNSS ``altitude``
+    (``grade.grade_from_altitude``), else zero when ``assume_flat``; ``grade`` names one source
+    to use it alone."""
     if "speed" not in cols:
         raise MissingChannelError("longitudinal: needs the vehicle speed; map it in the config, e.g.\n"
                                   "  channels:\n    speed: {signal: MESSAGE.SIGNAL, unit: km/h}")
@@ -200,17 +210,9 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
     v = lowpass(np.asarray(cols["speed"], float), fs_hz, lowpass_hz)
     acc = _derivative(v, fs_hz)
     tw = lowpass(torque, fs_hz, lowpass_hz)
-    if "accel_x" in cols:
-        ax = lowpass(np.asarray(cols["accel_x"], float), fs_hz, lowpass_hz)
-        alpha = np.arcsin(np.clip((ax - acc) / G0, -0.5, 0.5))
-        alpha = lowpass(alpha, fs_hz, grade_lowpass_hz)
-    elif assume_flat:
-        alpha = np.zeros_like(v)
-        notes.append("no accel_x: grade taken as zero (longitudinal.assume_flat); biased on hills")
-    else:
-        raise MissingChannelError(
-            "longitudinal: the road grade needs accel_x (the IMU's longitudinal acceleration); map it, or set "
-            "assume_flat: true in the longitudinal step for flat routes")
+    src = _grade(cols, fs_hz, v, acc, lowpass_hz, grade_lowpass_hz, assume_flat, grade)
+    alpha = src.alpha
+    notes.append(src.note)
     ratio = driveline_ratio(cols, pt)
     ratio = ratio / pt.wheel_radius_m if ratio is not None else np.full(v.shape, np.nan)
     factor = max(1, int(round(fs_hz / rate_hz)))
@@ -220,7 +222,29 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
     raw = {k: _window_max(np.abs(x) if k in ("yaw_rate", "steering_angle", "accel_y") else x, factor)
            for k, x in raw.items()}
     return LongSignals(np.asarray(cols["t"], float)[pick], v[pick], acc[pick], alpha[pick], tw[pick], ratio[pick],
-                       raw, fs_hz / factor, notes)
+                       raw, fs_hz / factor, notes, src, distance_m(v, fs_hz)[pick])
+
+
+def _grade(cols: dict, fs_hz: float, v: np.ndarray, acc: np.ndarray, lowpass_hz: float, grade_lowpass_hz: float,
+           assume_flat: bool, which: str) -> GradeEstimate:
+    """The first grade source the trip has (``which="auto"``), or the one named."""
+    if which not in GRADE_SOURCES:
+        raise ConfigError(f"longitudinal.grade: '{which}' is not one of {', '.join(GRADE_SOURCES)}")
+    if which in ("auto", "accel_x") and "accel_x" in cols:
+        ax = lowpass(np.asarray(cols["accel_x"], float), fs_hz, lowpass_hz)
+        alpha = lowpass(np.arcsin(np.clip((ax - acc) / G0, -0.5, 0.5)), fs_hz, grade_lowpass_hz)
+        return GradeEstimate(alpha, "accel_x", 0.0, 0.0, "grade from accel_x (IMU) minus the speed's derivative")
+    if which in ("auto", "altitude") and "altitude" in cols:
+        return grade_from_altitude(np.asarray(cols["altitude"], float), v, fs_hz)
+    if which == "flat" or (which == "auto" and assume_flat):
+        return GradeEstimate(np.zeros_like(v), "assumed flat", FLAT_GRADE_SD, FLAT_CORR_M,
+                             "no accel_x or altitude: grade taken as zero (assume_flat); biased on hills, the interval "
+                             f"allows {100 * FLAT_GRADE_SD:.1f} % of unknown grade per {FLAT_CORR_M:.0f} m")
+    if which != "auto":
+        raise MissingChannelError(f"longitudinal: grade: {which} needs the {which} channel, which the trip lacks")
+    raise MissingChannelError(
+        "longitudinal: the road grade needs accel_x (an IMU's longitudinal acceleration, J1939 VDC2) or altitude "
+        "(GNSS, J1939 VDS); map one, or set assume_flat: true in the longitudinal step for flat routes")
 
 
 def _derivative(x: np.ndarray, fs_hz: float) -> np.ndarray:

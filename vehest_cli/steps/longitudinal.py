@@ -17,7 +17,9 @@ validity selection -> force model -> RLS with forgetting and a self-aware interv
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field
@@ -28,6 +30,7 @@ from ..flags import Flag
 from ..longitudinal.artifact import load_model
 from ..longitudinal.estimator import LongitudinalEstimator
 from ..longitudinal.force_model import Uncertainty, components, physical_model
+from ..longitudinal.grade import grade_mass_rel_sd
 from ..longitudinal.selection import SelectionRules, select
 from ..longitudinal.signals import derive, powertrain
 from .base import Estimate, Step, StepOptions, StepResult, StepUnavailable
@@ -67,7 +70,7 @@ class UncertaintyOptions(_Strict):
     constant_n: float = Field(Uncertainty.constant_n, ge=0)
 
 
-LONGITUDINAL_CHANNELS = ("speed", "accel_x")
+LONGITUDINAL_CHANNELS = ("speed",)  # and a grade source: accel_x or altitude (derive says which is missing)
 
 
 class LongitudinalOptions(StepOptions):
@@ -79,6 +82,8 @@ class LongitudinalOptions(StepOptions):
     rate_hz: float = Field(10.0, gt=0, le=1000)
     memory_s: float | None = Field(LongitudinalEstimator.memory_s, gt=0)
     assume_flat: bool = False
+    grade: Literal["auto", "accel_x", "altitude", "flat"] = Field(
+        "auto", description="grade source: auto = accel_x (IMU), else altitude (GNSS), else flat if assume_flat")
     selection: SelectionOptions = SelectionOptions()
     uncertainty: UncertaintyOptions = UncertaintyOptions()
     min_selected_s: float = Field(LongitudinalEstimator.min_selected_s, ge=0)
@@ -100,7 +105,8 @@ def has_longitudinal_channels(channels) -> bool:
     (an engine torque, or J1939's percent torque, with a gear or the gearbox's ratio will do)."""
     engine = "engine_torque" in channels or "engine_torque_fraction" in channels
     ratio = "gear" in channels or "gear_ratio" in channels
-    return "speed" in channels and "accel_x" in channels and ("wheel_torque" in channels or (engine and ratio))
+    grade = "accel_x" in channels or "altitude" in channels
+    return "speed" in channels and grade and ("wheel_torque" in channels or (engine and ratio))
 
 
 RANKS = {"longitudinal_hybrid": 0, "longitudinal": 1}
@@ -126,7 +132,7 @@ class LongitudinalStep(Step):
     Options = LongitudinalOptions
 
     def needs(self, options) -> tuple[str, ...]:
-        return ("speed",) if options.assume_flat else LONGITUDINAL_CHANNELS
+        return LONGITUDINAL_CHANNELS
 
     def default(self, channels):
         return [LongitudinalOptions()] if has_longitudinal_channels(channels) else []
@@ -147,7 +153,7 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions)
     """``{"longitudinal": result[, "longitudinal_hybrid": result]}`` for one trip."""
     params = vehicle.params()
     pt = powertrain(params)
-    sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat)
+    sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat, st.grade)
     sel = select(sig, st.rules())
     if st.model == "physical":
         models = {"longitudinal": physical_model(pt, Uncertainty(**st.uncertainty.model_dump()),
@@ -156,10 +162,20 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions)
         models = load_model(Path(st.model), pt, st.signal_settings(), hybrid=st.hybrid)
     out = {}
     for key, fm in models.items():
+        grade_rel = 0.0
+        if sig.grade_source is not None and sig.grade_source.sd_rad > 0:  # the grade's error, in the interval
+            a = components(sig, fm) @ fm.coefficients()[0]
+            grade_rel = grade_mass_rel_sd(a[sel.keep], sig.distance[sel.keep], sig.grade_source.sd_rad,
+                                          sig.grade_source.corr_m)
+            fm = replace(fm, model_rel_sd=float(np.hypot(fm.model_rel_sd, grade_rel)))
         est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
                                     st.max_relative_std, st.max_residual_ratio, name=key)
         res = est.run(sig.t, components(sig, fm), sig.fs_hz, exclude=~sel.keep)
         res.details["selection"] = sel.report()
+        if sig.grade_source is not None:
+            g = sig.grade_source
+            res.details["grade"] = {"source": g.source, "error_sd_rad": g.sd_rad, "correlation_m": g.corr_m,
+                                    "mass_rel_sd": grade_rel}
         res.series["selected"] = (sig.t, sel.keep.astype(float))
         res.notes[1:1] = sig.notes
         if sel.not_applied:

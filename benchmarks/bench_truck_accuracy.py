@@ -1,0 +1,129 @@
+"""Heavy-truck total-mass accuracy on J1939 (issue 16): 30 simulated trips of 20-60 minutes.
+
+    python benchmarks/bench_truck_accuracy.py [--trips N]
+
+Trips: ``benchmarks/truck_trips.py`` (a 4x2 tractor with a 3-axle semitrailer, gross 15-44 t,
+motorway, rural and urban driving, grades to 6 %, wind, a torque-map error of the truck's
+own form, tyres warming up, fuel burn; a payload change at a stop on a third of them), each
+read from its candump log through ``configs/j1939-truck.yaml``.  The estimator knows the
+``tractor_semitrailer`` preset only (no calibration on this truck).
+
+Grade sources: ``imu`` (accel_x from VDC2: the paper's plain method), ``gnss`` (altitude from
+VDS, ``longitudinal/grade.py``), ``flat`` (the grade taken as zero: what a truck without either
+gives).  Per grade source, on the trips without a payload change (error against the mean true mass)
+and on those with one (error against the mass at the end, since the estimator forgets):
+error mean, sd and maximum [% of the true mass], 95 % interval coverage, median time from
+the trip start until the estimate stays within 5 % of the truth.  Baselines in the same run:
+the paper's plain method with the IMU, the grade taken as zero, and the weight the truck
+itself reports (CVW, on the trips whose truck sends it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.truck_trips import N_TRIPS, build_all, load  # noqa: E402
+
+
+def _converge_s(t, values, truth_at) -> float | None:
+    """The first time after which the estimate stays within 5 % of the truth (None: never)."""
+    ok = np.abs(values - truth_at) <= 0.05 * truth_at
+    if not ok.size or not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    return float(t[bad[-1] + 1]) if bad.size else float(t[0])
+
+
+def run_variant(trip, truth, variant: str, vehicle, options) -> dict:
+    from vehest_cli.steps.longitudinal import run_longitudinal
+
+    cols = dict(trip.columns)
+    st = options.model_copy(update={"grade": {"imu": "accel_x", "gnss": "altitude", "flat": "flat"}[variant]})
+    res = run_longitudinal(cols, trip.rate_hz, vehicle, st)["longitudinal"]
+    mass_grid = np.asarray(truth["mass_grid_kg"])
+    t_grid = np.arange(mass_grid.size, dtype=float)
+    changed = bool(truth["payload_changes"])
+    target = float(mass_grid[-1]) if changed else float(truth["gross_kg_mean"])
+    out = {"value": res.value, "std": res.std, "target": target, "changed": changed, "flags": list(res.flags)}
+    if res.value is not None:
+        out["err_pct"] = 100 * (res.value - target) / target
+        out["covered"] = abs(res.value - target) <= 1.96 * res.std
+        truth_at = np.interp(res.trace_t, t_grid, mass_grid)
+        ok = np.isfinite(res.trace_value)
+        out["t5_s"] = _converge_s(res.trace_t[ok], res.trace_value[ok], truth_at[ok]) if ok.any() else None
+    return out
+
+
+def summarise(rows: list[dict]) -> dict:
+    vals = [r for r in rows if r.get("err_pct") is not None]
+    if not vals:
+        return {"n": len(rows), "estimated": 0}
+    e = np.array([r["err_pct"] for r in vals])
+    t5 = [r["t5_s"] for r in vals if r.get("t5_s") is not None]
+    return {"n": len(rows), "estimated": len(vals), "mean": float(e.mean()), "sd": float(e.std(ddof=1)) if e.size > 1 else 0.0,
+            "max": float(np.abs(e).max()), "coverage": float(np.mean([r["covered"] for r in vals])),
+            "t5_median_s": float(np.median(t5)) if t5 else None, "converged_5pct": len(t5)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--trips", type=int, default=N_TRIPS)
+    a = ap.parse_args()
+    from vehest_cli.config import load_config
+    from vehest_cli.steps.longitudinal import LongitudinalOptions
+
+    t0 = time.perf_counter()
+    names = build_all(a.trips)
+    print(f"{len(names)} trips ready in {time.perf_counter() - t0:.0f} s")
+    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "j1939-truck.yaml")
+    options = LongitudinalOptions()
+    results: dict[str, list[dict]] = {"imu": [], "gnss": [], "flat": []}
+    reported = []
+    t1 = time.perf_counter()
+    for name in names:
+        trip, truth = load(name)
+        for variant in results:
+            results[variant].append(run_variant(trip, truth, variant, cfg.vehicle, options))
+        if "vehicle_weight_reported" in trip.columns:
+            w = trip.columns["vehicle_weight_reported"]
+            w = w[np.isfinite(w)]
+            if w.size and not truth["payload_changes"]:
+                reported.append(100 * (np.median(w) - truth["gross_kg_mean"]) / truth["gross_kg_mean"])
+    t_est = time.perf_counter() - t1
+    print(f"estimation: {t_est:.1f} s for {len(names)} trips x {len(results)} grade sources\n")
+    print("| grade source | trips | payload change | estimated | error mean % | error sd % | max abs % | "
+          "95 % coverage | median t within 5 % s |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|")
+    for variant, rows in results.items():
+        for changed in (False, True):
+            part = [r for r in rows if r["changed"] == changed]
+            if not part:
+                continue
+            s = summarise(part)
+            if not s.get("estimated"):
+                print(f"| {variant} | {s['n']} | {'yes' if changed else 'no'} | 0 | - | - | - | - | - |")
+                continue
+            t5 = f"{s['t5_median_s']:.0f} ({s['converged_5pct']}/{s['estimated']})" if s["t5_median_s"] else "-"
+            print(f"| {variant} | {s['n']} | {'yes' if changed else 'no'} | {s['estimated']} | {s['mean']:+.2f} | "
+                  f"{s['sd']:.2f} | {s['max']:.2f} | {100 * s['coverage']:.0f} % | {t5} |")
+    if reported:
+        r = np.array(reported)
+        print(f"| reported weight (CVW) | {r.size} | no | {r.size} | {r.mean():+.2f} | {r.std(ddof=1):.2f} | "
+              f"{np.abs(r).max():.2f} | - | - |")
+    flags: dict[str, int] = {}
+    for rows in results.values():
+        for r in rows:
+            for f in r["flags"]:
+                flags[str(f)] = flags.get(str(f), 0) + 1
+    print(f"\nflags raised: {flags or 'none'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,146 @@
+"""Grade without an IMU (issue 16): GNSS altitude's slope against the true grade of a known road,
+the altitude noise measured back, the mass error a grade error causes against a Monte Carlo of
+the regression, and a simulated truck on its J1939 bus read back channel for channel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vehest_cli.longitudinal.grade import distance_m, grade_from_altitude, grade_mass_rel_sd
+
+
+def _road(fs=20.0, minutes=20.0, v=22.0, seed=0):
+    """A road of sinusoidal grade (2 % amplitude, 2 km wavelength) driven at ``v``; GNSS altitude
+    at 1 Hz (held between fixes, as an aligner's interpolation would not be: linear instead)
+    with white noise of 1.5 m."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(minutes * 60 * fs)) / fs
+    s = v * t
+    grade = 0.02 * np.sin(2 * np.pi * s / 2000.0)
+    h = 300 + np.cumsum(np.tan(grade)) * v / fs
+    fix_t = np.arange(0, t[-1], 1.0)
+    fix_h = np.interp(fix_t, t, h) + rng.normal(0, 1.5, fix_t.size)
+    return t, np.full(t.size, v), grade, np.interp(t, fix_t, fix_h)
+
+
+def test_gnss_grade_follows_the_road_and_measures_the_receiver_noise():
+    t, v, grade, alt = _road()
+    g = grade_from_altitude(alt, v, 20.0, window_m=400.0)
+    ok = np.isfinite(g.alpha)
+    assert ok.mean() > 0.97
+    # a 400 m local fit of a 2 km sine: the slope's attenuation is sinc-like, about 6.4 % here
+    k = 2 * np.pi / 2000.0
+    w = 400.0
+    gain = 3 * (np.sin(k * w / 2) - (k * w / 2) * np.cos(k * w / 2)) / (k * w / 2) ** 3
+    err = g.alpha[ok] - gain * grade[ok]
+    assert abs(np.mean(err)) < 1e-3
+    # the error's size is what the module says: sigma_h sqrt(12 / n) / W, n = W / v fixes
+    predicted = 1.5 * np.sqrt(12 / (w / 22.0)) / w
+    assert np.std(err) == pytest.approx(predicted, rel=0.35)
+    assert g.sd_rad == pytest.approx(predicted, rel=0.35)  # measured from the data, not told
+
+
+def test_no_altitude_or_no_driving_gives_no_grade():
+    g = grade_from_altitude(np.full(100, np.nan), np.full(100, 20.0), 20.0)
+    assert np.isnan(g.alpha).all()
+    g = grade_from_altitude(np.full(2000, 300.0), np.zeros(2000), 20.0)  # standing: no window of road
+    assert np.isnan(g.alpha).all()
+
+
+def test_the_mass_error_a_grade_error_causes_matches_a_monte_carlo_of_the_regression():
+    rng = np.random.default_rng(1)
+    n, fs = 20_000, 10.0
+    v = 15 + 5 * np.sin(np.arange(n) / 300.0)
+    d = distance_m(v, fs)
+    a = 0.3 * np.sin(np.arange(n) / 40.0) + 0.1 + 0.05 * rng.normal(size=n)
+    f = 30_000.0 * a
+    sd, corr = 0.004, 500.0
+    block = np.floor(d / corr).astype(int)
+    rel = []
+    for _ in range(400):
+        delta = rng.normal(0, sd, block.max() + 1)[block]
+        am = a + 9.80665 * delta
+        rel.append(np.sum(am * f) / np.sum(am * am) / 30_000.0 - 1)
+    assert grade_mass_rel_sd(a, d, sd, corr) == pytest.approx(np.std(rel), rel=0.15)
+
+
+@pytest.fixture(scope="module")
+def truck_trip(tmp_path_factory):
+    from vehest_cli.sim.j1939_bus import truck_frames, write_candump_fast
+    from vehest_cli.sim.truck import TruckTrip, simulate_truck
+
+    trip = TruckTrip.random(11, minutes=12, change_payload=False, gross_kg=30_000.0)
+    run = simulate_truck(trip)
+    frames = truck_frames(run, trip)
+    log = tmp_path_factory.mktemp("truck") / "truck.log"
+    write_candump_fast(frames, log)
+    return trip, run, log
+
+
+def test_the_simulated_truck_s_bus_reads_back_as_the_ecus_sent_it(truck_trip):
+    """candump written fast, read by python-can's reader: the same frames; through the truck
+    config the channels are the simulated values (speed with the nominal radius, whole-percent
+    torque, the reference torque from its BAM sessions, gear ratio, retarder fraction)."""
+    import can
+
+    from vehest_cli.config import load_config
+    from vehest_cli.io.ingest import ingest_log
+
+    from .conftest import REPO
+
+    trip, run, log = truck_trip
+    with can.LogReader(str(log)) as r:
+        n_ref = sum(1 for _ in r)
+    trip_table = ingest_log(log, load_config(REPO / "configs" / "j1939-truck.yaml"))
+    assert trip_table.meta["reader"]["data_frames"] == n_ref
+    c = trip_table.columns
+    t = c["t"]
+    ref_v = np.interp(t, run.t - run.t[0], run.v / (1 + trip.radius_error))
+    moving = np.isfinite(c["speed"]) & (ref_v > 2)
+    assert np.median(np.abs(c["speed"][moving] - ref_v[moving])) < 0.05
+    assert np.nanmedian(c["engine_reference_torque"]) == 2600.0
+    assert np.nanmax(c["retarder_reference_torque"]) == 3500.0 and np.nanmax(c["engine_brake_reference_torque"]) == 2600.0
+    ratios = set(np.round(np.unique(c["gear_ratio"][np.isfinite(c["gear_ratio"])]), 3))
+    assert ratios <= {0.0, *np.round(np.array([16.69, 12.92, 9.93, 7.67, 5.90, 4.57, 3.66, 2.83, 2.17, 1.68, 1.29, 1.00]), 3)}
+    assert "altitude" in c and "accel_x" in c
+    import pandas as pd
+
+    from vehest_cli.io.raw import ingest_raw
+
+    ingest_raw(log, load_config(REPO / "configs" / "j1939-truck.yaml"), log.parent / "raw")
+    eec1 = pd.read_parquet(log.parent / "raw" / "EEC1.parquet")
+    pct = eec1["ActualEngPercentTorque"].to_numpy()
+    assert np.array_equal(pct, np.round(pct)) and set(eec1["source_address"]) == {0}  # whole percent, the engine
+    erc1 = pd.read_parquet(log.parent / "raw" / "ERC1.parquet")
+    assert set(erc1["source_address"]) == {15, 16}  # the engine brake and the driveline retarder
+
+
+def test_a_simulated_truck_s_mass_from_each_grade_source_is_near_the_truth(truck_trip):
+    """One 12-minute trip (the benchmark measures the accuracy on 30 longer ones): each grade
+    source's interval holds the true mass, a wrong unit or sign anywhere in the J1939 chain
+    (percent, reference torque, ratio, retarder) would put it 20 % off or more, and GNSS's
+    interval is no narrower than the IMU's."""
+    from vehest_cli.config import load_config
+    from vehest_cli.io.ingest import ingest_log
+    from vehest_cli.steps.longitudinal import LongitudinalOptions, run_longitudinal
+
+    from .conftest import REPO
+
+    trip, run, log = truck_trip
+    cfg = load_config(REPO / "configs" / "j1939-truck.yaml")
+    table = ingest_log(log, cfg)
+    true = float(run.mass.mean())
+    stds = {}
+    for grade in ("accel_x", "altitude", "flat"):
+        res = run_longitudinal(table.columns, table.rate_hz, cfg.vehicle, LongitudinalOptions(grade=grade))
+        r = res["longitudinal"]
+        assert r.details["grade"]["source"] == {"accel_x": "accel_x", "altitude": "altitude", "flat": "assumed flat"}[grade]
+        if r.value is None:
+            assert grade == "flat"
+            continue
+        stds[grade] = r.std
+        assert abs(r.value - true) < 1.96 * r.std, grade
+        if grade != "flat":
+            assert abs(r.value - true) / true < 0.20, grade
+    assert stds["altitude"] >= stds["accel_x"]
