@@ -8,12 +8,15 @@ own form, tyres warming up, fuel burn; a payload change at a stop on a third of 
 read from its candump log through ``configs/j1939-truck.yaml``.  The estimator knows the
 ``tractor_semitrailer`` preset only (no calibration on this truck).
 
-Grade sources: ``imu`` (accel_x from VDC2: the paper's plain method), ``gnss`` (altitude from
-VDS, ``longitudinal/grade.py``), ``flat`` (the grade taken as zero: what a truck without either
+Grade sources: ``imu+gnss`` (the IMU's grade with its offset measured against GNSS), ``imu``
+(accel_x from VDC2: the paper's plain method), ``gnss`` (altitude from
+VDS, ``longitudinal/grade.py``), ``joint`` (grade estimated with the mass from the powertrain,
+Vahidi et al. 2005), ``flat`` (the grade taken as zero: what a truck without either
 gives).  Per grade source, on the trips without a payload change (error against the mean true mass)
 and on those with one (error against the mass at the end, since the estimator forgets):
 error mean, sd and maximum [% of the true mass], 95 % interval coverage, median time from
-the trip start until the estimate stays within 5 % of the truth.  Baselines in the same run:
+the trip start until the estimate stays within 5 % of the truth; and how many payload changes
+the segment test found (``longitudinal/segments.py``), with its false alarms.  Baselines in the same run:
 the paper's plain method with the IMU, the grade taken as zero, and the weight the truck
 itself reports (CVW, on the trips whose truck sends it).
 """
@@ -45,13 +48,20 @@ def run_variant(trip, truth, variant: str, vehicle, options) -> dict:
     from vehest_cli.steps.longitudinal import run_longitudinal
 
     cols = dict(trip.columns)
-    st = options.model_copy(update={"grade": {"imu": "accel_x", "gnss": "altitude", "flat": "flat"}[variant]})
+    st = options.model_copy(update={"grade": {"imu+gnss": "accel_x+altitude", "imu": "accel_x", "gnss": "altitude",
+                                              "joint": "joint", "flat": "flat"}[variant]})
     res = run_longitudinal(cols, trip.rate_hz, vehicle, st)["longitudinal"]
     mass_grid = np.asarray(truth["mass_grid_kg"])
     t_grid = np.arange(mass_grid.size, dtype=float)
     changed = bool(truth["payload_changes"])
     target = float(mass_grid[-1]) if changed else float(truth["gross_kg_mean"])
-    out = {"value": res.value, "std": res.std, "target": target, "changed": changed, "flags": list(res.flags)}
+    segs = res.details.get("mass_segments") or []
+    out = {"value": res.value, "std": res.std, "target": target, "changed": changed, "flags": list(res.flags),
+           "detected": any(g["payload_change"] for g in segs), "segments": len(segs)}
+    if changed:
+        out["true_change"] = sum(c["change_kg"] for c in truth["payload_changes"])
+        found = [g["change_kg"] for g in segs if g["payload_change"]]
+        out["found_change"] = sum(found) if found else None
     if res.value is not None:
         out["err_pct"] = 100 * (res.value - target) / target
         out["covered"] = abs(res.value - target) <= 1.96 * res.std
@@ -84,7 +94,7 @@ def main() -> None:
     print(f"{len(names)} trips ready in {time.perf_counter() - t0:.0f} s")
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "j1939-truck.yaml")
     options = LongitudinalOptions()
-    results: dict[str, list[dict]] = {"imu": [], "gnss": [], "flat": []}
+    results: dict[str, list[dict]] = {"imu+gnss": [], "imu": [], "gnss": [], "joint": [], "flat": []}
     reported = []
     t1 = time.perf_counter()
     for name in names:
@@ -117,6 +127,17 @@ def main() -> None:
         r = np.array(reported)
         print(f"| reported weight (CVW) | {r.size} | no | {r.size} | {r.mean():+.2f} | {r.std(ddof=1):.2f} | "
               f"{np.abs(r).max():.2f} | - | - |")
+    print("\n| grade source | payload changes detected | false alarms (trips without a change) | "
+          "change error median kg |")
+    print("|---|---:|---:|---:|")
+    for variant, rows in results.items():
+        ch = [r for r in rows if r["changed"]]
+        no = [r for r in rows if not r["changed"]]
+        det = sum(r["detected"] for r in ch)
+        fa = sum(r["detected"] for r in no)
+        errs = [abs(r["found_change"] - r["true_change"]) for r in ch if r.get("found_change") is not None]
+        print(f"| {variant} | {det}/{len(ch)} | {fa}/{len(no)} | {np.median(errs):.0f} |" if errs else
+              f"| {variant} | {det}/{len(ch)} | {fa}/{len(no)} | - |")
     flags: dict[str, int] = {}
     for rows in results.values():
         for r in rows:

@@ -2,9 +2,12 @@
 ``mass_history.parquet`` (per vehicle, trips in time order, with changes flagged), both
 readable with pandas and DuckDB, written atomically.
 
-A **payload change** is a step between consecutive successful trips of a vehicle larger than
-both ``min_change_kg`` (50 kg) and 3 sigma of the two estimates; an **overload** is a trip
-whose 95 % interval lies entirely above the configured limit (``--overload-kg``, or
+``mass_history`` has a row per trip, or per *segment* of a trip that stopped long enough to
+load (``mass_segments`` in its summary: the mass estimated again after each long stop).  A
+**payload change** is a step between consecutive rows of a vehicle: within a trip, the
+segments' own test (``longitudinal/segments.py``); between trips, larger than both
+``min_change_kg`` (50 kg) and 3 sigma of the two estimates.  An **overload** is a row whose
+95 % interval lies entirely above the configured limit (``--overload-kg``, or
 ``vehicle.max_total_mass_kg`` in the config).
 """
 
@@ -41,30 +44,56 @@ def fleet_frame(rows: list[dict]):
     return df
 
 
+HISTORY = ["vehicle", "start", "trip", "segment", "segment_start_s", "total_mass_kg", "total_mass_std_kg", "change_kg",
+           "flags"]
+
+
+def _rows_of_trip(r) -> list[dict]:
+    """A trip's mass rows: one per segment when it has them, else the trip's total."""
+    import json
+
+    segs = json.loads(r["mass_segments"]) if isinstance(r.get("mass_segments"), str) else None
+    segs = [x for x in segs or [] if x.get("value_kg") is not None]
+    if not segs:
+        return [{"segment": None, "segment_start_s": None, "total_mass_kg": r["total_mass_kg"],
+                 "total_mass_std_kg": r["total_mass_std_kg"], "low": r["total_mass_low_kg"], "within": None}]
+    return [{"segment": i, "segment_start_s": x["start_s"], "total_mass_kg": x["value_kg"],
+             "total_mass_std_kg": x["std_kg"], "low": (x.get("interval_95_kg") or [None])[0],
+             "within": (x.get("change_kg"), bool(x.get("payload_change"))) if i else None}
+            for i, x in enumerate(segs)]
+
+
 def history_frame(fleet, overload_kg: float | None, min_change_kg: float = 50.0):
     import pandas as pd
 
     ok = fleet[(fleet["status"] == "ok") & fleet["total_mass_kg"].notna()].copy()
+    if "mass_segments" not in ok:
+        ok["mass_segments"] = None
     out = []
     for vehicle, g in ok.groupby("vehicle", sort=True):
         g = g.sort_values(["start", "trip"])
         prev = None
         for _, r in g.iterrows():
-            flags = []
-            change = None
-            if prev is not None:
-                change = float(r["total_mass_kg"] - prev["total_mass_kg"])
-                sigma = float(np.hypot(r["total_mass_std_kg"], prev["total_mass_std_kg"]))
-                if abs(change) > max(min_change_kg, 3 * sigma):
-                    flags.append("payload_change")
-            if overload_kg is not None and r["total_mass_low_kg"] > overload_kg:
-                flags.append("overload")
-            out.append({"vehicle": vehicle, "start": r["start"], "trip": r["trip"],
-                        "total_mass_kg": r["total_mass_kg"], "total_mass_std_kg": r["total_mass_std_kg"],
-                        "change_kg": change, "flags": ",".join(flags)})
-            prev = r
-    return pd.DataFrame(out, columns=["vehicle", "start", "trip", "total_mass_kg", "total_mass_std_kg", "change_kg",
-                                      "flags"])
+            for row in _rows_of_trip(r):
+                flags = []
+                change = None
+                if row["within"] is not None:  # a later segment of the same trip: its own test
+                    change, changed = row["within"]
+                    if changed:
+                        flags.append("payload_change")
+                elif prev is not None:
+                    change = float(row["total_mass_kg"] - prev["total_mass_kg"])
+                    sigma = float(np.hypot(row["total_mass_std_kg"], prev["total_mass_std_kg"]))
+                    if abs(change) > max(min_change_kg, 3 * sigma):
+                        flags.append("payload_change")
+                if overload_kg is not None and row["low"] is not None and row["low"] > overload_kg:
+                    flags.append("overload")
+                out.append({"vehicle": vehicle, "start": r["start"], "trip": r["trip"], "segment": row["segment"],
+                            "segment_start_s": row["segment_start_s"], "total_mass_kg": row["total_mass_kg"],
+                            "total_mass_std_kg": row["total_mass_std_kg"], "change_kg": change,
+                            "flags": ",".join(flags)})
+                prev = row
+    return pd.DataFrame(out, columns=HISTORY)
 
 
 def write_fleet(out_dir: Path, rows: list[dict], overload_kg: float | None) -> tuple[Path, Path]:

@@ -9,6 +9,8 @@ tell a complete folder from one damaged since.
 
 from __future__ import annotations
 
+import json
+
 import os
 import shutil
 import time
@@ -71,6 +73,9 @@ def row_from_summary(summ: dict) -> dict:
     iv = m.get("interval_95_kg") or [None, None]
     row["total_mass_low_kg"], row["total_mass_high_kg"] = iv
     row["mass_flags"] = ",".join(m.get("flags", []))
+    segs = (summ.get("mass_segments") or {}).get("segments")
+    row["payload_changes"] = sum(1 for x in segs if x.get("payload_change")) if segs else 0
+    row["mass_segments"] = json.dumps(segs) if segs else None  # JSON text: mass_history.parquet has a row each
     for label, frac in ((summ.get("terrain") or {}).get("fractions") or {}).items():
         row[f"terrain_{label}"] = frac
     row["warnings"] = len(summ.get("warnings", []))

@@ -3,7 +3,14 @@ the mass (issue 16).
 
 Sources, in the order ``signals.derive`` tries them:
 
-1. ``accel_x``: ``alpha = asin((LP(accel_x) - x'') / g)`` (Randon et al.; ``signals.py``).
+0. ``accel_x+altitude`` (an IMU and GNSS): the IMU's grade, whose constant offset (sensor
+   bias, mounting pitch) is measured against the GNSS grade over the whole trip and removed
+   (:func:`fuse_imu_gnss`): the IMU's detail, GNSS's level.
+1. ``accel_x``: ``alpha = asin((LP(accel_x) - x'') / g)`` (Randon et al.; ``signals.py``).  Its
+   error is the accelerometer's offset along the road (bias plus mounting pitch), constant
+   over a trip: ``IMU_OFFSET_SD`` (0.03 m/s^2, i.e. 0.3 % of grade) unless measured.  On a
+   car that accelerates hard it matters little; on a heavy truck, whose accelerations are a
+   few hundredths of g, it is the largest error there is.
 2. ``altitude`` (GNSS): the slope of altitude over distance, by a local linear fit in a
    window of ``window_m`` metres of road around each sample::
 
@@ -15,7 +22,21 @@ Sources, in the order ``signals.derive`` tries them:
    value, on samples 1 s apart, GNSS's usual rate); a window of ``n`` independent fixes spread
    over ``W`` metres then has a slope error ``sigma_b = sigma_h sqrt(12 / n) / W`` (the
    least-squares slope's standard error), correlated over about ``W`` of road.
-3. ``assume_flat``: ``alpha = 0``; the error is the road's own grade, taken as
+3. ``joint`` (neither IMU nor GNSS): mass and grade estimated together from the powertrain
+   alone, by recursive least squares with two forgetting factors (Vahidi, Stefanopoulou and
+   Peng, 2005, "Recursive least squares with forgetting for online estimation of vehicle mass
+   and road grade").  With ``F = T_w / r - rho CdA v^2 / 2 - (J_w / r^2 + J_e R^2) x''`` and the
+   nominal mass ``M0``::
+
+       x'' + g C_rr = theta_1 (F / M0) + theta_2 (-g),   theta_1 = M0 / M,  theta_2 = sin(alpha)
+
+   is linear in ``theta``; each parameter has its own RLS (the other held at its latest
+   value), ``theta_1`` forgetting slowly (``lam_mass``, a mass is constant) and ``theta_2``
+   quickly (``lam_grade``, the road changes), updated only where the powertrain model holds
+   (driving torque, no shift, no brake).  The grade it tracks is the source; its error is
+   the residual's level through ``theta_2``'s covariance, correlated over the distance the
+   grade's memory spans.
+4. ``assume_flat``: ``alpha = 0``; the error is the road's own grade, taken as
    ``FLAT_GRADE_SD`` (1.5 %, correlated over ``FLAT_CORR_M``, 1 km, as on rolling roads).
 
 **Honest intervals.**  With ``f = m a`` fitted by least squares, ``m = S(a f) / S(a^2)``, a grade
@@ -37,6 +58,8 @@ import numpy as np
 
 from ..channels import G0
 
+IMU_OFFSET_SD = 0.03 / G0  # rad: an accelerometer's unmeasured offset along the road (bias, mounting pitch)
+TRIP_M = 1e12  # "correlated over the whole trip"
 FLAT_GRADE_SD = 0.015  # rad: the grade an "assume flat" trip ignores (rolling roads)
 FLAT_CORR_M = 1000.0  # m
 GNSS_RATE_HZ = 1.0  # fixes per second, for the count of independent samples in a window
@@ -51,6 +74,23 @@ class GradeEstimate:
     sd_rad: float  # sd of the error of one stretch of ``corr_m``; 0 when not modelled
     corr_m: float  # correlation length of the error along the road [m]
     note: str = ""
+
+
+def fuse_imu_gnss(imu: np.ndarray, gnss: GradeEstimate, distance: np.ndarray) -> GradeEstimate:
+    """The IMU's grade less its offset against the GNSS grade (the median difference where both
+    are valid); the offset's remaining error, ``sd(diff) / sqrt(stretches)`` with one stretch
+    per GNSS window of road, is constant over the trip."""
+    ok = np.isfinite(imu) & np.isfinite(gnss.alpha)
+    if ok.sum() < 100:
+        return GradeEstimate(imu, "accel_x", IMU_OFFSET_SD, TRIP_M, "grade from accel_x (IMU); too little GNSS to "
+                             "measure its offset")
+    diff = imu[ok] - gnss.alpha[ok]
+    offset = float(np.median(diff))
+    stretches = max(1.0, float(np.ptp(distance[ok])) / gnss.corr_m)
+    sd = float(1.4826 * np.median(np.abs(diff - offset)) / np.sqrt(stretches))
+    return GradeEstimate(imu - offset, "accel_x+altitude", sd, TRIP_M,
+                         f"grade from accel_x (IMU) less its offset of {100 * offset:+.2f} % of grade measured against "
+                         f"GNSS altitude over {np.ptp(distance[ok]) / 1000:.1f} km (to {100 * sd:.3f} %)")
 
 
 def distance_m(speed: np.ndarray, fs_hz: float) -> np.ndarray:
@@ -115,3 +155,44 @@ def grade_mass_rel_sd(a: np.ndarray, distance: np.ndarray, sd_rad: float, corr_m
     block = np.floor((d - d.min()) / max(corr_m, 1.0)).astype(np.int64)
     sums = np.bincount(block, weights=a)
     return float(G0 * sd_rad * np.sqrt(np.sum(sums * sums)) / saa)
+
+
+def joint_mass_grade(force_n: np.ndarray, accel: np.ndarray, speed: np.ndarray, valid: np.ndarray, fs_hz: float,
+                     m0_kg: float, rolling_resistance: float, lam_mass: float = 0.9995,
+                     lam_grade: float = 0.98) -> tuple[np.ndarray, np.ndarray, GradeEstimate]:
+    """Decoupled two-forgetting-factor RLS of Vahidi et al. (2005) (see the module docstring):
+    ``(mass trace [kg], grade trace [rad], the grade as a source)``.  ``force_n``: the tractive
+    force less drag and rotating inertia; ``valid``: where to update."""
+    n = accel.size
+    th1, th2 = 1.0, 0.0
+    p1, p2 = 1.0, 1e-2
+    mass = np.full(n, np.nan)
+    alpha = np.full(n, np.nan)
+    resid = []
+    y_all = accel + G0 * rolling_resistance
+    phi1_all = force_n / m0_kg
+    for k in range(n):
+        if valid[k] and np.isfinite(y_all[k]) and np.isfinite(phi1_all[k]):
+            y, f1, f2 = y_all[k], phi1_all[k], -G0
+            e = y - th1 * f1 - th2 * f2
+            resid.append(e)
+            k1 = p1 * f1 / (lam_mass + f1 * f1 * p1)
+            th1 += k1 * e
+            p1 = (p1 - k1 * f1 * p1) / lam_mass
+            e2 = y - th1 * f1 - th2 * f2
+            k2 = p2 * f2 / (lam_grade + f2 * f2 * p2)
+            th2 += k2 * e2
+            p2 = (p2 - k2 * f2 * p2) / lam_grade
+            th2 = float(np.clip(th2, -0.15, 0.15))
+        if th1 > 0:
+            mass[k] = m0_kg / th1
+        alpha[k] = np.arcsin(th2)
+    sigma_e = float(np.std(resid)) if len(resid) > 10 else float("nan")
+    # the grade's error: the residual level seen through the grade's own memory
+    memory = 1.0 / (1.0 - lam_grade)
+    sd = sigma_e / G0 / np.sqrt(memory) if np.isfinite(sigma_e) else float("nan")
+    v_mean = float(np.nanmean(np.where(speed > 1.0, speed, np.nan))) if np.any(speed > 1.0) else 1.0
+    corr = max(50.0, v_mean * memory / fs_hz)
+    note = (f"grade estimated with the mass (two-forgetting RLS, Vahidi et al. 2005; grade memory {memory / fs_hz:.0f} s): "
+            f"no IMU or GNSS; grade error about {100 * sd:.2f} % per {corr:.0f} m")
+    return mass, alpha, GradeEstimate(alpha, "joint", float(sd), float(corr), note)

@@ -33,7 +33,8 @@ from ..channels import G0
 from ..dsp.filters import lowpass
 from ..dsp.runs import true_runs
 from ..errors import ConfigError, MissingChannelError
-from .grade import FLAT_CORR_M, FLAT_GRADE_SD, GradeEstimate, distance_m, grade_from_altitude
+from .grade import (FLAT_CORR_M, FLAT_GRADE_SD, IMU_OFFSET_SD, TRIP_M, GradeEstimate, distance_m, fuse_imu_gnss,
+                    grade_from_altitude, joint_mass_grade)
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,7 @@ class Powertrain:
     engine_reference_torque_nm: float | None = None
     retarder_reference_torque_nm: float | None = None
     engine_brake_reference_torque_nm: float | None = None
+    nominal_total_mass_kg: float | None = None  # the joint mass-grade RLS starts from it
 
     def fingerprint(self) -> dict:
         """The values a calibrated model depends on (compared when it is loaded)."""
@@ -191,7 +193,7 @@ def wheel_torque(cols: dict, pt: Powertrain) -> tuple[np.ndarray, str]:
         "  channels:\n    wheel_torque: {signal: MESSAGE.SIGNAL}")
 
 
-GRADE_SOURCES = ("auto", "accel_x", "altitude", "flat")
+GRADE_SOURCES = ("auto", "accel_x+altitude", "accel_x", "altitude", "joint", "flat")
 
 
 def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, grade_lowpass_hz: float = 0.2,
@@ -199,7 +201,8 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
     """All derived signals, filtered at ``fs_hz`` and decimated to ``rate_hz``.
 
     The grade (``grade="auto"``): from ``accel_x`` (an IMU), else from GNSS ``altitude``
-    (``grade.grade_from_altitude``), else zero when ``assume_flat``; ``grade`` names one source
+    (``grade.grade_from_altitude``), else zero when ``assume_flat``, else estimated jointly
+    with the mass from the powertrain (``grade.joint_mass_grade``); ``grade`` names one source
     to use it alone."""
     if "speed" not in cols:
         raise MissingChannelError("longitudinal: needs the vehicle speed; map it in the config, e.g.\n"
@@ -211,8 +214,7 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
     acc = _derivative(v, fs_hz)
     tw = lowpass(torque, fs_hz, lowpass_hz)
     src = _grade(cols, fs_hz, v, acc, lowpass_hz, grade_lowpass_hz, assume_flat, grade)
-    alpha = src.alpha
-    notes.append(src.note)
+    alpha = src.alpha if src is not None else np.zeros_like(v)
     ratio = driveline_ratio(cols, pt)
     ratio = ratio / pt.wheel_radius_m if ratio is not None else np.full(v.shape, np.nan)
     factor = max(1, int(round(fs_hz / rate_hz)))
@@ -221,8 +223,28 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
                                                    "accel_y", "engine_speed") if k in cols}
     raw = {k: _window_max(np.abs(x) if k in ("yaw_rate", "steering_angle", "accel_y") else x, factor)
            for k, x in raw.items()}
-    return LongSignals(np.asarray(cols["t"], float)[pick], v[pick], acc[pick], alpha[pick], tw[pick], ratio[pick],
-                       raw, fs_hz / factor, notes, src, distance_m(v, fs_hz)[pick])
+    sig = LongSignals(np.asarray(cols["t"], float)[pick], v[pick], acc[pick], alpha[pick], tw[pick], ratio[pick],
+                      raw, fs_hz / factor, notes, src, distance_m(v, fs_hz)[pick])
+    if src is None:  # joint estimation of mass and grade, on the decimated signals
+        sig.grade_source = _joint(sig, pt)
+        sig.grade = sig.grade_source.alpha
+    sig.notes.append(sig.grade_source.note)
+    return sig
+
+
+def _joint(sig: LongSignals, pt: Powertrain) -> GradeEstimate:
+    """The grade from :func:`grade.joint_mass_grade`, updated where the powertrain drives the
+    vehicle (torque, no brake, no clutch or shift, above 5 m/s)."""
+    r = pt.wheel_radius_m
+    rot = pt.wheel_inertia_kgm2 / r ** 2 + pt.engine_inertia_kgm2 * np.nan_to_num(sig.ratio) ** 2
+    force = sig.wheel_torque / r - 0.5 * pt.air_density * pt.cda_m2 * sig.speed ** 2 - rot * sig.accel
+    valid = np.isfinite(force) & (sig.wheel_torque > 0) & (sig.speed > 5.0)
+    for k in ("brake", "clutch"):
+        if k in sig.raw:
+            valid &= ~(sig.raw[k] > 0.5)
+    _, _, est = joint_mass_grade(force, sig.accel, sig.speed, valid, sig.fs_hz, pt.nominal_total_mass_kg or 1500.0,
+                                 pt.rolling_resistance)
+    return est
 
 
 def _grade(cols: dict, fs_hz: float, v: np.ndarray, acc: np.ndarray, lowpass_hz: float, grade_lowpass_hz: float,
@@ -230,21 +252,24 @@ def _grade(cols: dict, fs_hz: float, v: np.ndarray, acc: np.ndarray, lowpass_hz:
     """The first grade source the trip has (``which="auto"``), or the one named."""
     if which not in GRADE_SOURCES:
         raise ConfigError(f"longitudinal.grade: '{which}' is not one of {', '.join(GRADE_SOURCES)}")
-    if which in ("auto", "accel_x") and "accel_x" in cols:
+    if which in ("auto", "accel_x", "accel_x+altitude") and "accel_x" in cols:
         ax = lowpass(np.asarray(cols["accel_x"], float), fs_hz, lowpass_hz)
         alpha = lowpass(np.arcsin(np.clip((ax - acc) / G0, -0.5, 0.5)), fs_hz, grade_lowpass_hz)
-        return GradeEstimate(alpha, "accel_x", 0.0, 0.0, "grade from accel_x (IMU) minus the speed's derivative")
+        if which in ("auto", "accel_x+altitude") and "altitude" in cols:
+            gnss = grade_from_altitude(np.asarray(cols["altitude"], float), v, fs_hz)
+            return fuse_imu_gnss(alpha, gnss, distance_m(v, fs_hz))
+        return GradeEstimate(alpha, "accel_x", IMU_OFFSET_SD, TRIP_M,
+                             "grade from accel_x (IMU) minus the speed's derivative; its unknown offset "
+                             f"({100 * IMU_OFFSET_SD:.1f} % of grade) is in the interval")
     if which in ("auto", "altitude") and "altitude" in cols:
         return grade_from_altitude(np.asarray(cols["altitude"], float), v, fs_hz)
+    if which == "joint" or (which == "auto" and not assume_flat):
+        return None  # estimated with the mass once the signals are decimated (derive)
     if which == "flat" or (which == "auto" and assume_flat):
         return GradeEstimate(np.zeros_like(v), "assumed flat", FLAT_GRADE_SD, FLAT_CORR_M,
                              "no accel_x or altitude: grade taken as zero (assume_flat); biased on hills, the interval "
                              f"allows {100 * FLAT_GRADE_SD:.1f} % of unknown grade per {FLAT_CORR_M:.0f} m")
-    if which != "auto":
-        raise MissingChannelError(f"longitudinal: grade: {which} needs the {which} channel, which the trip lacks")
-    raise MissingChannelError(
-        "longitudinal: the road grade needs accel_x (an IMU's longitudinal acceleration, J1939 VDC2) or altitude "
-        "(GNSS, J1939 VDS); map one, or set assume_flat: true in the longitudinal step for flat routes")
+    raise MissingChannelError(f"longitudinal: grade: {which} needs the {which} channel, which the trip lacks")
 
 
 def _derivative(x: np.ndarray, fs_hz: float) -> np.ndarray:
@@ -280,7 +305,7 @@ def powertrain(params: dict) -> Powertrain:
                           "tractor_semitrailer")
     keys = ("driveline_efficiency", "final_drive", "wheel_inertia_kgm2", "engine_inertia_kgm2", "cda_m2",
             "rolling_resistance", "rotating_mass_kg", "air_density", "engine_reference_torque_nm",
-            "retarder_reference_torque_nm", "engine_brake_reference_torque_nm")
+            "retarder_reference_torque_nm", "engine_brake_reference_torque_nm", "nominal_total_mass_kg")
     kw = {k: params[k] for k in keys if k in params and params[k] is not None}
     try:
         return Powertrain(float(params["wheel_radius_m"]), gear_ratios=tuple(float(g) for g in

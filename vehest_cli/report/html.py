@@ -115,6 +115,13 @@ def _mass(summ: dict) -> dict:
     c = m.get("consistency")
     if c:
         out["consistency"] = {"difference_kg": _kg(c["difference_kg"]), "z": _f(c["z"], 1), "limit_z": f"{c['limit_z']:g}"}
+    segs = (summ.get("mass_segments") or {}).get("segments") or []
+    out["segments"] = [{"start": _f(x["start_s"], 0), "end": _f(x["end_s"], 0), "value_kg": _kg(x["value_kg"]),
+                        "interval": "-" if not x.get("interval_95_kg") else
+                        f"{_kg(x['interval_95_kg'][0])}-{_kg(x['interval_95_kg'][1])}",
+                        "change_kg": "-" if x.get("change_kg") is None else f"{x['change_kg']:+.0f}",
+                        "z": _f(x.get("change_z"), 1), "changed": "yes" if x.get("payload_change") else ""}
+                       for x in segs]
     r = summ.get("reported_weight")
     out["reported"] = None
     if r:

@@ -57,18 +57,38 @@ def summary(cols: dict, meta: dict, results: dict[str, EstimateResult], warnings
     """summary.json's content; ``mass``: the fusion step's section (``None``: no fusion ran)."""
     estimates = {k: r.summary() for k, r in results.items()}
     mass = mass if mass is not None else NO_FUSION
+    segs = mass_segments(results)
+    changed = [g for g in (segs or {}).get("segments", []) if g["payload_change"]]
+    since = changed[-1]["start_s"] if changed else None  # the weight now: after the last payload change
     return {"schema": SCHEMA, "trip": trip_info(cols, meta), "estimates": estimates,
-            "mass": mass, "reported_weight": reported_weight(cols, mass.get("total_kg")), "terrain": terrain,
-            "warnings": list(warnings)}
+            "mass": mass, "mass_segments": segs, "reported_weight": reported_weight(cols, mass.get("total_kg"), since),
+            "terrain": terrain, "warnings": list(warnings)}
 
 
-def reported_weight(cols: dict, total_kg: float | None) -> dict | None:
+SEGMENT_KEYS = ("start_s", "end_s", "value_kg", "std_kg", "interval_95_kg", "change_kg", "change_z", "payload_change")
+
+
+def mass_segments(results: dict[str, EstimateResult]) -> dict | None:
+    """The total mass between long stops, from the best longitudinal estimate that has them
+    (hybrid before physical), each segment's change against the previous one and its z."""
+    for name in ("longitudinal_hybrid", "longitudinal"):
+        r = results.get(name)
+        if r is not None and r.details.get("mass_segments"):
+            return {"estimator": name, "segments": [{k: s.get(k) for k in SEGMENT_KEYS}
+                                                    for s in r.details["mass_segments"]]}
+    return None
+
+
+def reported_weight(cols: dict, total_kg: float | None, since_s: float | None = None) -> dict | None:
     """What the vehicle says it weighs (``vehicle_weight_reported``: J1939 CVW, from the air
-    suspension's pressures) beside vehest's total: the median over the trip, its range and
-    the difference; ``None`` when the trip has no such channel."""
+    suspension's pressures) beside vehest's total: the median over the trip (from ``since_s``,
+    the last payload change, when there was one), its range and the difference; ``None``
+    when the trip has no such channel."""
     if "vehicle_weight_reported" not in cols:
         return None
     v = np.asarray(cols["vehicle_weight_reported"], float)
+    if since_s is not None and "t" in cols:
+        v = v[np.asarray(cols["t"], float) >= since_s]
     v = v[np.isfinite(v) & (v > 0)]
     if not v.size:
         return None

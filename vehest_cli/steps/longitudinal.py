@@ -30,7 +30,8 @@ from ..flags import Flag
 from ..longitudinal.artifact import load_model
 from ..longitudinal.estimator import LongitudinalEstimator
 from ..longitudinal.force_model import Uncertainty, components, physical_model
-from ..longitudinal.grade import grade_mass_rel_sd
+from ..longitudinal.grade import TRIP_M, grade_mass_rel_sd
+from ..longitudinal.segments import compare, long_stops, segment_bounds
 from ..longitudinal.selection import SelectionRules, select
 from ..longitudinal.signals import derive, powertrain
 from .base import Estimate, Step, StepOptions, StepResult, StepUnavailable
@@ -82,8 +83,13 @@ class LongitudinalOptions(StepOptions):
     rate_hz: float = Field(10.0, gt=0, le=1000)
     memory_s: float | None = Field(LongitudinalEstimator.memory_s, gt=0)
     assume_flat: bool = False
-    grade: Literal["auto", "accel_x", "altitude", "flat"] = Field(
-        "auto", description="grade source: auto = accel_x (IMU), else altitude (GNSS), else flat if assume_flat")
+    grade: Literal["auto", "accel_x+altitude", "accel_x", "altitude", "joint", "flat"] = Field(
+        "auto", description="grade source: auto = accel_x (IMU) with its offset measured against altitude (GNSS) "
+        "when both exist, else accel_x, else altitude, else flat if assume_flat, else joint (estimated with the mass)")
+    segment_stop_s: float | None = Field(90.0, gt=0, description="estimate the mass again after every stop this "
+                                         "long (loading, coupling a trailer); null: one mass per trip")
+    z_change: float = Field(3.0, gt=0, description="a segment's change against the previous one is a payload "
+                            "change above this z")
     selection: SelectionOptions = SelectionOptions()
     uncertainty: UncertaintyOptions = UncertaintyOptions()
     min_selected_s: float = Field(LongitudinalEstimator.min_selected_s, ge=0)
@@ -101,8 +107,10 @@ class LongitudinalOptions(StepOptions):
 
 
 def has_longitudinal_channels(channels) -> bool:
-    """Speed, the IMU's accel_x and a torque: what the default pipeline's longitudinal step needs
-    (an engine torque, or J1939's percent torque, with a gear or the gearbox's ratio will do)."""
+    """Speed, a measured grade (accel_x or GNSS altitude) and a torque: when the default pipeline
+    adds the longitudinal step (an engine torque, or J1939's percent torque, with a gear or the
+    gearbox's ratio will do).  A pipeline that names the step also runs it without a grade
+    sensor, estimating the grade with the mass (``grade: joint``)."""
     engine = "engine_torque" in channels or "engine_torque_fraction" in channels
     ratio = "gear" in channels or "gear_ratio" in channels
     grade = "accel_x" in channels or "altitude" in channels
@@ -183,5 +191,41 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions)
         nominal = params.get("nominal_total_mass_kg")
         if res.value is not None and nominal and not 0.6 * nominal < res.value < 2.0 * nominal:
             res.flag(Flag.IMPLAUSIBLE, f"{res.value:.0f} kg is implausible for this vehicle (nominal {nominal:g} kg)")
+        if st.segment_stop_s is not None:
+            g = sig.grade_source
+            independent = grade_rel if g is not None and g.corr_m < TRIP_M else 0.0  # a trip-long offset cancels
+            segs = mass_segments(sig, sel.keep, est, fm, st, independent)
+            if segs is not None:
+                res.details["mass_segments"] = segs
+                changes = [s for s in segs if s["payload_change"]]
+                if changes:  # the trip's value is the mass after the last change: what the vehicle weighs now
+                    last = [s for s in segs if s["value_kg"] is not None][-1]
+                    res.notes.append("payload changed at a stop: " + "; ".join(
+                        f"{s['change_kg']:+.0f} kg at {s['start_s']:.0f} s (z = {s['change_z']:.1f})" for s in changes)
+                        + f"; the value is the last segment's (from {last['start_s']:.0f} s)")
+                    res.value, res.std = last["value_kg"], last["std_kg"]
+                    res.details["interval_95_kg"] = last["interval_95_kg"]
         out[key] = res
     return out
+
+
+def mass_segments(sig, keep: np.ndarray, est: LongitudinalEstimator, fm, st, independent_rel: float = 0.0
+                  ) -> list[dict] | None:
+    """The mass of each stretch of driving between long stops (``longitudinal/segments.py``),
+    each tested against the one before; ``None`` when the trip has no long stop.
+    ``independent_rel``: the relative mass error that differs from segment to segment (a GNSS
+    grade's); errors common to the trip (the force model, a calibration, an IMU's offset)
+    stay out of the test."""
+    stops = long_stops(sig.t, sig.speed, st.segment_stop_s)
+    if not stops:
+        return None
+    z = components(sig, fm)
+    out = []
+    for a, b in segment_bounds(sig.t, stops):
+        inside = (sig.t >= a) & (sig.t <= b)
+        r = est.run(sig.t, z, sig.fs_hz, exclude=~(keep & inside))
+        u = r.details.get("uncertainty_kg", {})
+        out.append({"start_s": a, "end_s": b, "value_kg": r.value, "std_kg": r.std,
+                    "interval_95_kg": r.details.get("interval_95_kg"), "selected_s": r.details.get("selected_s"),
+                    "noise_kg": u.get("noise", 0.0), "model_kg": independent_rel * (r.value or 0.0)})
+    return compare(out, st.z_change)
