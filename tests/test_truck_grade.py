@@ -119,8 +119,8 @@ def test_the_simulated_truck_s_bus_reads_back_as_the_ecus_sent_it(truck_trip):
 def test_a_simulated_truck_s_mass_from_each_grade_source_is_near_the_truth(truck_trip):
     """One 12-minute trip (the benchmark measures the accuracy on 30 longer ones): the IMU's, GNSS's
     and the flat assumption's intervals hold the true mass, a wrong unit or sign anywhere in the J1939 chain
-    (percent, reference torque, ratio, retarder) would put it 20 % off or more, and GNSS's
-    interval is no narrower than the IMU's."""
+    (percent, reference torque, ratio, retarder) would put it 20 % off or more, and the grade
+    source's own error (the IMU's offset, GNSS's noise) is part of the interval."""
     from vehest_cli.config import load_config
     from vehest_cli.io.ingest import ingest_log
     from vehest_cli.steps.longitudinal import LongitudinalOptions, run_longitudinal
@@ -131,7 +131,6 @@ def test_a_simulated_truck_s_mass_from_each_grade_source_is_near_the_truth(truck
     cfg = load_config(REPO / "configs" / "j1939-truck.yaml")
     table = ingest_log(log, cfg)
     true = float(run.mass.mean())
-    stds = {}
     for grade in ("accel_x", "altitude", "joint", "flat"):
         res = run_longitudinal(table.columns, table.rate_hz, cfg.vehicle, LongitudinalOptions(grade=grade))
         r = res["longitudinal"]
@@ -139,9 +138,10 @@ def test_a_simulated_truck_s_mass_from_each_grade_source_is_near_the_truth(truck
         if r.value is None:
             assert grade == "flat"
             continue
-        stds[grade] = r.std
         if grade != "joint":  # the joint method's coverage is measured in the benchmark
             assert abs(r.value - true) < 1.96 * r.std, grade
         if grade != "flat":
             assert abs(r.value - true) / true < 0.20, grade
-    assert stds["altitude"] >= stds["accel_x"]
+        if grade in ("accel_x", "altitude"):  # the grade's own error is part of the interval
+            assert r.details["grade"]["mass_rel_sd"] > 0
+            assert r.std >= r.details["grade"]["mass_rel_sd"] * r.value

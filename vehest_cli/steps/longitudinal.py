@@ -171,7 +171,9 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions)
     out = {}
     for key, fm in models.items():
         grade_rel = 0.0
-        if sig.grade_source is not None and sig.grade_source.sd_rad > 0:  # the grade's error, in the interval
+        offset_only = sig.grade_source is not None and sig.grade_source.corr_m >= TRIP_M
+        learnt = fm.kind != "physical" and offset_only  # a calibration on this vehicle absorbs a constant offset
+        if sig.grade_source is not None and sig.grade_source.sd_rad > 0 and not learnt:  # the grade's error
             a = components(sig, fm) @ fm.coefficients()[0]
             grade_rel = grade_mass_rel_sd(a[sel.keep], sig.distance[sel.keep], sig.grade_source.sd_rad,
                                           sig.grade_source.corr_m)
