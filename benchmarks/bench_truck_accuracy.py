@@ -5,8 +5,10 @@
 Trips: ``benchmarks/truck_trips.py`` (a 4x2 tractor with a 3-axle semitrailer, gross 15-44 t,
 motorway, rural and urban driving, grades to 6 %, wind, a torque-map error of the truck's
 own form, tyres warming up, fuel burn; a payload change at a stop on a third of them), each
-read from its candump log through ``configs/j1939-truck.yaml``.  The estimator knows the
-``tractor_semitrailer`` preset only (no calibration on this truck).
+read from its candump log through ``configs/j1939-truck.yaml``.  All trips are of one truck (its
+torque-map bias and tyre radius the same on every trip); the estimator knows the
+``tractor_semitrailer`` preset, and, in the ``calibrated`` rows, a calibration on 6 other trips
+of this truck of known mass (``calibrate-longitudinal``'s fit).
 
 Grade sources: ``imu+gnss`` (the IMU's grade with its offset measured against GNSS), ``imu``
 (accel_x from VDC2: the paper's plain method), ``gnss`` (altitude from
@@ -32,7 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.truck_trips import N_TRIPS, build_all, load  # noqa: E402
+from benchmarks.truck_trips import CAL_SEED0, N_CAL, N_TRIPS, build_all, load  # noqa: E402
 
 
 def _converge_s(t, values, truth_at) -> float | None:
@@ -44,13 +46,38 @@ def _converge_s(t, values, truth_at) -> float | None:
     return float(t[bad[-1] + 1]) if bad.size else float(t[0])
 
 
-def run_variant(trip, truth, variant: str, vehicle, options) -> dict:
+SOURCES = {"imu+gnss": "accel_x+altitude", "imu": "accel_x", "gnss": "altitude", "joint": "joint", "flat": "flat"}
+
+
+def calibrated_model(cal_names: list[str], source: str, vehicle, options):
+    """``vehest calibrate-longitudinal``'s fit (no hybrid network) on the calibration trips of this
+    truck, whose true masses are known, with the grade from ``source``."""
+    from vehest_cli.longitudinal.calibrate import calibrate, trip_for_calibration
+    from vehest_cli.longitudinal.force_model import ForceModel
+    from vehest_cli.longitudinal.selection import select
+    from vehest_cli.longitudinal.signals import derive, powertrain
+
+    pt = powertrain(vehicle.params())
+    trips = []
+    for name in cal_names:
+        trip, truth = load(name)
+        sig = derive(trip.columns, trip.rate_hz, pt, options.lowpass_hz, options.grade_lowpass_hz, options.rate_hz,
+                     grade=source)
+        trips.append(trip_for_calibration(name, truth["gross_kg_mean"], sig, select(sig, options.rules())))
+    kw = {"memory_s": options.memory_s, "hac_lag_s": options.hac_lag_s, "report_s": options.report_s}
+    fit = calibrate(trips, False, (10, 5, 2), kw)
+    c = fit["calibrated"]
+    return ForceModel("calibrated", np.array(list(c["theta"].values())), None, c["model_rel_sd"], None, "bench",
+                      c["residual_ratio"]), c
+
+
+def run_variant(trip, truth, variant: str, vehicle, options, model=None) -> dict:
     from vehest_cli.steps.longitudinal import run_longitudinal
 
     cols = dict(trip.columns)
-    st = options.model_copy(update={"grade": {"imu+gnss": "accel_x+altitude", "imu": "accel_x", "gnss": "altitude",
-                                              "joint": "joint", "flat": "flat"}[variant]})
-    res = run_longitudinal(cols, trip.rate_hz, vehicle, st)["longitudinal"]
+    st = options.model_copy(update={"grade": SOURCES[variant.split(" ")[0]]})
+    models = {"longitudinal": model} if model is not None else None
+    res = run_longitudinal(cols, trip.rate_hz, vehicle, st, models)["longitudinal"]
     mass_grid = np.asarray(truth["mass_grid_kg"])
     t_grid = np.arange(mass_grid.size, dtype=float)
     changed = bool(truth["payload_changes"])
@@ -90,17 +117,28 @@ def main() -> None:
     from vehest_cli.steps.longitudinal import LongitudinalOptions
 
     t0 = time.perf_counter()
-    names = build_all(a.trips)
-    print(f"{len(names)} trips ready in {time.perf_counter() - t0:.0f} s")
+    names = build_all(a.trips, n_cal=N_CAL)
+    cal = [n for n in names if int(n.split("_")[1]) >= CAL_SEED0]
+    names = [n for n in names if n not in cal]
+    print(f"{len(names)} test trips and {len(cal)} calibration trips of the same truck ready in "
+          f"{time.perf_counter() - t0:.0f} s")
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "j1939-truck.yaml")
     options = LongitudinalOptions()
-    results: dict[str, list[dict]] = {"imu+gnss": [], "imu": [], "gnss": [], "joint": [], "flat": []}
+    results: dict[str, list[dict]] = {"imu+gnss": [], "imu": [], "gnss": [], "joint": [], "flat": [],
+                                      "imu+gnss calibrated": [], "gnss calibrated": []}
+    t_cal = time.perf_counter()
+    models = {}
+    for variant in ("imu+gnss calibrated", "gnss calibrated"):
+        models[variant], c = calibrated_model(cal, SOURCES[variant.split(" ")[0]], cfg.vehicle, options)
+        print(f"{variant}: cross-validated rms {c['cv_rms_error_kg']:.0f} kg, model std {100 * c['model_rel_sd']:.2f} %, "
+              "theta " + ", ".join(f"{k} {v:.4g}" for k, v in c["theta"].items()))
+    print(f"calibration: {time.perf_counter() - t_cal:.0f} s")
     reported = []
     t1 = time.perf_counter()
     for name in names:
         trip, truth = load(name)
         for variant in results:
-            results[variant].append(run_variant(trip, truth, variant, cfg.vehicle, options))
+            results[variant].append(run_variant(trip, truth, variant, cfg.vehicle, options, models.get(variant)))
         if "vehicle_weight_reported" in trip.columns:
             w = trip.columns["vehicle_weight_reported"]
             w = w[np.isfinite(w)]

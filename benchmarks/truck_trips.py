@@ -1,7 +1,7 @@
 """Simulated heavy-truck trips on J1939 for ``bench_truck_accuracy.py``, made once and cached in
 benchmarks/.cache/truck (``python benchmarks/truck_trips.py [N]`` builds them).
 
-Each trip: ``sim.truck.TruckTrip.random(seed)`` (20-60 minutes of motorway, rural and urban
+Each trip: ``sim.truck.TruckTrip.random(seed, truck_seed=TRUCK)`` (one truck; 20-60 minutes of motorway, rural and urban
 driving, grades to 6 %, gross 15-44 t, a payload change at a stop on a third of them, wind,
 air density, tyre radius and torque-map bias of the day), driven by ``sim.truck`` and put
 on a J1939 bus by ``sim.j1939_bus`` (candump), then read by vehest like any log:
@@ -21,10 +21,14 @@ CACHE = REPO / "benchmarks" / ".cache" / "truck"
 CONFIG = REPO / "configs" / "j1939-truck.yaml"
 N_TRIPS = 30
 SEED0 = 7000  # test trips: seeds 7000..; calibration trips of the same truck: 9000..
+N_CAL = 6
+CAL_SEED0 = 9000
+TRUCK = 1  # one truck: its torque-map bias and tyre radius are the same on every trip
 
 
 def build(seed: int) -> str:
-    """One trip into the cache (skipped when there); its name."""
+    """One trip into the cache (skipped when there); its name.  Calibration trips (seeds from
+    ``CAL_SEED0``) keep their payload: a calibration needs trips of known mass."""
     from vehest_cli.config import load_config
     from vehest_cli.io.ingest import ingest_log
     from vehest_cli.io.tripfile import write_trip
@@ -35,7 +39,7 @@ def build(seed: int) -> str:
     if (CACHE / f"{name}.parquet").exists() and (CACHE / f"{name}.truth.json").exists():
         return name
     CACHE.mkdir(parents=True, exist_ok=True)
-    trip = TruckTrip.random(seed)
+    trip = TruckTrip.random(seed, truck_seed=TRUCK, change_payload=False if seed >= CAL_SEED0 else None)
     run = simulate_truck(trip)
     frames = truck_frames(run, trip)
     with tempfile.TemporaryDirectory() as d:
@@ -54,8 +58,8 @@ def build(seed: int) -> str:
     return name
 
 
-def build_all(n: int = N_TRIPS, seed0: int = SEED0, workers: int = 2) -> list[str]:
-    seeds = list(range(seed0, seed0 + n))
+def build_all(n: int = N_TRIPS, seed0: int = SEED0, workers: int = 2, n_cal: int = 0) -> list[str]:
+    seeds = list(range(seed0, seed0 + n)) + list(range(CAL_SEED0, CAL_SEED0 + n_cal))
     with ProcessPoolExecutor(workers) as pool:
         return list(pool.map(build, seeds))
 
@@ -67,4 +71,4 @@ def load(name: str):
 
 
 if __name__ == "__main__":
-    print(build_all(int(sys.argv[1]) if len(sys.argv) > 1 else N_TRIPS))
+    print(build_all(int(sys.argv[1]) if len(sys.argv) > 1 else N_TRIPS, n_cal=N_CAL))

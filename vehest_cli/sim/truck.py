@@ -91,10 +91,13 @@ class TruckTrip:
 
     @classmethod
     def random(cls, seed: int, minutes: float | None = None, change_payload: bool | None = None,
-               gross_kg: float | None = None) -> "TruckTrip":
+               gross_kg: float | None = None, truck_seed: int | None = None) -> "TruckTrip":
         """A trip of 20-60 minutes of mixed motorway, rural and urban driving, gross mass from
-        15 to 44 t, and (a third of the time) a payload change at a stop."""
+        15 to 44 t, and (a third of the time) a payload change at a stop.  ``truck_seed``: the
+        truck's own errors (torque-map bias, tyre radius) from this seed, the same on all its
+        trips (default: drawn for each trip, a fleet of trucks)."""
         rng = np.random.default_rng(seed)
+        own = np.random.default_rng(10_000 + truck_seed) if truck_seed is not None else None
         minutes = minutes if minutes is not None else float(rng.uniform(20, 60))
         gross = gross_kg if gross_kg is not None else float(rng.uniform(15_000, 44_000))
         change = bool(rng.random() < 1 / 3) if change_payload is None else change_payload
@@ -129,7 +132,13 @@ class TruckTrip:
                    wind_head_mps=float(rng.normal(0, 3)), wind_cross_mps=float(rng.normal(0, 3)),
                    air_density=float(rng.uniform(1.15, 1.30)), trailer_cda_factor=float(rng.uniform(0.95, 1.10)),
                    radius_error=float(rng.uniform(-0.015, 0.015)), torque_bias=float(rng.normal(0, 0.015)),
-                   reports_weight=bool(rng.random() < 0.5), has_imu=True, seed=seed)
+                   reports_weight=bool(rng.random() < 0.5), has_imu=True, seed=seed)._of_truck(own)
+
+    def _of_truck(self, own) -> "TruckTrip":
+        if own is not None:
+            self.radius_error = float(own.uniform(-0.015, 0.015))
+            self.torque_bias = float(own.normal(0, 0.015))
+        return self
 
     @property
     def length_m(self) -> float:

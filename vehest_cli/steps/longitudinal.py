@@ -157,13 +157,16 @@ class LongitudinalStep(Step):
             raise StepUnavailable(exc) from None
 
 
-def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions) -> dict:
-    """``{"longitudinal": result[, "longitudinal_hybrid": result]}`` for one trip."""
+def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions, models: dict | None = None) -> dict:
+    """``{"longitudinal": result[, "longitudinal_hybrid": result]}`` for one trip.  ``models``:
+    force models to use instead of the options' (name -> ``ForceModel``; benchmarks)."""
     params = vehicle.params()
     pt = powertrain(params)
     sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat, st.grade)
     sel = select(sig, st.rules())
-    if st.model == "physical":
+    if models is not None:
+        pass
+    elif st.model == "physical":
         models = {"longitudinal": physical_model(pt, Uncertainty(**st.uncertainty.model_dump()),
                                                      "gear" in cols or "gear_ratio" in cols)}
     else:
