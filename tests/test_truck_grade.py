@@ -145,3 +145,19 @@ def test_a_simulated_truck_s_mass_from_each_grade_source_is_near_the_truth(truck
         if grade in ("accel_x", "altitude"):  # the grade's own error is part of the interval
             assert r.details["grade"]["mass_rel_sd"] > 0
             assert r.std >= r.details["grade"]["mass_rel_sd"] * r.value
+
+
+def test_simulate_truck_writes_a_log_and_its_truth_the_same_for_the_same_seed(tmp_path, capsys):
+    from .conftest import REPO, run_cli
+
+    for d in ("a", "b"):
+        code, out, err = run_cli(capsys, "simulate-truck", "-o", tmp_path / d, "--seed", 4, "--minutes", 3,
+                                 "--gross-kg", 20_000, "--no-payload-change")
+        assert code == 0, err
+    log_a, log_b = tmp_path / "a" / "truck_4.log", tmp_path / "b" / "truck_4.log"
+    assert log_a.read_bytes() == log_b.read_bytes()
+    truth = __import__("json").loads((tmp_path / "a" / "truck_4.truth.json").read_text())
+    assert truth["masses"]["total_kg"] == pytest.approx(20_000, rel=0.01)  # less the fuel burnt
+    code, _, err = run_cli(capsys, "estimate", log_a, "-c", REPO / "configs" / "j1939-truck.yaml", "-o", tmp_path / "o")
+    assert code == 0, err
+    assert (tmp_path / "o" / "truth.json").exists()  # found beside the log, for the report

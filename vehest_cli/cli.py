@@ -550,6 +550,24 @@ def simulate(scenario: Path, out_dir: Path, seed: int | None, formats: str | Non
             click.echo(str(p))
 
 
+@cli.command("simulate-truck")
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for the candump log of the J1939 bus and its truth.json.")
+@click.option("--seed", type=int, default=1, show_default=True, help="Random seed: the route, mass, wind ...")
+@click.option("--minutes", type=click.FloatRange(1, 240), help="Trip length (default: 20-60 min, random).")
+@click.option("--gross-kg", type=click.FloatRange(5_000, 60_000), help="Gross mass (default: 15-44 t, random).")
+@click.option("--payload-change/--no-payload-change", default=None, help="Load or unload at a stop (default: a "
+              "third of the seeds do).")
+@click.option("--imu/--no-imu", default=True, show_default=True, help="Send VDC2's longitudinal acceleration.")
+def simulate_truck(out_dir: Path, seed: int, minutes: float | None, gross_kg: float | None,
+                   payload_change: bool | None, imu: bool) -> None:
+    """Simulate a heavy truck's trip on its J1939 bus (estimate it with -c configs/j1939-truck.yaml)."""
+    from .sim.j1939_bus import write_truck_trip
+
+    for p in write_truck_trip(out_dir, seed, minutes, gross_kg, payload_change, imu):
+        click.echo(str(p))
+
+
 def _print_info(out: dict) -> None:
     from rich.console import Console
     from rich.table import Table

@@ -148,3 +148,27 @@ def write_candump_fast(frames: Frames, path: Path, start_s: float = 1_767_225_60
         for ti, fid, ext, d in zip(t.tolist(), frames.can_id.tolist(), frames.extended.tolist(), frames.data):
             ident = f"{fid:08X}" if ext else f"{fid:03X}"
             f.write(f"({ti:.6f}) can0 {ident}#{d.hex().upper()}\n")
+
+
+def write_truck_trip(out_dir: Path, seed: int, minutes: float | None = None, gross_kg: float | None = None,
+                     change_payload: bool | None = None, has_imu: bool = True) -> list[Path]:
+    """``vehest simulate-truck``: one random truck trip (``TruckTrip.random``) as a candump log of
+    its J1939 bus and ``<name>.truth.json`` (masses: the final total, the trip's mean, the payload
+    changes), which ``vehest estimate`` finds beside the log."""
+    import json
+
+    from ..io.tripfile import atomic_write_bytes
+    from .truck import simulate_truck
+
+    trip = TruckTrip.random(seed, minutes=minutes, change_payload=change_payload, gross_kg=gross_kg)
+    trip.has_imu = has_imu
+    run = simulate_truck(trip)
+    frames = truck_frames(run, trip)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log = out_dir / f"truck_{seed}.log"
+    atomic_write_bytes(log, lambda tmp: write_candump_fast(frames, Path(tmp)))
+    truth = dict(frames.truth, masses={"total_kg": float(run.mass[-1]), "mean_total_kg": float(run.mass.mean())})
+    tp = out_dir / f"truck_{seed}.truth.json"
+    atomic_write_bytes(tp, lambda tmp: Path(tmp).write_text(json.dumps(truth, indent=1)))
+    return [log, tp]
