@@ -183,3 +183,11 @@ def test_the_engine_reference_torque_comes_from_ec1_reassembled_from_the_transpo
     ec1 = _db(TRUCK_DBC).get_message_by_name("EC1")
     want = {ec1.decode(p[:40].ljust(40, b"\xff"), decode_choices=False)["EngReferenceTorque"] for p in payloads}
     assert set(np.unique(ref[np.isfinite(ref)])) == want
+
+
+@pytest.mark.skipif(not TRUCKS, reason=f"{CSS} is not on this machine")
+def test_a_log_of_another_bus_with_the_truck_config_is_exit_2_naming_the_ids(tmp_path, capsys):
+    code, _, err = run_cli(capsys, "estimate", CSS / "LOG/17BD1DB7/00000006/00000170.MF4", "-c", TRUCK_CONFIG,
+                           "-o", tmp_path / "o")
+    assert code == 2 and "matches none" in err and "0x7EC" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()

@@ -147,3 +147,32 @@ def test_init_config_maps_decoded_signals_as_the_hand_written_config_does(signal
     (tmp_path / "vehest.yaml").write_text(text)
     trip = ingest_log(signal_mf4 / "canape.mf4", load_config(tmp_path / "vehest.yaml"))
     assert set(both) <= set(trip.channels)
+
+
+@pytest.mark.filterwarnings("error:invalid value encountered in cast:RuntimeWarning")  # no garbage times
+@pytest.mark.parametrize("seed", range(12))
+def test_a_damaged_mf4_of_decoded_signals_is_read_or_refused_cleanly(signal_mf4, tmp_path, seed):
+    """Cuts and byte flips anywhere in a CANape-style file: a VehestError (its exit code) or a
+    table, never another exception; the whole of what survives, bounded by the file's size."""
+    import tracemalloc
+
+    from vehest_cli.errors import VehestError
+
+    rng = np.random.default_rng(seed)
+    blob = bytearray((signal_mf4 / "canape.mf4").read_bytes())
+    if seed % 2:
+        blob = blob[: int(rng.uniform(0.05, 0.98) * len(blob))]
+    else:
+        for at in rng.integers(0, len(blob), 8):
+            blob[at] ^= int(rng.integers(1, 256))
+    p = tmp_path / "damaged.mf4"
+    p.write_bytes(bytes(blob))
+    tracemalloc.start()
+    try:
+        ingest_log(p, Config())
+    except VehestError:
+        pass
+    finally:
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+    assert peak < 200 * len(blob) + (64 << 20)

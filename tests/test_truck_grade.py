@@ -161,3 +161,59 @@ def test_simulate_truck_writes_a_log_and_its_truth_the_same_for_the_same_seed(tm
     code, _, err = run_cli(capsys, "estimate", log_a, "-c", REPO / "configs" / "j1939-truck.yaml", "-o", tmp_path / "o")
     assert code == 0, err
     assert (tmp_path / "o" / "truth.json").exists()  # found beside the log, for the report
+
+
+def test_the_imu_offset_is_measured_against_gnss_and_removed():
+    from vehest_cli.longitudinal.grade import fuse_imu_gnss
+
+    t, v, grade, alt = _road(seed=2)
+    gnss = grade_from_altitude(alt, v, 20.0)
+    offset = 0.006  # 0.06 m/s^2 of accelerometer offset along the road
+    fused = fuse_imu_gnss(grade + offset, gnss, distance_m(v, 20.0))
+    assert fused.source == "accel_x+altitude"
+    # GNSS's 400 m fit attenuates a 2 km sine by about 6 %: the median difference is still the offset
+    assert np.median(fused.alpha - grade) == pytest.approx(0.0, abs=5e-4)
+    assert 0 < fused.sd_rad < 5e-4
+
+
+def test_the_joint_rls_recovers_mass_and_grade_on_its_own_model():
+    """Data made from the model the joint RLS assumes (Vahidi et al. 2005): x'' + g C_rr =
+    F / M - g sin(alpha), a 30 t truck on a slowly changing grade with varying traction force."""
+    from vehest_cli.longitudinal.grade import joint_mass_grade
+
+    rng = np.random.default_rng(4)
+    fs, n, m, crr = 10.0, 30_000, 30_000.0, 0.006
+    t = np.arange(n) / fs
+    alpha = 0.02 * np.sin(2 * np.pi * t / 600.0)
+    force = 20_000 + 15_000 * np.sin(2 * np.pi * t / 37.0) + 5_000 * rng.normal(size=n)
+    accel = force / m - 9.80665 * np.sin(alpha) - 9.80665 * crr + 0.01 * rng.normal(size=n)
+    mass, grade, est = joint_mass_grade(force, accel, np.full(n, 20.0), np.ones(n, bool), fs, 20_000.0, crr)
+    assert mass[-1] == pytest.approx(m, rel=0.03)
+    late = t > 600
+    assert np.sqrt(np.mean((grade[late] - alpha[late]) ** 2)) < 0.003
+    assert est.source == "joint" and est.sd_rad > 0
+
+
+def test_a_calibrated_model_does_not_count_the_imu_offset_again(truck_trip):
+    """A calibration on the vehicle absorbs a constant accelerometer offset (it looks like
+    rolling resistance), so only the physical model's interval carries the offset term."""
+    from vehest_cli.config import load_config
+    from vehest_cli.io.ingest import ingest_log
+    from vehest_cli.longitudinal.force_model import physical_model
+    from vehest_cli.longitudinal.signals import powertrain
+    from vehest_cli.steps.longitudinal import LongitudinalOptions, run_longitudinal
+
+    from .conftest import REPO
+
+    _, _, log = truck_trip
+    cfg = load_config(REPO / "configs" / "j1939-truck.yaml")
+    table = ingest_log(log, cfg)
+    st = LongitudinalOptions(grade="accel_x")
+    physical = physical_model(powertrain(cfg.vehicle.params()), __import__(
+        "vehest_cli.longitudinal.force_model", fromlist=["Uncertainty"]).Uncertainty(), True)
+    from dataclasses import replace
+
+    calibrated = replace(physical, kind="calibrated", theta_cov=None)
+    for fm, expect in ((physical, True), (calibrated, False)):
+        r = run_longitudinal(table.columns, table.rate_hz, cfg.vehicle, st, {"longitudinal": fm})["longitudinal"]
+        assert (r.details["grade"]["mass_rel_sd"] > 0) is expect

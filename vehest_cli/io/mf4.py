@@ -38,6 +38,7 @@ from .reader import Reader
 
 INFLATE_LIMIT = 200  # records may be deflated (DZ blocks); CAN data compresses 5-10x, not 200x
 INFLATE_FLOOR = 256 << 20
+MAX_TIME_S = 1e9  # record times are seconds from the file's start: beyond 31 years they are damage
 BUS_GROUPS = ("CAN_DataFrame", "CAN_ErrorFrame", "CAN_RemoteFrame", "LIN_Frame")
 
 
@@ -160,7 +161,7 @@ class Mf4Reader(Reader):
                                             "not numbers (text or arrays) and were left out")
             if not fields:
                 continue
-            ok = np.isfinite(t)
+            ok = np.isfinite(t) & (np.abs(t) < MAX_TIME_S)
             if not ok.all():
                 self.report.warnings.append(f"{self.path.name}: group {gi}: {int((~ok).sum())} samples without a "
                                             "valid time; skipped")
@@ -260,7 +261,7 @@ class Mf4Reader(Reader):
         data[:, : min(width, payload.shape[1])] = payload[:, :width]
         data *= np.arange(width)[None, :] < lens[:, None]  # bytes past the frame's length are padding
         t = np.asarray(ident.timestamps, np.float64)
-        ok = np.isfinite(t)
+        ok = np.isfinite(t) & (np.abs(t) < MAX_TIME_S)
         if not ok.all():
             self.report.warnings.append(f"{self.path.name}: group {gi}: {int((~ok).sum())} records without a valid "
                                         "time; skipped")

@@ -164,12 +164,10 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
     pt = powertrain(params)
     sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat, st.grade)
     sel = select(sig, st.rules())
-    if models is not None:
-        pass
-    elif st.model == "physical":
+    if models is None and st.model == "physical":
         models = {"longitudinal": physical_model(pt, Uncertainty(**st.uncertainty.model_dump()),
                                                      "gear" in cols or "gear_ratio" in cols)}
-    else:
+    elif models is None:
         models = load_model(Path(st.model), pt, st.signal_settings(), hybrid=st.hybrid)
     out = {}
     for key, fm in models.items():
