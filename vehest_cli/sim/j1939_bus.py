@@ -141,8 +141,9 @@ def truck_frames(run: TruckRun, trip: TruckTrip, truck: Truck = Truck(), dbc: Pa
 
 
 def write_candump_fast(frames: Frames, path: Path, start_s: float = 1_767_225_600.0) -> None:
-    """``candump -L`` lines for a million frames in seconds (python-can's writer takes a minute):
-    the same format ``write_candump`` writes, checked against python-can's reader in the tests."""
+    """``candump -L`` lines, the format ``write_candump`` writes through python-can, 2.5x faster
+    (3.7 s per million frames against 9.0: ``benchmarks/bench_candump_writer.py``), which a
+    benchmark of 36 truck hours notices; python-can's reader reads them back (tests)."""
     t = start_s + frames.t_ns / 1e9
     with open(path, "w") as f:
         for ti, fid, ext, d in zip(t.tolist(), frames.can_id.tolist(), frames.extended.tolist(), frames.data):
