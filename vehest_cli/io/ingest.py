@@ -185,6 +185,13 @@ class TripBuilder:
             group.push(td.t_ns, {f: td.fields[f] for _, f, _ in convs})
             self.groups[("topic", topic)] = group
 
+    def check_mdf_channels(self) -> None:
+        """When nothing was read: a required ``mdf_channel`` the file lacks is named, with the
+        closest names it has."""
+        for name, m in self.config.channels.items():
+            if m.mdf_channel is not None:
+                self._mdf_source(name, m, {})
+
     def _mdf_source(self, name: str, m: ChannelMap, topics: dict) -> tuple[str, str] | None:
         """The (group topic, channel) an ``mdf_channel:`` mapping names: the channel's full name,
         or its name before a CANape ``\\`` source suffix; ``mdf_group`` picks among groups, else
@@ -353,15 +360,10 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
     if builder.grid is not None:
         builder.add_topics(content.topics)
         columns, stats, n = builder.finish()
-    elif not all_signals:  # nothing read: a required mdf_channel the file lacks is named, with the closest
-        for name, m in config.channels.items():
-            if m.mdf_channel is not None:
-                builder._mdf_source(name, m, {})
+    elif not all_signals:
+        builder.check_mdf_channels()
     columns, stats, missing_warnings = builder.check_columns(columns, stats)
     if not columns:
-        d = content.decoder
-        if d is not None and rep.data_frames and d.frames_decoded == 0 and not content.topics:
-            raise ConfigError(no_match_message(path, d))  # frames there, none the DBC knows: not damage
         if d is None and rep.data_frames and not content.topics:
             raise ConfigError(f"{path}: {rep.data_frames} CAN frames and no DBC to decode them: pass --dbc FILE or "
                               "set sources.dbc in the config")

@@ -97,6 +97,7 @@ class Mf4Reader(Reader):
         ``None`` for a bus log, whose frames are then streamed by ``__iter__``."""
         if self._mdf is None:
             self._mdf = self._open()
+            self._header(self._mdf)
             self._read_signals(self._mdf)
         firsts = [int(td.t_ns.min()) for td in self.topics.values() if td.t_ns.size]
         return min(firsts) if firsts else None
@@ -108,19 +109,21 @@ class Mf4Reader(Reader):
         names = {ch.name for ch in group.channels}
         return next((k for k in BUS_GROUPS if k in names), None)
 
+    def _header(self, mdf) -> None:
+        """The file's start time, and the warning for a file its logger never closed."""
+        if self.src.head(16).startswith(b"UnFinMF"):
+            self.report.truncated = True
+            self.report.warnings.append(f"{self.path.name}: an unfinalised MF4 (the logger did not close it: "
+                                        "power lost or card pulled?); read as far as its records go")
+        start = mdf.start_time
+        self.report.start_ns = int(start.timestamp() * 1_000_000) * 1000 if start is not None else 0
+
     def _read_signals(self, mdf) -> None:
         """Decoded signals (CANape, INCA, any MDF of measured values): each group with a
         master (time) channel and no bus-logging channel becomes a topic of physical values
         (asammdf applies the file's conversions).  ``options.mdf_channels`` limits what is
         read (names, or the part before a CANape ``\\`` source suffix); channels that are
         not numbers (texts, arrays) are left out, and named when asked for."""
-        head = self.src.head(16)
-        if head.startswith(b"UnFinMF"):
-            self.report.truncated = True
-            self.report.warnings.append(f"{self.path.name}: an unfinalised MF4 (the logger did not close it: "
-                                        "power lost or card pulled?); read as far as its records go")
-        start = mdf.start_time
-        self.report.start_ns = int(start.timestamp() * 1_000_000) * 1000 if start is not None else 0
         wanted = self.options.mdf_channels
         masters = getattr(mdf, "masters_db", {})
         for gi, group in enumerate(mdf.groups):
