@@ -12,8 +12,9 @@ of this truck of known mass (``calibrate-longitudinal``'s fit).
 
 Grade sources: ``imu+gnss`` (the IMU's grade with its offset measured against GNSS), ``imu``
 (accel_x from VDC2: the paper's plain method), ``gnss`` (altitude from
-VDS, ``longitudinal/grade.py``), ``joint`` (grade estimated with the mass from the powertrain,
-Vahidi et al. 2005), ``flat`` (the grade taken as zero: what a truck without either
+VDS, ``longitudinal/grade.py``), ``joint`` (the grade an unknown of each 200 m of road, estimated
+with the mass), ``joint_rls`` (grade and mass by Vahidi et al.'s 2005 two-forgetting RLS, the
+published method: the baseline for ``joint``), ``flat`` (the grade taken as zero: what a truck without either
 gives).  Per grade source, on the trips without a payload change (error against the mean true mass)
 and on those with one (error against the mass at the end, since the estimator forgets):
 error mean, sd and maximum [% of the true mass], 95 % interval coverage, median time from
@@ -46,7 +47,8 @@ def _converge_s(t, values, truth_at) -> float | None:
     return float(t[bad[-1] + 1]) if bad.size else float(t[0])
 
 
-SOURCES = {"imu+gnss": "accel_x+altitude", "imu": "accel_x", "gnss": "altitude", "joint": "joint", "flat": "flat"}
+SOURCES = {"imu+gnss": "accel_x+altitude", "imu": "accel_x", "gnss": "altitude", "joint": "joint",
+           "joint_rls": "joint_rls", "flat": "flat"}
 
 
 def calibrated_model(cal_names: list[str], source: str, vehicle, options):
@@ -124,7 +126,7 @@ def main() -> None:
           f"{time.perf_counter() - t0:.0f} s")
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "j1939-truck.yaml")
     options = LongitudinalOptions()
-    results: dict[str, list[dict]] = {"imu+gnss": [], "imu": [], "gnss": [], "joint": [], "flat": [],
+    results: dict[str, list[dict]] = {"imu+gnss": [], "imu": [], "gnss": [], "joint": [], "joint_rls": [], "flat": [],
                                       "imu+gnss calibrated": [], "gnss calibrated": []}
     t_cal = time.perf_counter()
     models = {}

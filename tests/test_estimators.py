@@ -365,3 +365,48 @@ def test_pc_basis_matches_numpy_legendre():
         ref = np.stack([legendre.legval(x1, np.eye(p + 1)[i]) * legendre.legval(x2, np.eye(p + 1)[k])
                         for i, k in multi_indices(p)], axis=1)
         np.testing.assert_allclose(basis(x1, x2, p), ref, atol=1e-13)
+
+
+def test_pc_auto_order_keeps_the_answer_the_exact_likelihood_prefers(excitation):
+    """``p: auto`` scores each order's answer by the exact model's cost and keeps the best: on
+    data from the 2-state model itself, the kept order's cost is the lowest of the orders tried,
+    its answer is the truth's, and the exact cost at the truth is lower than at a mass 5 % off
+    (the cost is the likelihood the exact ML minimises, computed independently by its grid)."""
+    from vehest_cli.steps.pc_ml import PcMlOptions, PcMlStep, exact_cost
+    from vehest_cli.steps.sprung import SprungInputs
+
+    n = 6000
+    y = _direct(second_order, 1296.0, 4000.0, excitation[:, None]) + np.random.default_rng(1).normal(0, 0.01, n)
+    t = np.arange(n) / FS
+    x = SprungInputs(t, excitation, np.zeros(n), y, FS, None, GEO, PRIOR, None)
+    res = PcMlStep().estimate(x, PRIOR, PcMlOptions(p="auto"))
+    search = res.details["pc_order_search"]
+    costs = dict(zip(search["orders"], search["exact_cost_rel"]))
+    assert costs[search["kept"]] == min(costs.values())
+    assert res.value == pytest.approx(1296.0, rel=0.01)
+    assert search["stopped"]
+    assert exact_cost(x, PRIOR, 2, 1296.0, 4000.0) < exact_cost(x, PRIOR, 2, 1296.0 * 1.05, 4000.0)
+    ex = ExactMlEstimator(GEO, PRIOR, n_mass=3, n_damping=1)
+    J, _, _, _, _ = ex._costs(np.array([1200.0, 1296.0, 1400.0]), np.array([4000.0]), t, excitation[:, None], y, FS,
+                              report=False)
+    assert exact_cost(x, PRIOR, 2, 1296.0, 4000.0) == pytest.approx(J[1], rel=1e-9)
+
+
+def test_pc_auto_order_never_reports_an_order_that_fits_worse(monkeypatch):
+    """The sequence the independent check saw (p=3: 1040, 5: 1110, 7: 1132, 9: 1094 kg, still
+    moving): when p=9's answer fits worse than p=7's, p=7 is kept and the search says why."""
+    from vehest_cli.estimators.base import EstimateResult
+    from vehest_cli.steps import pc_ml as step
+
+    values = {3: 1040.0, 5: 1110.0, 7: 1132.0, 9: 1094.0}
+    costs = {1040.0: 1.30, 1110.0: 1.10, 1132.0: 1.00, 1094.0: 1.05}
+
+    def run(p):
+        return EstimateResult(name="pc_ml", quantity="sprung_mass", value=values[p], std=10.0,
+                              trace_t=np.zeros(1), trace_value=np.zeros(1), trace_std=np.zeros(1))
+
+    monkeypatch.setattr(step, "exact_cost", lambda x, prior, order, m, c: costs[m])
+    res = step.auto_order(None, PRIOR, step.PcMlOptions(p="auto"), run)
+    assert res.value == 1132.0
+    assert res.details["pc_order_search"]["kept"] == 7
+    assert "stopped improving at p=9" in res.details["pc_order_search"]["stopped"]

@@ -131,14 +131,14 @@ def test_a_simulated_truck_s_mass_from_each_grade_source_is_near_the_truth(truck
     cfg = load_config(REPO / "configs" / "j1939-truck.yaml")
     table = ingest_log(log, cfg)
     true = float(run.mass.mean())
-    for grade in ("accel_x", "altitude", "joint", "flat"):
+    for grade in ("accel_x", "altitude", "joint", "joint_rls", "flat"):
         res = run_longitudinal(table.columns, table.rate_hz, cfg.vehicle, LongitudinalOptions(grade=grade))
         r = res["longitudinal"]
         assert r.details["grade"]["source"] == {"flat": "assumed flat"}.get(grade, grade)
         if r.value is None:
             assert grade == "flat"
             continue
-        if grade != "joint":  # the joint method's coverage is measured in the benchmark
+        if grade != "joint_rls":  # Vahidi's RLS: its (poor) coverage is measured in the benchmark
             assert abs(r.value - true) < 1.96 * r.std, grade
         if grade != "flat":
             assert abs(r.value - true) / true < 0.20, grade
@@ -191,7 +191,45 @@ def test_the_joint_rls_recovers_mass_and_grade_on_its_own_model():
     assert mass[-1] == pytest.approx(m, rel=0.03)
     late = t > 600
     assert np.sqrt(np.mean((grade[late] - alpha[late]) ** 2)) < 0.003
-    assert est.source == "joint" and est.sd_rad > 0
+    assert est.source == "joint_rls" and est.sd_rad > 0
+
+
+def test_the_grade_of_each_stretch_drops_out_of_the_within_regression():
+    """A 30 t truck on a road whose grade is piecewise linear in distance (a new level and slope
+    every 200 m stretch) and a constant force the model does not know (a wrong rolling
+    resistance): with each stretch's trend removed, the least-squares mass is the true one;
+    with the raw components and grade taken as zero it is far off."""
+    from vehest_cli.longitudinal.estimator import LongitudinalEstimator
+    from vehest_cli.longitudinal.force_model import ForceModel
+    from vehest_cli.longitudinal.grade import STRETCH_M, within_stretches
+
+    rng = np.random.default_rng(7)
+    fs, n, m, g = 10.0, 20_000, 30_000.0, 9.80665
+    t = np.arange(n) / fs
+    v = 20.0 + 2.0 * np.sin(2 * np.pi * t / 45.0)
+    s = np.cumsum(v) / fs
+    stretch = np.floor(s / STRETCH_M)
+    level = rng.uniform(-0.04, 0.04, int(stretch.max()) + 1)[stretch.astype(int)]
+    slope = rng.uniform(-1e-4, 1e-4, int(stretch.max()) + 1)[stretch.astype(int)]
+    sin_alpha = level + slope * (s - stretch * STRETCH_M)  # the grade's force linear in distance
+    accel = np.gradient(v, 1 / fs)
+    force = m * (accel + g * sin_alpha) + 900.0  # 900 N the model does not know
+    torque = force * 0.5  # wheel torque at r = 0.5 m
+    # components [accel + g sin(grade), g cos(grade), 1, T_w, accel, accel R^2, v^2, h], grade taken as 0
+    z = np.column_stack([accel, np.full(n, g), np.ones(n), torque, accel, np.zeros(n), v ** 2, np.zeros(n)])
+    fm = ForceModel("physical", np.array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0]))
+    zw = within_stretches(z, s, t, np.ones(n, bool))
+    assert np.nanmax(np.abs(zw[:, 1])) < 1e-9 and np.nanmax(np.abs(zw[:, 2])) < 1e-9  # constants drop out
+    est = LongitudinalEstimator(fm, None)
+    within = est.run(t, zw, fs)
+    raw = est.run(t, z, fs)
+    assert within.value == pytest.approx(m, rel=1e-6)
+    assert abs(raw.value - m) / m > 0.04  # the grade ignored: several percent off
+    # a gap of selected driving (a stop) starts a new stretch: nothing is demeaned across it
+    keep = np.ones(n, bool)
+    keep[5000:5200] = False
+    zg = within_stretches(z, s, t, keep)
+    assert np.isnan(zg[5000:5200]).all() and est.run(t, zg, fs, exclude=~keep).value == pytest.approx(m, rel=1e-6)
 
 
 def test_a_calibrated_model_does_not_count_the_imu_offset_again(truck_trip):
@@ -217,3 +255,27 @@ def test_a_calibrated_model_does_not_count_the_imu_offset_again(truck_trip):
     for fm, expect in ((physical, True), (calibrated, False)):
         r = run_longitudinal(table.columns, table.rate_hz, cfg.vehicle, st, {"longitudinal": fm})["longitudinal"]
         assert (r.details["grade"]["mass_rel_sd"] > 0) is expect
+
+
+def test_calibration_refuses_trips_without_a_measured_grade(truck_trip, tmp_path, capsys):
+    """Without accel_x or altitude the estimate still runs (grade: joint), but a calibration fits
+    rolling resistance and the torque's gain, which a grade estimated with the mass cannot
+    separate: exit 2, naming the trip and what to do."""
+    from .conftest import REPO, run_cli
+
+    _, _, log = truck_trip
+    text = (REPO / "configs" / "j1939-truck.yaml").read_text()
+    cfg = tmp_path / "truck.yaml"
+    cfg.write_text("\n".join(ln for ln in text.splitlines() if not ln.startswith(("  accel_x:", "  altitude:")))
+                   .replace("dbc: [j1939-truck.dbc]", f"dbc: [{REPO / 'configs' / 'j1939-truck.dbc'}]"))
+    logs = []
+    for i in range(3):
+        p = tmp_path / f"t{i}.log"
+        p.write_bytes(log.read_bytes())
+        logs.append(p)
+    masses = tmp_path / "masses.csv"
+    masses.write_text("file,total_mass_kg\n" + "".join(f"{p.name},30000\n" for p in logs))
+    code, _, err = run_cli(capsys, "calibrate-longitudinal", *logs, "--masses", masses, "-c", cfg, "-o", tmp_path / "m")
+    assert code == 2, err
+    assert "t0.log has no accel_x or altitude" in err and "measured grade" in err
+    assert not (tmp_path / "m").exists()

@@ -12,7 +12,7 @@ import json
 from datetime import datetime, timezone
 from pathlib import Path
 
-from ..errors import ConfigError
+from ..errors import ConfigError, MissingChannelError
 from ..longitudinal.artifact import save_model
 from ..longitudinal.calibrate import calibrate, trip_for_calibration
 from ..longitudinal.selection import select
@@ -72,6 +72,10 @@ def calibrate_logs(paths: list[Path], masses_csv: Path, cfg, out_dir: Path, hybr
         trip = load_trip(p, cfg, [])
         cols, rate = trip.columns, trip.rate_hz
         sig = derive(cols, rate, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat)
+        if sig.grade_source is not None and sig.grade_source.source in ("joint", "joint_rls"):
+            raise MissingChannelError(f"calibrate-longitudinal: {p.name} has no accel_x or altitude: a calibration "
+                                      "fits rolling resistance and the torque's gain, which needs a measured grade; "
+                                      "calibrate on trips with an IMU or GNSS (the estimate itself works without)")
         sel = select(sig, st.rules())
         trips.append(trip_for_calibration(p.name, mass, sig, sel))
         stats.append({"file": str(p), "sha256": trip.meta.get("sha256"), "total_mass_kg": mass,

@@ -22,10 +22,21 @@ Sources, in the order ``signals.derive`` tries them:
    value, on samples 1 s apart, GNSS's usual rate); a window of ``n`` independent fixes spread
    over ``W`` metres then has a slope error ``sigma_b = sigma_h sqrt(12 / n) / W`` (the
    least-squares slope's standard error), correlated over about ``W`` of road.
-3. ``joint`` (neither IMU nor GNSS): mass and grade estimated together from the powertrain
-   alone, by recursive least squares with two forgetting factors (Vahidi, Stefanopoulou and
-   Peng, 2005, "Recursive least squares with forgetting for online estimation of vehicle mass
-   and road grade").  With ``F = T_w / r - rho CdA v^2 / 2 - (J_w / r^2 + J_e R^2) x''`` and the
+3. ``joint`` (neither IMU nor GNSS): the grade as an unknown of each stretch of road, estimated
+   with the mass.  Over a stretch ``b`` of ``STRETCH_M`` (200 m) the grade is taken as linear
+   in distance; then ``m (x'' + g sin(alpha) + g C_rr) = f`` becomes ``m x'' - f = c_b + d_b s``
+   with a constant and a slope per stretch, and the mass is the least-squares slope of the
+   components with each stretch's linear trend in distance removed (:func:`within_stretches`,
+   the "within" or fixed-effects estimator of panel regression).  The grade's level, rolling
+   resistance, a constant force error and the day's mean wind all drop out; the mass comes
+   from the accelerations inside each stretch, whose residuals, correlated within a stretch,
+   are allowed for by the estimator's autocorrelation inflation.  What remains unknown is the
+   torque's gain, in the force model's spread.
+3b. ``joint_rls``: the same two unknowns by recursive least squares with two forgetting
+   factors (Vahidi, Stefanopoulou and Peng, 2005, "Recursive least squares with forgetting for
+   online estimation of vehicle mass and road grade"), the published method, kept as the
+   baseline: its fast-forgetting grade absorbs every slow force-model error, biasing the mass
+   (16 % sd and +19 % mean on the truck benchmark against 3-6 % for ``joint``).  With ``F = T_w / r - rho CdA v^2 / 2 - (J_w / r^2 + J_e R^2) x''`` and the
    nominal mass ``M0``::
 
        x'' + g C_rr = theta_1 (F / M0) + theta_2 (-g),   theta_1 = M0 / M,  theta_2 = sin(alpha)
@@ -63,6 +74,9 @@ TRIP_M = 1e12  # "correlated over the whole trip"
 FLAT_GRADE_SD = 0.015  # rad: the grade an "assume flat" trip ignores (rolling roads)
 FLAT_CORR_M = 1000.0  # m
 GNSS_RATE_HZ = 1.0  # fixes per second, for the count of independent samples in a window
+STRETCH_M = 200.0  # m: the stretch of road over which ``joint`` takes the grade as linear
+STRETCH_GAP_S = 10.0  # s: a gap in the selected driving this long starts a new stretch
+STRETCH_MIN_SAMPLES = 20  # a stretch with fewer selected samples is left out
 
 
 @dataclass
@@ -70,7 +84,7 @@ class GradeEstimate:
     """A grade signal and what is known of its error."""
 
     alpha: np.ndarray  # rad, at the trip's rate
-    source: str  # "accel_x" | "altitude" | "assumed flat"
+    source: str  # "accel_x+altitude" | "accel_x" | "altitude" | "joint" | "joint_rls" | "assumed flat"
     sd_rad: float  # sd of the error of one stretch of ``corr_m``; 0 when not modelled
     corr_m: float  # correlation length of the error along the road [m]
     note: str = ""
@@ -157,6 +171,39 @@ def grade_mass_rel_sd(a: np.ndarray, distance: np.ndarray, sd_rad: float, corr_m
     return float(G0 * sd_rad * np.sqrt(np.sum(sums * sums)) / saa)
 
 
+def within_stretches(z: np.ndarray, distance: np.ndarray, t: np.ndarray, keep: np.ndarray,
+                     stretch_m: float = STRETCH_M, gap_s: float = STRETCH_GAP_S,
+                     min_samples: int = STRETCH_MIN_SAMPLES) -> np.ndarray:
+    """The components ``z`` (n, k) with each stretch's linear trend in distance removed, over the
+    ``keep`` samples (NaN elsewhere): ``z_i - zbar_b - beta_b (s_i - sbar_b)``,
+    ``beta_b = S_b(z (s - sbar_b)) / S_b((s - sbar_b)^2)``.  A stretch is ``stretch_m`` of road;
+    a gap of ``gap_s`` between selected samples starts a new one (a stop, where the payload may
+    change, never shares a stretch); stretches with under ``min_samples`` samples are left out.
+    Any force that is constant or linear in distance over a stretch (grade, rolling
+    resistance, a constant offset) is then invisible to the regression."""
+    out = np.full(z.shape, np.nan)
+    k = np.asarray(keep, bool) & np.isfinite(z).all(axis=1) & np.isfinite(distance)
+    idx = np.flatnonzero(k)
+    if idx.size < min_samples:
+        return out
+    s, ts = np.asarray(distance, float)[idx], np.asarray(t, float)[idx]
+    cell = np.floor(s / max(stretch_m, 1.0))
+    new = np.r_[True, (np.diff(cell) != 0) | (np.diff(ts) > gap_s)]
+    blk = np.cumsum(new) - 1
+    n = np.bincount(blk).astype(float)
+    sc = s - (np.bincount(blk, s) / n)[blk]
+    sxx = np.bincount(blk, sc * sc)[blk]
+    zz = z[idx]
+    res = np.empty_like(zz)
+    for j in range(zz.shape[1]):
+        r = zz[:, j] - (np.bincount(blk, zz[:, j]) / n)[blk]
+        slope = np.bincount(blk, sc * r)[blk]
+        res[:, j] = r - np.divide(slope, sxx, out=np.zeros_like(slope), where=sxx > 1e-9) * sc
+    res[n[blk] < min_samples] = np.nan
+    out[idx] = res
+    return out
+
+
 def joint_mass_grade(force_n: np.ndarray, accel: np.ndarray, speed: np.ndarray, valid: np.ndarray, fs_hz: float,
                      m0_kg: float, rolling_resistance: float, lam_mass: float = 0.9995,
                      lam_grade: float = 0.98) -> tuple[np.ndarray, np.ndarray, GradeEstimate]:
@@ -195,4 +242,4 @@ def joint_mass_grade(force_n: np.ndarray, accel: np.ndarray, speed: np.ndarray, 
     corr = max(50.0, v_mean * memory / fs_hz)
     note = (f"grade estimated with the mass (two-forgetting RLS, Vahidi et al. 2005; grade memory {memory / fs_hz:.0f} s): "
             f"no IMU or GNSS; grade error about {100 * sd:.2f} % per {corr:.0f} m")
-    return mass, alpha, GradeEstimate(alpha, "joint", float(sd), float(corr), note)
+    return mass, alpha, GradeEstimate(alpha, "joint_rls", float(sd), float(corr), note)

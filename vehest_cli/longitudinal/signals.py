@@ -33,8 +33,8 @@ from ..channels import G0
 from ..dsp.filters import lowpass
 from ..dsp.runs import true_runs
 from ..errors import ConfigError, MissingChannelError
-from .grade import (FLAT_CORR_M, FLAT_GRADE_SD, IMU_OFFSET_SD, TRIP_M, GradeEstimate, distance_m, fuse_imu_gnss,
-                    grade_from_altitude, joint_mass_grade)
+from .grade import (FLAT_CORR_M, FLAT_GRADE_SD, IMU_OFFSET_SD, STRETCH_M, TRIP_M, GradeEstimate, distance_m,
+                    fuse_imu_gnss, grade_from_altitude, joint_mass_grade)
 
 
 @dataclass(frozen=True)
@@ -193,7 +193,7 @@ def wheel_torque(cols: dict, pt: Powertrain) -> tuple[np.ndarray, str]:
         "  channels:\n    wheel_torque: {signal: MESSAGE.SIGNAL}")
 
 
-GRADE_SOURCES = ("auto", "accel_x+altitude", "accel_x", "altitude", "joint", "flat")
+GRADE_SOURCES = ("auto", "accel_x+altitude", "accel_x", "altitude", "joint", "joint_rls", "flat")
 
 
 def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, grade_lowpass_hz: float = 0.2,
@@ -201,8 +201,10 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
     """All derived signals, filtered at ``fs_hz`` and decimated to ``rate_hz``.
 
     The grade (``grade="auto"``): from ``accel_x`` (an IMU), else from GNSS ``altitude``
-    (``grade.grade_from_altitude``), else zero when ``assume_flat``, else estimated jointly
-    with the mass from the powertrain (``grade.joint_mass_grade``); ``grade`` names one source
+    (``grade.grade_from_altitude``), else zero when ``assume_flat``, else an unknown of each
+    stretch of road estimated with the mass (``joint``: ``grade.within_stretches``, applied to
+    the regression's components by the step; the grade signal is zero); ``joint_rls`` tracks
+    it with the mass by Vahidi's RLS (``grade.joint_mass_grade``); ``grade`` names one source
     to use it alone."""
     if "speed" not in cols:
         raise MissingChannelError("longitudinal: needs the vehicle speed; map it in the config, e.g.\n"
@@ -225,7 +227,7 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
            for k, x in raw.items()}
     sig = LongSignals(np.asarray(cols["t"], float)[pick], v[pick], acc[pick], alpha[pick], tw[pick], ratio[pick],
                       raw, fs_hz / factor, notes, src, distance_m(v, fs_hz)[pick])
-    if src is None:  # joint estimation of mass and grade, on the decimated signals
+    if src is None:  # Vahidi's RLS of mass and grade, on the decimated signals
         sig.grade_source = _joint(sig, pt)
         sig.grade = sig.grade_source.alpha
     sig.notes.append(sig.grade_source.note)
@@ -264,6 +266,11 @@ def _grade(cols: dict, fs_hz: float, v: np.ndarray, acc: np.ndarray, lowpass_hz:
     if which in ("auto", "altitude") and "altitude" in cols:
         return grade_from_altitude(np.asarray(cols["altitude"], float), v, fs_hz)
     if which == "joint" or (which == "auto" and not assume_flat):
+        return GradeEstimate(np.zeros_like(v), "joint", 0.0, STRETCH_M,
+                             "no accel_x or altitude: the grade is an unknown of each "
+                             f"{STRETCH_M:.0f} m of road, estimated with the mass (only the accelerations within "
+                             "each stretch inform the mass)")
+    if which == "joint_rls":
         return None  # estimated with the mass once the signals are decimated (derive)
     if which == "flat" or (which == "auto" and assume_flat):
         return GradeEstimate(np.zeros_like(v), "assumed flat", FLAT_GRADE_SD, FLAT_CORR_M,

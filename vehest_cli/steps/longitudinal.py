@@ -30,7 +30,7 @@ from ..flags import Flag
 from ..longitudinal.artifact import load_model
 from ..longitudinal.estimator import LongitudinalEstimator
 from ..longitudinal.force_model import Uncertainty, components, physical_model
-from ..longitudinal.grade import TRIP_M, grade_mass_rel_sd
+from ..longitudinal.grade import TRIP_M, grade_mass_rel_sd, within_stretches
 from ..longitudinal.segments import compare, long_stops, segment_bounds
 from ..longitudinal.selection import SelectionRules, select
 from ..longitudinal.signals import derive, powertrain
@@ -83,9 +83,11 @@ class LongitudinalOptions(StepOptions):
     rate_hz: float = Field(10.0, gt=0, le=1000)
     memory_s: float | None = Field(LongitudinalEstimator.memory_s, gt=0)
     assume_flat: bool = False
-    grade: Literal["auto", "accel_x+altitude", "accel_x", "altitude", "joint", "flat"] = Field(
+    grade: Literal["auto", "accel_x+altitude", "accel_x", "altitude", "joint", "joint_rls", "flat"] = Field(
         "auto", description="grade source: auto = accel_x (IMU) with its offset measured against altitude (GNSS) "
-        "when both exist, else accel_x, else altitude, else flat if assume_flat, else joint (estimated with the mass)")
+        "when both exist, else accel_x, else altitude, else flat if assume_flat, else joint (an unknown of each "
+        "200 m of road, estimated with the mass); joint_rls: Vahidi et al.'s two-forgetting RLS (the published "
+        "method, weaker)")
     segment_stop_s: float | None = Field(90.0, gt=0, description="estimate the mass again after every stop this "
                                          "long (loading, coupling a trailer); null: one mass per trip")
     z_change: float = Field(3.0, gt=0, description="a segment's change against the previous one is a payload "
@@ -175,13 +177,13 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
         offset_only = sig.grade_source is not None and sig.grade_source.corr_m >= TRIP_M
         learnt = fm.kind != "physical" and offset_only  # a calibration on this vehicle absorbs a constant offset
         if sig.grade_source is not None and sig.grade_source.sd_rad > 0 and not learnt:  # the grade's error
-            a = components(sig, fm) @ fm.coefficients()[0]
+            a = _components(sig, fm, sel.keep) @ fm.coefficients()[0]
             grade_rel = grade_mass_rel_sd(a[sel.keep], sig.distance[sel.keep], sig.grade_source.sd_rad,
                                           sig.grade_source.corr_m)
             fm = replace(fm, model_rel_sd=float(np.hypot(fm.model_rel_sd, grade_rel)))
         est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
                                     st.max_relative_std, st.max_residual_ratio, name=key)
-        res = est.run(sig.t, components(sig, fm), sig.fs_hz, exclude=~sel.keep)
+        res = est.run(sig.t, _components(sig, fm, sel.keep), sig.fs_hz, exclude=~sel.keep)
         res.details["selection"] = sel.report()
         if sig.grade_source is not None:
             g = sig.grade_source
@@ -212,6 +214,15 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
     return out
 
 
+def _components(sig, fm, keep: np.ndarray) -> np.ndarray:
+    """The regression's components; with the ``joint`` grade source, each stretch of road's
+    linear trend removed (the grade an unknown per stretch, ``grade.within_stretches``)."""
+    z = components(sig, fm)
+    if sig.grade_source is not None and sig.grade_source.source == "joint":
+        z = within_stretches(z, sig.distance, sig.t, keep, sig.grade_source.corr_m)
+    return z
+
+
 def mass_segments(sig, keep: np.ndarray, est: LongitudinalEstimator, fm, st, independent_rel: float = 0.0
                   ) -> list[dict] | None:
     """The mass of each stretch of driving between long stops (``longitudinal/segments.py``),
@@ -222,7 +233,7 @@ def mass_segments(sig, keep: np.ndarray, est: LongitudinalEstimator, fm, st, ind
     stops = long_stops(sig.t, sig.speed, st.segment_stop_s)
     if not stops:
         return None
-    z = components(sig, fm)
+    z = _components(sig, fm, keep)
     out = []
     for a, b in segment_bounds(sig.t, stops):
         inside = (sig.t >= a) & (sig.t <= b)

@@ -1,6 +1,7 @@
 """``pc_ml``: polynomial-chaos maximum likelihood (Pence et al., section 3;
 ``estimators/pc_ml.py``), at a fixed truncation order ``p`` with a ``p + 2`` check, or raising
-``p`` (3, 5, 7, 9) until the estimate stops moving (the paper's advice).
+``p`` (3, 5, 7, 9) until the estimate stops moving (the paper's advice) or the exact likelihood
+of the answer stops improving; the best-fitting order is kept (:func:`auto_order`).
 
     - pc_ml: {order: 4, p: auto, p_tolerance: 0.01}
 """
@@ -9,8 +10,10 @@ from __future__ import annotations
 
 from typing import Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
+from ..estimators.exact_ml import ExactMlEstimator
 from ..estimators.pc_ml import PcMlEstimator
 from ..flags import Flag
 from .sprung import OrderOptions, SprungStep
@@ -60,23 +63,63 @@ class PcMlStep(SprungStep):
                         res.notes.append(note)
                     res.final_extras["pc_order_check_pct"] = 100 * moved
             return res
-        history, res = [], None
-        for p in AUTO_ORDERS:
-            nxt = run(p)
-            if nxt.value is None:
-                return nxt if res is None else res
-            history.append((p, nxt.value))
-            done = res is not None and abs(nxt.value - res.value) <= st.p_tolerance * abs(res.value)
-            res = nxt
-            if done:
+        return auto_order(x, prior, st, run)
+
+
+def exact_cost(x, prior, order: int, mass_kg: float, damping_nspm: float) -> float:
+    """The exact model's output-error cost ``J = sum (y - yhat(m, C))^2`` at one point (no
+    polynomial truncation; ``estimators/exact_ml.py``): the likelihood each order's answer is
+    judged by."""
+    est = ExactMlEstimator(x.geometry, prior, order=order)
+    J, _, _, _, _ = est._costs(np.array([mass_kg]), np.array([damping_nspm]), x.t, x.u(order), x.y, x.fs_hz,
+                               report=False, exclude=x.exclude)
+    return float(J[0])
+
+
+def auto_order(x, prior, st, run):
+    """``p: auto``: raise the PC order through ``AUTO_ORDERS`` and keep the answer whose exact
+    likelihood is best.  Each order's estimate ``(m_p, C_p)`` is scored by the exact model's
+    cost at that point (:func:`exact_cost`); the search stops when the estimate moves less than
+    ``p_tolerance`` (converged), when a higher order's answer fits the data no better than the
+    best so far (the likelihood stopped improving), or at the last order (``truncation_unresolved``
+    if still moving).  The order kept is the best-fitting one run, so ``auto`` can never report
+    an answer that fits worse than a lower order's."""
+    history, results = [], {}
+    reason = f"reached p={AUTO_ORDERS[-1]}"
+    for p in AUTO_ORDERS:
+        nxt = run(p)
+        if nxt.value is None:
+            if not results:
+                return nxt
+            reason = f"p={p} gave no estimate"
+            break
+        damping = nxt.final_extras.get("damping_nspm", prior.damping_mean)
+        cost = exact_cost(x, prior, st.order, nxt.value, damping)
+        history.append((p, nxt.value, cost))
+        results[p] = nxt
+        if len(history) > 1:
+            prev_best = min(h[2] for h in history[:-1])
+            moved = abs(nxt.value - history[-2][1]) / abs(history[-2][1])
+            if moved <= st.p_tolerance:
+                reason = f"converged: p={p} moved the estimate {100 * moved:.1f} % (p_tolerance " \
+                         f"{100 * st.p_tolerance:g} %)"
                 break
-        steps = ", ".join(f"p={p}: {v:.0f} kg" for p, v in history)
-        moved = (history[-1][1] - history[-2][1]) / history[-2][1] if len(history) > 1 else 0.0
-        note = f"truncation order auto: {steps}"
-        if abs(moved) <= st.p_tolerance:
-            res.notes.append(note)
-        else:
-            res.flag(Flag.TRUNCATION_UNRESOLVED, note + f" - still moving at p={AUTO_ORDERS[-1]}")
-        res.final_extras["pc_order"] = float(history[-1][0])
-        res.final_extras["pc_order_check_pct"] = 100 * moved
-        return res
+            if cost >= prev_best:
+                reason = f"the likelihood stopped improving at p={p}"
+                break
+    best_p, best_value, best_cost = min(history, key=lambda h: h[2])
+    res = results[best_p]
+    j0 = history[0][2]
+    steps = ", ".join(f"p={p}: {v:.0f} kg (exact cost {c / j0:.4f})" for p, v, c in history)
+    note = f"truncation order auto: {steps}; {reason}; kept p={best_p}, the best exact likelihood"
+    moved = (history[-1][1] - history[-2][1]) / history[-2][1] if len(history) > 1 else 0.0
+    if reason.startswith("reached") and abs(moved) > st.p_tolerance:
+        res.flag(Flag.TRUNCATION_UNRESOLVED, note + f" - still moving at p={AUTO_ORDERS[-1]}")
+    else:
+        res.notes.append(note)
+    res.final_extras["pc_order"] = float(best_p)
+    res.final_extras["pc_order_check_pct"] = 100 * moved
+    res.details["pc_order_search"] = {"orders": [h[0] for h in history], "values_kg": [h[1] for h in history],
+                                      "exact_cost_rel": [h[2] / j0 for h in history], "kept": best_p,
+                                      "stopped": reason}
+    return res
