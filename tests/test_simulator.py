@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import linalg, signal
 
-from vehest_cli.sim.fullcar import simulate_ride
+from vehest_cli.sim.fullcar import simulate_ride, static_loads
 from vehest_cli.sim.road import ISO_CLASSES, build_road, terrain_profile
 from vehest_cli.sim.vehicle import G, preset
 
@@ -104,6 +104,35 @@ def test_free_decay_energy_balance():
     dissipated = np.cumsum(res.damper_power) / 1000.0
     assert lost[-1] > 0.95 * res.energy[0]  # it does decay
     np.testing.assert_allclose(lost[1000:], dissipated[1000:], rtol=0.01)
+
+
+def test_a_spring_rated_at_one_load_rides_stiffer_under_a_heavier_one():
+    """A power-law spring ``dF/dc = k_r (F / F_r)^n`` rated at the unladen car's corner loads:
+    with 300 kg more, the heave frequency is the linearised car's with the rates
+    ``k_r (W / F_r)^n`` at the new static loads (an independent eigen-analysis), higher than
+    with the rated rates; and the energy balance still holds."""
+    base = replace(preset("altima"), damper_front_comp=1.0, damper_front_reb=1.0, damper_rear_comp=1.0,
+                   damper_rear_reb=1.0, tyre_damping_nspm=0.0, spring_progression=0.0)
+    wf0, _, wr0, _ = static_loads(base)
+    n_exp = 0.5
+    heavy = replace(base.with_payload(300.0), spring_load_exponent=n_exp, spring_rated_load_front_n=wf0,
+                    spring_rated_load_rear_n=wr0)
+    wf, _, wr, _ = static_loads(heavy)
+    stiff = replace(heavy, spring_load_exponent=0.0, spring_front_npm=base.spring_front_npm * (wf / wf0) ** n_exp,
+                    spring_rear_npm=base.spring_rear_npm * (wr / wr0) ** n_exp)
+    freqs, modes = _linear_modes(stiff)
+    soft, _ = _linear_modes(replace(heavy, spring_load_exponent=0.0))
+    heave_mode = int(np.argmax(np.abs(modes[0, :3])))
+    shape = modes[:, heave_mode] / np.abs(modes[0, heave_mode]) * 0.002  # small: the linear rate
+    res = simulate_ride(heavy, *_flat(40_000), 2000.0, initial={"z": shape[0], "theta": shape[1],
+                                                                "phi": shape[2], "zu": list(shape[3:])})
+    assert _peak_hz(res.heave, 2000.0) == pytest.approx(freqs[heave_mode], rel=0.01)
+    assert freqs[heave_mode] > 1.03 * soft[heave_mode]
+    v = replace(heavy, damper_front_comp=2_400.0, damper_front_reb=3_800.0, damper_rear_comp=2_000.0,
+                damper_rear_reb=3_200.0)
+    res = simulate_ride(v, *_flat(6000), 1000.0, initial={"z": 0.04, "theta": 0.01})
+    lost = res.energy[0] - res.energy
+    np.testing.assert_allclose(lost[1000:], np.cumsum(res.damper_power)[1000:] / 1000.0, rtol=0.01)
 
 
 def test_dampers_are_asymmetric_and_progressive_springs_stiffen():

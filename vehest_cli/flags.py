@@ -23,6 +23,8 @@ class Flag(str, Enum):
     IMPLAUSIBLE = "implausible"  # outside 0.6-2x the vehicle's nominal total mass
     NO_ESTIMATE = "no_estimate"  # fusion: no method produced a value
     METHODS_DISAGREE = "methods_disagree"  # fusion: suspension and powertrain disagree
+    RIDE_CANNOT_WEIGH = "ride_cannot_weigh"  # springs whose rate follows the load: the ride frequency says nothing
+    INCONSISTENT_WITH_OTHERS = "inconsistent_with_others"  # a sprung estimate outside the others' intervals
 
     def __str__(self) -> str:  # f-strings and joins give the name
         return self.value
@@ -39,4 +41,6 @@ DESCRIPTIONS = {
     Flag.IMPLAUSIBLE: "the value is implausible for this vehicle",
     Flag.NO_ESTIMATE: "no estimator produced a value",
     Flag.METHODS_DISAGREE: "suspension and powertrain estimates disagree",
+    Flag.RIDE_CANNOT_WEIGH: "the spring rate grows almost as fast as the load: the ride cannot tell the mass",
+    Flag.INCONSISTENT_WITH_OTHERS: "this estimate disagrees with the other sprung estimators beyond their intervals",
 }

@@ -21,6 +21,7 @@ from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
 from .errors import ConfigError
 from .models.base_excitation import DEFAULT_PRIOR, Prior, RideGeometry
+from .models.springs import SpringLaw, load_elasticity, wheel_rates
 
 _SEDAN_POWERTRAIN = {"wheel_radius_m": 0.315, "gear_ratios": [3.58, 2.02, 1.35, 1.03, 0.81, 0.67],
                      "final_drive": 3.91, "driveline_efficiency": 0.92, "wheel_inertia_kgm2": 4.4,
@@ -133,6 +134,19 @@ class VehicleConfig(_Strict):
     # ride (Pence et al.)
     spring_front_npm: float | None = Field(None, gt=0, description="spring rate per front corner")
     spring_rear_npm: float | None = Field(None, gt=0, description="spring rate per rear corner")
+    spring_rated_load_front_n: float | None = Field(None, gt=0, description="the spring load at which "
+                                                    "spring_front_npm holds (with spring_load_exponent)")
+    spring_rated_load_rear_n: float | None = Field(None, gt=0)
+    spring_load_exponent: float = Field(0.0, ge=0, lt=1, description="rate k(F) = k_rated (F / F_rated)^n: 0 a "
+                                        "linear coil, 0.2-0.5 progressive, near 1 an air spring")
+    spring_front_curve: list[tuple[float, float]] | None = Field(None, description="force-deflection table of a "
+                                                                "front spring: [[deflection_m, force_n], ...]")
+    spring_rear_curve: list[tuple[float, float]] | None = None
+    motion_ratio_front: float = Field(1.0, gt=0, le=2, description="spring travel per wheel travel: wheel rate "
+                                      "= ratio^2 x spring rate")
+    motion_ratio_rear: float = Field(1.0, gt=0, le=2)
+    spring_rate_sd: float = Field(0.05, ge=0, le=0.5, description="relative 1-sigma of the wheel rates "
+                                  "(tolerance, motion ratio): a 5 % rate error is a 5 % sprung-mass error")
     wheelbase_m: float | None = Field(None, gt=0)
     cg_to_front_m: float | None = Field(None, gt=0, description="c.g. behind the front axle")
     pitch_gyration_m: float = Field(1.2, gt=0, description="pitch radius of gyration")
@@ -158,6 +172,20 @@ class VehicleConfig(_Strict):
     # terrain (Ward and Iagnemma)
     quarter_car: QuarterCarParams | None = None
 
+    @model_validator(mode="after")
+    def _curves(self):
+        for name in ("spring_front_curve", "spring_rear_curve"):
+            curve = getattr(self, name)
+            if curve is None:
+                continue
+            if len(curve) < 3 or len(curve) > 1000:
+                raise ValueError(f"{name}: needs 3 to 1000 [deflection_m, force_n] points, got {len(curve)}")
+            c = [p[0] for p in curve]
+            f = [p[1] for p in curve]
+            if any(b <= a for a, b in zip(c, c[1:])) or any(b <= a for a, b in zip(f, f[1:])):
+                raise ValueError(f"{name}: deflection and force must both increase from point to point")
+        return self
+
     @model_validator(mode="before")
     @classmethod
     def _resolve_preset(cls, raw: Any) -> Any:
@@ -169,14 +197,43 @@ class VehicleConfig(_Strict):
                              f"(known: {', '.join(VEHICLE_PRESETS)})")
         return {**VEHICLE_PRESETS[name], **raw}
 
-    def ride_geometry(self) -> RideGeometry:
+    def ride_geometry(self, sprung_kg: float | None = None) -> RideGeometry:
+        """Wheel rates at the operating point: at ``sprung_kg`` (else the prior's mean) when the
+        springs follow the load or a motion ratio is set (``models/springs.py``)."""
         need = ("spring_front_npm", "spring_rear_npm", "wheelbase_m", "cg_to_front_m")
         missing = [k for k in need if getattr(self, k) is None]
         if missing:
             raise ConfigError(f"vehicle: missing {', '.join(missing)} (or set vehicle.preset: "
                               f"{' | '.join(VEHICLE_PRESETS)})")
-        return RideGeometry(self.spring_front_npm, self.spring_rear_npm, self.cg_to_front_m, self.wheelbase_m,
-                            self.pitch_gyration_m)
+        kf, kr = self.spring_front_npm, self.spring_rear_npm
+        if self.springs_follow_load or self.motion_ratio_front != 1 or self.motion_ratio_rear != 1:
+            kf, kr = wheel_rates(*self.spring_laws(), self.operating_sprung_kg(sprung_kg), self.cg_to_front_m,
+                                 self.wheelbase_m)
+        return RideGeometry(kf, kr, self.cg_to_front_m, self.wheelbase_m, self.pitch_gyration_m)
+
+    def spring_laws(self) -> tuple[SpringLaw, SpringLaw]:
+        def law(rate, rated, curve, ratio):
+            return SpringLaw(rate, rated, self.spring_load_exponent if rated else 0.0,
+                             tuple(map(tuple, curve)) if curve else None, ratio)
+
+        return (law(self.spring_front_npm, self.spring_rated_load_front_n, self.spring_front_curve,
+                    self.motion_ratio_front),
+                law(self.spring_rear_npm, self.spring_rated_load_rear_n, self.spring_rear_curve,
+                    self.motion_ratio_rear))
+
+    @property
+    def springs_follow_load(self) -> bool:
+        """Whether the wheel rates depend on the sprung mass (a curve, or a rated load with an exponent)."""
+        return any(law.load_dependent for law in self.spring_laws())
+
+    def operating_sprung_kg(self, sprung_kg: float | None) -> float:
+        return float(sprung_kg) if sprung_kg else self.ride_prior().mass_mean
+
+    def rate_elasticity(self, sprung_kg: float) -> float:
+        """``d ln k / d ln m`` of the heave rate at ``sprung_kg`` (``models/springs.py``)."""
+        if not self.springs_follow_load:
+            return 0.0
+        return load_elasticity(*self.spring_laws(), sprung_kg, self.cg_to_front_m, self.wheelbase_m)
 
     def ride_prior(self) -> Prior:
         """The vehicle's prior, else the estimators' default (``models/base_excitation.py``)."""

@@ -8,7 +8,12 @@ at the c.g., pitch ``theta`` (front up), roll ``phi`` (left up); corner ``i`` at
 Forces on the body at corner i (the unsprung mass gets the opposite):
 
 * progressive spring ``F_s = W_i - k_i s_i - k3_i s_i^3`` (``W_i`` the static corner load:
-  ``F(c) = k c + k3 (c - c0)^3`` of the spring compression ``c = c0 - s``);
+  ``F(c) = k c + k3 (c - c0)^3`` of the spring compression ``c = c0 - s``); with a load
+  exponent ``n > 0`` (``Vehicle.spring_load_exponent``) the linear part is a spring whose rate
+  grows with its load, ``dF/dc = k_r (F / F_r)^n`` (rate ``k_r`` at the rated load ``F_r``):
+  ``F(c) = (A c)^(1/(1-n))``, ``A = (1-n) k_r / F_r^n``, compressed statically to
+  ``c_s = W^(1-n) / A``, so its rate at the static load is ``k_r (W / F_r)^n``: a heavier load
+  rides on a stiffer spring, as progressive coils and air springs do;
 * asymmetric two-slope damper ``F_d = -f(v)``, ``v = ds_i/dt``: slope ``c_reb`` when
   extending (rebound, stiffer), ``c_comp`` when compressing, each dropping to
   ``ratio * c`` above the knee speed (blow-off);
@@ -93,6 +98,18 @@ def simulate_ride(v: Vehicle, road: np.ndarray, road_rate: np.ndarray, fs_hz: fl
     kt, ct = v.tyre_stiffness_npm, v.tyre_damping_nspm
     x, y = corner_geometry(v)
     W = static_loads(v)
+    n_exp = float(v.spring_load_exponent)
+    if not 0.0 <= n_exp < 0.95:
+        raise ValueError(f"spring_load_exponent {n_exp} must be in [0, 0.95)")
+    rated = [v.spring_rated_load_front_n, v.spring_rated_load_front_n, v.spring_rated_load_rear_n,
+             v.spring_rated_load_rear_n]
+    if n_exp > 0.0:  # the power-law spring: A_i, its static compression, and its rate at the static load
+        f_r = [rated[i] or W[i] for i in range(4)]
+        A = [(1 - n_exp) * k[i] / f_r[i] ** n_exp for i in range(4)]
+        c_s = [W[i] ** (1 - n_exp) / A[i] for i in range(4)]
+        k = [k[i] * (W[i] / f_r[i]) ** n_exp for i in range(4)]
+        k3 = [kk * v.spring_progression for kk in k]
+    e_pow = 1.0 / (1.0 - n_exp)
     ct0 = [(W[i] + mu[i] * G) / kt for i in range(4)]
     ax = np.zeros(n) if accel_x is None else np.asarray(accel_x, float)
     ay = np.zeros(n) if accel_y is None else np.asarray(accel_y, float)
@@ -145,7 +162,12 @@ def simulate_ride(v: Vehicle, road: np.ndarray, road_rate: np.ndarray, fs_hz: fl
                 fd = c * vi
             else:
                 fd = c * (knee + ratio * (av - knee)) * (1.0 if vi >= 0.0 else -1.0)
-            fb[i] = W[i] - k[i] * si - k3[i] * si * si * si - fd
+            if n_exp > 0.0:
+                cc = c_s[i] - si
+                fb[i] = (A[i] * cc) ** e_pow if cc > 0.0 else 0.0
+                fb[i] -= k3[i] * si * si * si + fd
+            else:
+                fb[i] = W[i] - k[i] * si - k3[i] * si * si * si - fd
             power += fd * vi
             comp = ct0[i] + r[i] - zu[i]
             if comp > 0.0:
@@ -189,8 +211,13 @@ def simulate_ride(v: Vehicle, road: np.ndarray, road_rate: np.ndarray, fs_hz: fl
         e = 0.5 * ms * dz * dz + 0.5 * iy * dth * dth + 0.5 * ix * dph * dph
         for i in range(4):
             rel = r[i] - zu[i]
-            e += 0.5 * mu[i] * dzu[i] * dzu[i] + 0.5 * k[i] * s[i] * s[i] + 0.25 * k3[i] * s[i] ** 4 \
-                + 0.5 * kt * rel * rel
+            if n_exp > 0.0:  # W s - integral of F over the extension s
+                a_i = A[i]
+                cc = max(c_s[i] - s[i], 0.0)
+                spring = W[i] * s[i] - ((a_i * c_s[i]) ** (e_pow + 1) - (a_i * cc) ** (e_pow + 1)) / (a_i * (e_pow + 1))
+            else:
+                spring = 0.5 * k[i] * s[i] * s[i]
+            e += 0.5 * mu[i] * dzu[i] * dzu[i] + spring + 0.25 * k3[i] * s[i] ** 4 + 0.5 * kt * rel * rel
         e += 0.5 * karb[0] * (s[0] - s[1]) ** 2 + 0.5 * karb[1] * (s[2] - s[3]) ** 2
         out_e[step] = e
         dz += ddz * dt

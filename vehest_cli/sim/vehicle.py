@@ -65,6 +65,11 @@ class Vehicle:
     rolling_resistance: float
     steering_ratio: float
     max_brake_decel: float = 8.0
+    # a spring whose rate grows with its load (progressive coil, air spring): the rates above
+    # hold at the rated corner loads, and ``k(F) = k_rated (F / F_rated)^n`` (fullcar.py)
+    spring_load_exponent: float = 0.0  # n: 0 linear coil, 0.2-0.5 progressive, near 1 an air spring
+    spring_rated_load_front_n: float | None = None  # None: the static corner load (the rate holds as built)
+    spring_rated_load_rear_n: float | None = None
 
     @property
     def cg_to_rear_m(self) -> float:
@@ -91,6 +96,9 @@ class Vehicle:
 
     def as_dict(self) -> dict:
         d = asdict(self)
+        if not self.spring_load_exponent:  # a linear spring: the truth keeps its old form
+            for k in ("spring_load_exponent", "spring_rated_load_front_n", "spring_rated_load_rear_n"):
+                d.pop(k)
         d.update(cg_to_rear_m=self.cg_to_rear_m, total_mass_kg=self.total_mass_kg,
                  unsprung_total_kg=self.unsprung_total_kg)
         return d

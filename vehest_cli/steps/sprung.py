@@ -8,7 +8,7 @@ options)``; the conditioning is computed once per prefilter setting and shared.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -16,7 +16,9 @@ from pydantic import Field, model_validator
 from ..dsp.filters import decimate, lowpass, remove_bias
 from ..errors import MissingChannelError
 from ..estimators.base import EstimateResult, Prior
+from ..flags import Flag
 from ..models.base_excitation import RideGeometry, unsprung_inputs
+from ..models.springs import amplification
 from ..vehicles import RidePrior
 from . import prefilter as prefilter_step
 from .base import Estimate, Step, StepContext, StepOptions, StepResult, StepUnavailable
@@ -134,8 +136,82 @@ class SprungStep(Step):
         x = context.memo(("sprung_inputs", pre.model_dump_json()), lambda: sprung_inputs(trip, pre, context.vehicle))
         prior = options.prior.prior() if options.prior is not None else x.prior
         res = self.estimate(x, prior, options)
+        res = at_operating_point(self, x, prior, options, context.vehicle, res)
         if x.note:
             res.notes.append(x.note)
         pitch = getattr(options, "order", 2) == 4
         rank = self.rank_pitch if pitch and self.rank_pitch is not None else self.rank
         return StepResult(estimates={res.name: Estimate(res, "suspension", rank)})
+
+
+def scaled_fixed_point(vehicle, geo: RideGeometry, m_kg: float) -> float:
+    """The mass at which the rates agree with the answer, had the estimator seen them: the ride
+    fixes ``k/m``, so an answer ``m`` at heave rate ``K`` would be ``m K(m*) / K`` at the rates of
+    ``m*``; solve ``m* K = m K(m*)`` by bisection on the spring law (no estimator run).  The
+    step then reruns the estimator at ``m*``'s rates to check."""
+    k_now = geo.spring_front_npm + geo.spring_rear_npm
+
+    def gap(m_star: float) -> float:
+        g = vehicle.ride_geometry(m_star)
+        return m_star * k_now - m_kg * (g.spring_front_npm + g.spring_rear_npm)
+
+    lo, hi = 0.3 * m_kg, 3.0 * m_kg
+    if gap(lo) > 0 or gap(hi) < 0:  # no crossing in range (an elasticity near 1): the plain update
+        return m_kg
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if gap(mid) < 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+RATE_TOLERANCE = 0.002  # the iteration stops when the wheel rates move less than this (relative)
+MAX_RATE_ITERATIONS = 4
+MAX_ELASTICITY = 0.8  # beyond: the ride frequency hardly changes with the load
+
+
+def at_operating_point(step, x: SprungInputs, prior, options, vehicle, res: EstimateResult) -> EstimateResult:
+    """Mass and spring rates made consistent, and the rate's uncertainty in the interval
+    (``models/springs.py``).  With springs that follow the load, the estimate is rerun with the
+    wheel rates at the corner loads of the mass it implies (:func:`scaled_fixed_point`), until
+    the rates move less than ``RATE_TOLERANCE`` (two or three runs).  Then ``sd = sqrt(sd_fit^2 + (spring_rate_sd m)^2) / (1 - e)`` with the
+    rate's load elasticity ``e``: the base-excitation response fixes only ``k/m``, so a rate error
+    is the same error in the mass, amplified where the rate itself grows with the mass; beyond
+    ``e = MAX_ELASTICITY`` no number (``ride_cannot_weigh``)."""
+    if res.value is None:
+        return res
+    moves = []
+    if vehicle.springs_follow_load:
+        for _ in range(MAX_RATE_ITERATIONS):
+            geo = vehicle.ride_geometry(scaled_fixed_point(vehicle, x.geometry, float(res.value)))
+            move = max(abs(geo.spring_front_npm / x.geometry.spring_front_npm - 1),
+                       abs(geo.spring_rear_npm / x.geometry.spring_rear_npm - 1))
+            if move < RATE_TOLERANCE:
+                break
+            x = replace(x, geometry=geo)
+            nxt = step.estimate(x, prior, options)
+            moves.append(f"{nxt.value:.0f} kg at {geo.spring_front_npm:.0f}/{geo.spring_rear_npm:.0f} N/m"
+                         if nxt.value is not None else "no estimate")
+            if nxt.value is None:
+                return nxt
+            res = nxt
+    m = float(res.value)
+    e = vehicle.rate_elasticity(m)
+    geo = x.geometry
+    res.details["springs"] = {"front_wheel_rate_npm": geo.spring_front_npm, "rear_wheel_rate_npm": geo.spring_rear_npm,
+                              "rate_sd": vehicle.spring_rate_sd, "load_elasticity": e,
+                              "iterations": len(moves), "fit_std_kg": res.std}
+    if moves:
+        res.notes.append("spring rates at the estimated load: " + "; ".join(moves))
+    if e > MAX_ELASTICITY:
+        res.flag(Flag.RIDE_CANNOT_WEIGH, f"the wheel rate grows as load^{e:.2f} here: the ride frequency hardly "
+                 "depends on the mass (an air spring?), so the ride cannot weigh this vehicle; no estimate")
+        res.value, res.std, res.insufficient_excitation = None, None, True
+        return res
+    if res.std is not None:
+        amp = amplification(e)
+        res.std = float(amp * np.hypot(res.std, vehicle.spring_rate_sd * m))
+        res.details["springs"]["amplification"] = amp
+    return res
