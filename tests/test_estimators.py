@@ -410,3 +410,73 @@ def test_pc_auto_order_never_reports_an_order_that_fits_worse(monkeypatch):
     assert res.value == 1132.0
     assert res.details["pc_order_search"]["kept"] == 7
     assert "stopped improving at p=9" in res.details["pc_order_search"]["stopped"]
+
+
+@pytest.mark.parametrize("kind", ["rls", "rtls"])
+def test_the_regressors_jackknife_std_matches_the_spread_of_repeated_trials(kind):
+    """Regressors and noise both coloured (AR(1), 0.98 per sample, like filtered 100 Hz data): the
+    block jackknife's std is within 35 % of the Monte Carlo spread of the estimates over 150
+    independent trials, where the white-noise covariance is several times too small."""
+    from scipy.signal import lfilter
+
+    from vehest_cli.estimators.regressors import jackknife_sd
+
+    rng = np.random.default_rng(3)
+    n, theta = 4000, np.array([1300.0, 5000.0])
+    est, jk, white = [], [], []
+    for _ in range(150):
+        phi = lfilter([1], [1, -0.98], rng.normal(size=(n, 2)), axis=0) * np.array([1.0, 0.2])
+        e = lfilter([1], [1, -0.98], rng.normal(size=n)) * 20.0
+        y = phi @ theta + e
+        if kind == "rls":
+            th = np.linalg.lstsq(phi, y, rcond=None)[0]
+            R = phi.T @ phi
+            white.append(np.sqrt(np.mean((y - phi @ th) ** 2) * np.linalg.inv(R)[0, 0]))
+            jk.append(jackknife_sd(phi, y, "rls"))
+        else:
+            z = np.column_stack([phi, y])
+            scale = np.sqrt(np.mean(z[:1000] ** 2, axis=0))
+            _, vec = np.linalg.eigh((z / scale).T @ (z / scale))
+            v = vec[:, 0] / scale
+            th = -v[:2] / v[2]
+            jk.append(jackknife_sd(phi, y, "rtls", scale))
+        est.append(th[0])
+    spread = np.std(est, ddof=1)
+    assert np.median(jk) == pytest.approx(spread, rel=0.35)
+    if kind == "rls":
+        assert np.median(white) < 0.5 * spread
+
+
+def test_a_trace_that_still_creeps_is_not_converged():
+    """1 % a minute over a 10-minute trip moves under 2 % in any 30 s, but 2.5 % over the last
+    quarter: not converged; the same trace flat at the end is."""
+    from vehest_cli.estimators.base import converged_flag
+
+    t = np.arange(0.0, 600.0, 1.0)
+    creeping = 1300.0 * (1 + 0.01 * t / 60.0)
+    assert np.ptp(creeping[-30:]) < 0.02 * creeping[-1]
+    assert not converged_flag(t, creeping)
+    settled = np.where(t < 300, 1300.0 * (1 + 0.01 * t / 60.0), 1300.0 * 1.05)
+    assert converged_flag(t, settled)
+
+
+def test_pc_ml_jackknife_std_matches_the_spread_of_repeated_trials():
+    """The 2-state model's own output plus coloured noise (AR(1) 0.95 per sample: filtered 100 Hz
+    data): over 30 independent trials, the median jackknife std of PC-ML is within 40 % of the
+    spread of its estimates, where the white-noise curvature is several times too small."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    t = np.arange(n) / FS
+    est, jk = [], []
+    for _ in range(30):
+        u = lfilter([1], [1, -0.9], rng.normal(0, 2, n))
+        y = _direct(second_order, 1296.0, 4000.0, u[:, None]) + lfilter([1], [1, -0.95], rng.normal(0, 0.05, n))
+        res = PcMlEstimator(GEO, PRIOR, p=5).run(t, u[:, None], y, FS)
+        est.append(res.value)
+        jk.append(res.std)
+        curvature = res.trace_std[-2]  # the trace before the final jackknife replaces it
+    spread = np.std(est, ddof=1)
+    assert np.median(jk) == pytest.approx(spread, rel=0.4)
+    assert curvature < 0.5 * spread

@@ -32,10 +32,30 @@ def test_fusion_weights_by_inverse_variance_when_the_methods_agree():
     assert m["consistency"]["z"] == pytest.approx(36 / 50) and m["flags"] == []
 
 
-def test_fusion_flags_a_disagreement_instead_of_averaging_it():
+def test_fusion_flags_a_disagreement_and_keeps_the_better_supported_method():
+    """Suspension 1164 +- 40 (its 5 kg plus the 3 % floor and the unsprung 10 kg) against the
+    powertrain's 1600 +- 30: not averaged; the smaller std's value alone, flagged."""
     m = fuse({"pc_ml_pitch": _est(1000.0, 5.0), "longitudinal": _est(1600.0, 30.0, "total_mass")}, 164.0)
-    assert m["total_kg"] is None and "methods_disagree" in m["flags"]
+    assert "methods_disagree" in m["flags"]
+    assert m["total_kg"] == 1600.0 and m["std_kg"] == 30.0
+    assert m["interval_95_kg"] == pytest.approx([1600 - 1.96 * 30, 1600 + 1.96 * 30])
     assert {x["estimator"] for x in m["methods"]} == {"pc_ml_pitch", "longitudinal"}
+    m = fuse({"pc_ml_pitch": _est(1000.0, 5.0), "longitudinal": _est(1600.0, 90.0, "total_mass")}, 164.0)
+    assert m["total_kg"] == 1164.0 and "methods_disagree" in m["flags"]
+
+
+def test_a_sprung_estimate_away_from_the_others_is_flagged_and_passed_over():
+    """Four sprung estimators, one 10 % low with a narrow interval (the independent check's
+    rls): flagged, and the fusion takes the next-ranked consistent one."""
+    from vehest_cli.estimators.fusion import inconsistent_sprung
+
+    sprung = {"pc_ml_pitch": (1170.0, 8.0), "pc_ml": (1290.0, 40.0), "exact_ml": (1300.0, 40.0), "ekf": (1280.0, 50.0)}
+    bad = inconsistent_sprung(sprung)
+    assert set(bad) == {"pc_ml_pitch"} and "passed over" in bad["pc_ml_pitch"]
+    assert inconsistent_sprung({"a": (1000.0, 5.0), "b": (1300.0, 5.0)}) == {}  # two: no majority to judge by
+    ests = {k: dict(_est(v, s), flags=["inconsistent_with_others"] if k in bad else []) for k, (v, s) in sprung.items()}
+    m = fuse(ests, 164.0, sprung_order=("pc_ml_pitch", "pc_ml", "exact_ml", "ekf"))
+    assert m["methods"][0]["estimator"] == "pc_ml"
 
 
 def test_fusion_adds_the_model_floor_to_a_sprung_estimate_and_passes_a_lone_method():

@@ -115,6 +115,18 @@ def _f(x):
     return None if not np.isfinite(x) else x
 
 
+JACKKNIFE_BLOCKS = 20  # final stds of the sum-based estimators: a delete-a-block jackknife over this many blocks
+
+
+def jackknife_std(leave_one_out: np.ndarray) -> float:
+    """Delete-a-group jackknife std from the ``B`` estimates with one block left out each
+    (Künsch 1989): ``sqrt((B - 1) / B sum_b (x_(-b) - mean x_(-b))^2)``."""
+    x = np.asarray(leave_one_out, float)
+    if x.size < 2 or not np.isfinite(x).all():
+        return float("nan")
+    return float(np.sqrt((x.size - 1) / x.size * np.sum((x - x.mean()) ** 2)))
+
+
 def time_to_stay_within(t: np.ndarray, values: np.ndarray, final: float, band: float = 0.05) -> float | None:
     """First time after which the trace stays within ``band`` (relative) of ``final``."""
     if final is None or not np.isfinite(final) or values.size == 0:
@@ -127,13 +139,15 @@ def time_to_stay_within(t: np.ndarray, values: np.ndarray, final: float, band: f
 
 
 def converged_flag(t: np.ndarray, values: np.ndarray, window_s: float = 30.0, band: float = 0.02) -> bool:
-    """Converged: over the last ``window_s`` the estimate moved less than ``band`` (relative)."""
+    """Converged: over the last quarter of the trace, and at least the last ``window_s``, the
+    estimate moved less than ``band`` (relative).  A trace that creeps steadily (1 % a minute)
+    passes a 30 s window but not a quarter of a 10-minute trip: that is drift, not convergence."""
     if values.size < 2 or not np.isfinite(values[-1]):
         return False
-    last = t >= t[-1] - window_s
     if t[-1] - t[0] < window_s:
         return False
-    seg = values[last]
+    span = max(window_s, 0.25 * (t[-1] - t[0]))
+    seg = values[t >= t[-1] - span]
     return bool(np.nanmax(seg) - np.nanmin(seg) <= band * abs(values[-1]))
 
 

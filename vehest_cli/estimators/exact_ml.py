@@ -8,7 +8,9 @@ estimator stays recursive - and the squared output error is accumulated:
 ``J_k(m, C) = sum_{t<=k} (y_t - yhat_t(m, C))^2``.  The estimate at each report time is the
 grid argmin refined by a quadratic fit through its neighbours; a second pass on a finer grid
 around the first pass's answer gives the final value.  Standard deviation from the fitted
-curvature, ``var(m) = 2 sigma^2 / d2J/dm2`` with ``sigma^2 = J_min / (k - 2)``.
+curvature, ``var(m) = 2 sigma^2 / d2J/dm2`` with ``sigma^2 = J_min / (k - 2)``, or, when larger
+(coloured residuals make the curvature's several times too small), a delete-a-block jackknife
+over ``JACKKNIFE_BLOCKS`` contiguous blocks of the trip on the fine grid's costs.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 
 from ..models.base_excitation import MODELS, RideGeometry
 from ..models.discretize import foh
-from .base import EstimateResult, Prior, TraceRecorder, sprung_result
+from .base import JACKKNIFE_BLOCKS, EstimateResult, Prior, TraceRecorder, jackknife_std, sprung_result
 
 
 def _discretize_many(mats, dt: float):
@@ -43,7 +45,9 @@ class ExactMlEstimator:
     min_excitation: float = 0.05
     max_relative_std: float = 0.25
 
-    def _costs(self, masses, dampings, t, u, y, fs_hz, report, exclude=None):
+    def _costs(self, masses, dampings, t, u, y, fs_hz, report, exclude=None, blocks: int = 0,
+               block_costs: list | None = None):
+        """Costs of every grid point; with ``blocks``, each block's share is appended to ``block_costs``."""
         model = MODELS[self.order]
         mm, cc = [a.ravel() for a in np.meshgrid(masses, dampings, indexing="ij")]
         Ad, Bd, C, D = _discretize_many([model(self.geometry, m, c) for m, c in zip(mm, cc)], 1.0 / fs_hz)
@@ -52,6 +56,8 @@ class ExactMlEstimator:
         counted = valid if exclude is None else valid & ~exclude
         settle = int(self.settle_s * fs_hz)
         J = np.zeros(G)
+        Jb = np.zeros((max(blocks, 1), G))  # the same cost per contiguous block of the trip (jackknife)
+        blk = (np.arange(len(t)) * max(blocks, 1)) // max(len(t), 1)
         n_used = 0
         x = np.zeros((G, ns))
         run_len = 0
@@ -66,7 +72,10 @@ class ExactMlEstimator:
                 yhat = np.einsum("gi,gi->g", C, x) + D @ u[k]
                 if run_len >= settle and counted[k]:
                     e = y[k] - yhat
-                    J += e * e
+                    e2 = e * e
+                    J += e2
+                    if blocks:
+                        Jb[blk[k]] += e2
                     n_used += 1
                 x = np.einsum("gi,gij->gj", x, AdT) + Bd @ u[k]
                 run_len += 1
@@ -74,6 +83,8 @@ class ExactMlEstimator:
                 out_t.append(t[k])
                 out_J.append(J.copy())
                 out_n.append(n_used)
+        if blocks and block_costs is not None:
+            block_costs.extend(Jb)
         return J, n_used, out_t, out_J, out_n
 
     def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float,
@@ -95,10 +106,17 @@ class ExactMlEstimator:
             dm, dc = masses[1] - masses[0], damps[1] - damps[0]
             fm = np.linspace(tr_m[-1] - 2 * dm, tr_m[-1] + 2 * dm, 21)
             fc = np.linspace(max(tr_c[-1] - 2 * dc, 1.0), tr_c[-1] + 2 * dc, 11)
-            J, n_used, _, _, _ = self._costs(fm, fc, t, u, y, fs_hz, report=False, exclude=exclude)
+            parts: list = []
+            J, n_used, _, _, _ = self._costs(fm, fc, t, u, y, fs_hz, report=False, exclude=exclude,
+                                             blocks=JACKKNIFE_BLOCKS, block_costs=parts)
             m, c, sd = _refine(J.reshape(fm.size, fc.size), fm, fc, n_used)
-            tr_m[-1], tr_c[-1], tr_sd[-1] = m, c, sd
+            leave = [_refine((J - Jb).reshape(fm.size, fc.size), fm, fc, n_used)[0] for Jb in parts]
+            jk = jackknife_std(np.asarray(leave))
             notes.append("refined on a 21 x 11 grid")
+            if np.isfinite(jk) and (not np.isfinite(sd) or jk > sd):
+                notes.append(f"std by a {JACKKNIFE_BLOCKS}-block jackknife: {jk:.1f} kg (the curvature says {sd:.1f})")
+                sd = jk
+            tr_m[-1], tr_c[-1], tr_sd[-1] = m, c, sd
         trace = TraceRecorder(fs_hz, self.report_s)
         for point in zip(tr_t, tr_m, tr_sd, tr_c):
             trace.add(*point[:3], damping=point[3])

@@ -17,9 +17,15 @@ and the unsprung mass's configured uncertainty (``unsprung_sd_kg``, default 10 k
     m = sum(m_i / s_i^2) / sum(1 / s_i^2),   s^2 = 1 / sum(1 / s_i^2)
 
 if the methods agree: ``|m_1 - m_2| <= z sqrt(s_1^2 + s_2^2)`` with ``z`` = 2.58 (99 %).  If
-they disagree the fused value is withheld (``total_kg: null``) and ``methods_disagree``
-flagged with both candidates: averaging two numbers of which one is wrong gives a third
-wrong number with a small interval.
+they disagree, ``methods_disagree`` is flagged with both candidates and the total is the
+better-supported method's alone (the smaller std): averaging two numbers of which one is
+wrong gives a third wrong number with a small interval, and the wider one is the likelier
+to be wrong.
+
+Within the suspension group, a sprung estimate that disagrees with the median of the
+others beyond ``z`` sigma (:func:`inconsistent_sprung`, with at least two others) is flagged
+``inconsistent_with_others`` and passed over when the group's representative is picked: the
+estimators share one data set, so one alone away from the rest has a problem of its own.
 """
 
 from __future__ import annotations
@@ -43,11 +49,33 @@ class FusionSettings:
 
 
 def _pick(estimates: dict, order) -> tuple[str, dict] | tuple[None, None]:
-    for name in order:
-        e = estimates.get(name)
-        if e and e.get("value_kg") is not None and e.get("std_kg") is not None:
+    usable = [(n, estimates[n]) for n in order if estimates.get(n) and estimates[n].get("value_kg") is not None
+              and estimates[n].get("std_kg") is not None]
+    for name, e in usable:
+        if Flag.INCONSISTENT_WITH_OTHERS.value not in e.get("flags", []):
             return name, e
-    return None, None
+    return usable[0] if usable else (None, None)
+
+
+def inconsistent_sprung(estimates: dict[str, tuple[float, float]], z: float = 2.58) -> dict[str, str]:
+    """``name -> note`` for each sprung estimate (``name -> (value, std)``) farther than ``z``
+    sigma from the median of the others (sigma combines its std with the others' median std),
+    when there are at least two others.  The median is unweighted: an overconfident outlier
+    must not be the reference that the others are judged by."""
+    ok = {k: v for k, v in estimates.items() if v[0] is not None and v[1] is not None and v[1] > 0}
+    out = {}
+    for name, (m, s) in ok.items():
+        others = [(v, sd) for k, (v, sd) in ok.items() if k != name]
+        if len(others) < 2:
+            continue
+        vals = np.array([o[0] for o in others])
+        sds = np.array([o[1] for o in others])
+        med = float(np.median(vals))
+        zz = abs(m - med) / np.hypot(s, float(np.median(sds)))
+        if zz > z:
+            out[name] = (f"{m:.0f} kg is {zz:.1f} sigma from the other sprung estimators' median ({med:.0f} kg, "
+                         f"{len(others)} of them): passed over by the fusion")
+    return out
 
 
 def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSettings(),
@@ -80,8 +108,12 @@ def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSetting
         out["consistency"] = {"difference_kg": float(diff), "z": float(z), "limit_z": fs.z}
         if z > fs.z:
             out["flags"].append(Flag.METHODS_DISAGREE.value)
-            out["method"] = (f"none: {a['estimator']} ({a['total_kg']:.0f} kg) and {b['estimator']} "
-                             f"({b['total_kg']:.0f} kg) disagree by {z:.1f} sigma; not averaged")
+            best = min((a, b), key=lambda m: m["std_kg"])
+            out.update(total_kg=best["total_kg"], std_kg=best["std_kg"],
+                       method=f"{best['note']} alone: {a['estimator']} ({a['total_kg']:.0f} kg) and {b['estimator']} "
+                              f"({b['total_kg']:.0f} kg) disagree by {z:.1f} sigma, so not averaged; "
+                              f"{best['estimator']} has the smaller std")
+            out["interval_95_kg"] = [out["total_kg"] - 1.96 * out["std_kg"], out["total_kg"] + 1.96 * out["std_kg"]]
             return out
         w = np.array([1 / a["std_kg"] ** 2, 1 / b["std_kg"] ** 2])
         vals = np.array([a["total_kg"], b["total_kg"]])

@@ -17,7 +17,11 @@ measurement noise the negative log-likelihood up to time k is the integrated cos
 updated exactly and recursively.  The estimate is the argmin of ``J_k`` over ``[-1, 1]^2``
 (coarse grid, then two finer local grids).  Its standard deviation (beyond the paper) comes
 from the curvature: ``cov(xi) = 2 sigma^2 H^-1`` with ``sigma^2 = J_min / (k - 2)``; it assumes
-white residuals, which filtered 100 Hz data are not, so it is optimistic.
+white residuals, which filtered 100 Hz data are not, so it is optimistic (several times too
+small).  The final value's std is therefore the larger of that and a delete-a-block jackknife
+(Künsch 1989): the sums ``r, s, S`` are kept per block of ``JACKKNIFE_BLOCKS`` contiguous blocks
+of the used samples, each block left out in turn, ``m_(-b)`` minimised from the rest, and
+``var(m) = (B - 1) / B sum_b (m_(-b) - mean m_(-b))^2``.
 
 ``Abar`` is discretised once (first-order hold, ``models/discretize.py``: zero-order hold's
 half-sample input lag biased the estimate about 1.7 % low at 100 Hz) and run as an ordinary
@@ -37,7 +41,7 @@ from ..dsp.runs import true_runs
 from ..errors import ConfigError
 from ..models.base_excitation import MODELS, RideGeometry
 from ..models.discretize import foh
-from .base import EstimateResult, Prior, TraceRecorder, sprung_result
+from .base import JACKKNIFE_BLOCKS, EstimateResult, Prior, TraceRecorder, jackknife_std, sprung_result
 
 
 def multi_indices(p: int) -> list[tuple[int, int]]:
@@ -187,9 +191,14 @@ class PcMlEstimator:
         if exclude is not None:
             use &= ~exclude
         grid = CostGrid(self.p)
-        # recursive sums, reported every report_s (and at the last sample)
+        # recursive sums, reported every report_s (and at the last sample); the same sums per
+        # jackknife block of the used samples
         trace = TraceRecorder(fs_hz, self.report_s)
         r, s, S, n_used = 0.0, np.zeros(N), np.zeros((N, N)), 0
+        n_total = int(use.sum())
+        B = JACKKNIFE_BLOCKS
+        block = np.minimum((np.cumsum(use) - 1) * B // max(n_total, 1), B - 1)
+        rb, sb, Sb = np.zeros(B), np.zeros((B, N)), np.zeros((B, N, N))
         prior = self.prior
         k0 = 0
         for k_end in trace.ends(len(t), partial=True) + 1:
@@ -201,6 +210,11 @@ class PcMlEstimator:
                 s += cb.T @ yb
                 S += cb.T @ cb
                 n_used += int(sel.sum())
+                for b in np.unique(block[k0:k_end][sel]):
+                    inb = block[k0:k_end][sel] == b
+                    rb[b] += float(yb[inb] @ yb[inb])
+                    sb[b] += cb[inb].T @ yb[inb]
+                    Sb[b] += cb[inb].T @ cb[inb]
             k0 = k_end
             if n_used < 50:
                 continue
@@ -209,8 +223,15 @@ class PcMlEstimator:
                       self._std(grid, r, s, S, x1, x2, jmin, n_used),
                       damping=prior.damping_mean + prior.damping_spread * x2)
         excitation = float(np.sqrt(np.nanmean(u[use, 0] ** 2))) if use.any() else 0.0
-        return sprung_result(name, trace, excitation, self.min_excitation, self.max_relative_std,
-                             [f"PC order p={self.p}, model order {self.order}"])
+        notes = [f"PC order p={self.p}, model order {self.order}"]
+        jk = float("nan")
+        if len(trace) and n_total >= 10 * B:
+            leave = [grid.argmin(r - rb[b], s - sb[b], S - Sb[b])[0] for b in range(B)]
+            jk = jackknife_std(prior.mass_mean + prior.mass_spread * np.asarray(leave))
+            if np.isfinite(jk) and jk > trace.std[-1]:
+                notes.append(f"std by a {B}-block jackknife: {jk:.1f} kg (the curvature says {trace.std[-1]:.1f})")
+                trace.std[-1] = jk
+        return sprung_result(name, trace, excitation, self.min_excitation, self.max_relative_std, notes)
 
     def _std(self, grid, r, s, S, x1, x2, jmin, n):
         try:

@@ -20,6 +20,14 @@ filter and the 2 x 2 systems solved for every step - the recursion's result, vec
 (the tests check it against the textbook recursive update and against batch least squares).
 RTLS: the smallest eigenvector ``v`` of the weighted covariance of ``[phi, y]`` (columns
 scaled by their RMS over the first seconds), ``theta = -v[:2] / v[2]``.
+
+Standard deviation (issue 17): the filtered residuals are strongly coloured, so the RLS
+covariance ``sigma^2 P`` (white noise) is far too small, and RTLS has none.  Both final values
+get a delete-a-group jackknife over ``B`` contiguous blocks of the used samples (Künsch 1989;
+blocks of ``N / B`` samples, seconds long, much longer than the residuals' correlation):
+each block's sums are taken out in turn, ``theta_(-b)`` solved from the rest, and
+
+    var(theta) = (B - 1) / B  sum_b (theta_(-b) - mean_b theta_(-b))^2.
 """
 
 from __future__ import annotations
@@ -31,7 +39,8 @@ import numpy as np
 from ..dsp.runs import true_runs
 from ..flags import Flag
 from ..models.base_excitation import RideGeometry
-from .base import DEFAULT_PRIOR, EstimateResult, TraceRecorder, converged_flag, time_to_stay_within
+from .base import (DEFAULT_PRIOR, JACKKNIFE_BLOCKS, EstimateResult, TraceRecorder, converged_flag,
+                   jackknife_std, time_to_stay_within)
 
 
 def lambda_filters(fs_hz: float, w: float, zeta: float):
@@ -120,6 +129,41 @@ def rtls_vectorized(phi: np.ndarray, y: np.ndarray, lam: float, scale: np.ndarra
     return th, np.cumsum(ok)
 
 
+def _solve_rls(R: np.ndarray, r: np.ndarray) -> np.ndarray:
+    return np.linalg.solve(R, r)
+
+
+def _solve_rtls(M: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    _, vec = np.linalg.eigh(M + 1e-12 * np.eye(3))
+    v = vec[:, 0] / scale
+    return -v[:2] / v[2]
+
+
+def jackknife_sd(phi: np.ndarray, y: np.ndarray, kind: str, scale: np.ndarray | None = None,
+                 blocks: int = JACKKNIFE_BLOCKS) -> float:
+    """Delete-a-block jackknife standard deviation of the final (unforgotten) mass estimate."""
+    ok = ~np.isnan(y) & ~np.isnan(phi).any(axis=1)
+    idx = np.flatnonzero(ok)
+    if idx.size < 10 * blocks:
+        return float("nan")
+    group = np.minimum((np.arange(idx.size) * blocks) // idx.size, blocks - 1)
+    if kind == "rls":
+        z = np.column_stack([phi[idx], y[idx]])
+    else:
+        z = np.column_stack([phi[idx], y[idx]]) / scale
+    parts = np.stack([z[group == b].T @ z[group == b] for b in range(blocks)])
+    total = parts.sum(axis=0)
+    est = []
+    for b in range(blocks):
+        Mb = total - parts[b]
+        try:
+            th = _solve_rls(Mb[:2, :2], Mb[:2, 2]) if kind == "rls" else _solve_rtls(Mb, scale)
+        except np.linalg.LinAlgError:
+            return float("nan")
+        est.append(th[0])
+    return jackknife_std(np.asarray(est))
+
+
 @dataclass
 class RegressorEstimator:
     geometry: RideGeometry
@@ -164,7 +208,15 @@ class RegressorEstimator:
             res.flag(Flag.INSUFFICIENT_EXCITATION, "insufficient excitation: no estimate")
             return res
         value = float(m[-1])
-        res.value, res.std = value, float(sd[-1]) if np.isfinite(sd[-1]) else None
+        jk = jackknife_sd(phi, y, self.kind, None if self.kind == "rls" else scale) if self.forgetting == 1.0 \
+            else float("nan")
+        std = jk if np.isfinite(jk) else (float(sd[-1]) if np.isfinite(sd[-1]) else None)
+        if std is not None and np.isfinite(sd[-1]):
+            std = max(std, float(sd[-1]))
+        res.value, res.std = value, std
+        if np.isfinite(jk):
+            res.notes.append(f"std by a {JACKKNIFE_BLOCKS}-block jackknife: {jk:.1f} kg"
+                             + (f" (the white-noise covariance says {sd[-1]:.1f})" if np.isfinite(sd[-1]) else ""))
         res.converged, res.time_to_converge_s = converged_flag(t[idx], m), time_to_stay_within(t[idx], m, value)
         res.extras, res.final_extras = {"damping": c}, {"damping_nspm": float(c[-1])}
         return res

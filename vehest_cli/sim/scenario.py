@@ -91,6 +91,7 @@ class Sensors(_Strict):
     torque_gain_error: float = 0.0  # reported engine and wheel torque = (1 + e) * true
     can_delay_ms: tuple[float, float] = (0.0, 0.0)  # powertrain messages: mean, sd
     jitter: float = Field(0.05, ge=0, le=0.5)
+    body_accel_x_m: float = Field(0.0, ge=-3, le=3)  # the body accelerometer this far ahead of the c.g.
 
 
 class Trip(_Strict):
@@ -207,7 +208,8 @@ def simulate_trip(trip: Trip, seed: int):
     i_of = lambda arr: np.interp(t, drive.t, arr)  # noqa: E731
     gear = drive.gear[np.clip(np.searchsorted(drive.t, t, side="right") - 1, 0, drive.t.size - 1)].astype(float)
     physical = {
-        "SUSP_ACCEL": {"AccZ_Body": noisy(ride.accel_body, s.accel_noise, biases[0]),
+        "SUSP_ACCEL": {"AccZ_Body": noisy(ride.accel_body + s.body_accel_x_m * np.gradient(ride.pitch_rate, 1 / fs),
+                                          s.accel_noise, biases[0]),
                        **{f"AccZ_{c}": noisy(ride.accel_wheel[:, i], s.accel_noise, biases[i + 1])
                           for i, c in enumerate(("FL", "FR", "RL", "RR"))}},
         "IMU_DATA": {"AccX": noisy(acc + G * np.sin(grade) + G * ride.pitch, s.imu_noise),

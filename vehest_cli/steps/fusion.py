@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from ..estimators.fusion import FusionSettings, fuse
+from ..estimators.fusion import FusionSettings, fuse, inconsistent_sprung
+from ..flags import Flag
 from .base import Step, StepOptions, StepResult
 
 
@@ -31,6 +32,9 @@ class FusionStep(Step):
             keys = [(e.rank, i, k) for i, (k, e) in enumerate(context.estimates.items()) if e.group == group]
             return tuple(k for _, _, k in sorted(keys))
 
+        sprung = {k: (e.result.value, e.result.std) for k, e in context.estimates.items() if e.group == "suspension"}
+        for k, note in inconsistent_sprung(sprung, st.z).items():
+            context.estimates[k].result.flag(Flag.INCONSISTENT_WITH_OTHERS, note)
         summaries = {k: e.result.summary() for k, e in context.estimates.items()}
         settings = FusionSettings(st.sprung_model_rel_sd, st.unsprung_sd_kg, st.z)
         mass = fuse(summaries, context.vehicle.unsprung_mass_kg, settings, order("suspension"), order("powertrain"))
