@@ -273,3 +273,41 @@ def test_simulate_command_refuses_unknown_formats(tmp_path, capsys):
               "--format", "blf,mf4"])
     assert exc.value.code == 2 and "mf4" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_terrain_families_draw_each_segment_within_its_class_range():
+    """With families on, two segments of one terrain differ, each drawn inside its ISO 8608 range,
+    and the profile's PSD at n0 is the drawn level (within the x2 the classes allow)."""
+    from vehest_cli.sim.road import FAMILIES, family_spec
+
+    rng = np.random.default_rng(9)
+    levels = []
+    for _ in range(6):
+        spec = family_spec("rough_asphalt", rng)
+        lo, hi = FAMILIES["rough_asphalt"]["gd_n0"]
+        assert lo <= spec.gd_n0 <= hi and spec.cracks_m is not None
+        levels.append(spec.gd_n0)
+        left, _ = terrain_profile("rough_asphalt", 2000.0, 0.01, rng,
+                                  replace(spec, cracks_m=None))  # cracks off: the PSD's own level
+        f, p = signal.welch(left, fs=100.0, nperseg=1 << 14)
+        band = (f > 0.05) & (f < 1.0)
+        slope, intercept = np.polyfit(np.log10(f[band]), np.log10(p[band]), 1)
+        assert spec.gd_n0 / 2 <= 10 ** (intercept + slope * np.log10(0.1)) <= spec.gd_n0 * 2
+    assert max(levels) / min(levels) > 1.5
+    road = build_road([{"terrain": "gravel", "length_m": 200.0}] * 3, 0.01, rng, families=True)
+    assert [s["label"] for s in road.segments] == ["gravel"] * 3
+
+
+def test_a_bracket_resonance_passes_low_frequencies_and_rings_at_its_own():
+    """The mounted accelerometer (a 2nd-order resonance) against scipy's frequency response of the
+    same transfer function: unity at 5 Hz, Q at the resonance."""
+    from vehest_cli.sim.scenario import Sensors, _mounted
+
+    fs, f0, q = 1000.0, 150.0, 8.0
+    t = np.arange(0, 4.0, 1 / fs)
+    s = Sensors(mount_resonance_hz=f0, mount_q=q)
+    for f, gain in ((5.0, 1.0), (f0, q)):
+        x = np.sin(2 * np.pi * f * t)
+        y = _mounted(x, s, fs)
+        amp = np.sqrt(2 * np.mean(y[len(t) // 2:] ** 2))
+        assert amp == pytest.approx(gain, rel=0.05)

@@ -96,6 +96,10 @@ def test_a_loaded_car_on_progressive_springs_is_weighed_at_its_own_rates(tmp_pat
     springs = law["springs"]
     assert springs["iterations"] >= 1 and springs["load_elasticity"] == pytest.approx(0.5, abs=1e-3)
     assert law["std_kg"] >= 2 * 0.05 * law["value_kg"]  # the rate's 5 %, doubled by 1 / (1 - 0.5)
+    m = law["value_kg"]  # fit, rate and the estimator's model floor in quadrature, amplified by 1 / (1 - e)
+    assert law["std_kg"] == pytest.approx(2 * np.sqrt(springs["fit_std_kg"] ** 2 + (0.05 * m) ** 2
+                                                      + (law["model_floor"] * m) ** 2), rel=1e-6)
+    assert law["model_floor"] > 0
     expect_front = preset("altima").spring_front_npm * (law["value_kg"] / preset("altima").sprung_mass_kg) ** 0.5
     assert springs["front_wheel_rate_npm"] == pytest.approx(expect_front, rel=0.01)
 

@@ -8,11 +8,11 @@ or physical longitudinal model the powertrain.  Which is best-supported each ste
 rank (``steps/``: 4th-order PC-ML, then 2nd-order PC-ML, exact ML, EKF, UKF, RTLS, RLS); the
 ``fusion`` step (``steps/fusion.py``) passes the candidates of each group in rank order.
 
-Each method's variance is its own estimate's plus a model-error floor measured on the
-benchmarks (``docs/benchmarks.md``): a sprung estimate's curvature std assumes white
-residuals and said 5 kg where the full car's errors were 2-5 %, so ``sprung_model_rel_sd``
-(default 3 %, the rms error of the 4th-order estimators over the nine accuracy trips) is added,
-and the unsprung mass's configured uncertainty (``unsprung_sd_kg``, default 10 kg).  Then
+Each method's variance is its own estimate's (a sprung estimate's already holds the spring
+rate's uncertainty and the estimator's model floor measured on randomised vehicles,
+``steps/sprung.py``), plus the unsprung mass's configured uncertainty (``unsprung_sd_kg``,
+default 10 kg) and any extra relative floor ``sprung_model_rel_sd`` (default 0; it was 3 %
+before the estimates carried their own).  Then
 
     m = sum(m_i / s_i^2) / sum(1 / s_i^2),   s^2 = 1 / sum(1 / s_i^2)
 
@@ -43,7 +43,7 @@ LONG_ORDER = ("longitudinal_hybrid", "longitudinal")
 
 @dataclass(frozen=True)
 class FusionSettings:
-    sprung_model_rel_sd: float = 0.03
+    sprung_model_rel_sd: float = 0.0  # each sprung estimate carries its own measured floor (steps/sprung.py)
     unsprung_sd_kg: float = 10.0
     z: float = 2.58
 

@@ -70,6 +70,7 @@ class TerrainSpec:
     cracks_m: tuple[float, float] | None = None  # crack spacing range
     crack_depth_m: float = 0.0
     ruts_depth_m: float = 0.0
+    texture_n: float = 2.0  # cycles/m where the texture begins (smaller stones: higher)
 
 
 TERRAIN_SPECS = {
@@ -82,16 +83,56 @@ TERRAIN_SPECS = {
 }
 
 
-def terrain_profile(terrain: str, length_m: float, dx: float, rng) -> tuple[np.ndarray, np.ndarray]:
-    """Left and right tracks of one terrain type."""
+# Terrain families (issue 17): each class a range, not one parameter set.  Per segment the
+# roughness level is drawn log-uniformly within the class's ISO 8608 range, the waviness, the
+# aggregate size (where gravel's texture begins), the cobble pitch and joint depth, the crack
+# spacing and depth and the rut depth each from their own range.
+FAMILIES = {
+    "smooth_asphalt": {"gd_n0": (6e-6, 30e-6), "w": (1.8, 2.2)},
+    "rough_asphalt": {"gd_n0": (60e-6, 250e-6), "w": (1.8, 2.2), "crack_lo": (1.5, 3.0), "crack_hi": (5.0, 10.0),
+                      "crack_depth_m": (0.004, 0.012)},
+    "gravel": {"gd_n0": (150e-6, 500e-6), "w": (1.8, 2.2), "texture_gd": (2e-6, 8e-6), "texture_n": (1.2, 3.0)},
+    "brick": {"gd_n0": (30e-6, 100e-6), "w": (1.8, 2.2), "pitch_m": (0.08, 0.25), "joint_depth_m": (0.002, 0.006)},
+    "dirt_road": {"gd_n0": (500e-6, 2000e-6), "w": (2.1, 2.5), "ruts_depth_m": (0.005, 0.025)},
+    "grass": {"gd_n0": (150e-6, 600e-6), "w": (1.3, 1.7)},
+}
+PATCHES = {"smooth_asphalt": "rough_asphalt", "rough_asphalt": "smooth_asphalt", "gravel": "dirt_road",
+           "brick": "rough_asphalt", "dirt_road": "gravel", "grass": "dirt_road"}  # what a patch of each is
+
+
+def family_spec(terrain: str, rng) -> TerrainSpec:
+    """One member of a terrain's family (:data:`FAMILIES`)."""
+    f = FAMILIES[terrain]
+
+    def u(key):
+        lo, hi = f[key]
+        return float(rng.uniform(lo, hi))
+
+    lo, hi = f["gd_n0"]
+    spec = TerrainSpec(gd_n0=float(np.exp(rng.uniform(np.log(lo), np.log(hi)))), w=u("w"))
+    if "crack_lo" in f:
+        spec.cracks_m, spec.crack_depth_m = (u("crack_lo"), u("crack_hi")), u("crack_depth_m")
+    if "texture_gd" in f:
+        spec.texture_gd, spec.texture_n = u("texture_gd"), u("texture_n")
+    if "pitch_m" in f:
+        pitch = u("pitch_m")
+        spec.joints_m, spec.joint_depth_m = (0.8 * pitch, 1.2 * pitch), u("joint_depth_m")
+    if "ruts_depth_m" in f:
+        spec.ruts_depth_m = u("ruts_depth_m")
+    return spec
+
+
+def terrain_profile(terrain: str, length_m: float, dx: float, rng,
+                    spec: TerrainSpec | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Left and right tracks of one terrain type (its nominal parameters, or ``spec``)."""
     if terrain not in TERRAIN_SPECS:
         raise KeyError(f"unknown terrain '{terrain}' (known: {', '.join(TERRAIN_SPECS)})")
-    spec = TERRAIN_SPECS[terrain]
+    spec = spec or TERRAIN_SPECS[terrain]
 
     def psd(n):
         out = iso8608_psd(n, spec.gd_n0, spec.w)
         if spec.texture_gd:
-            hi = n >= 2.0
+            hi = n >= spec.texture_n
             out[hi] += spec.texture_gd * (n[hi] / 2.0) ** -1.0
         return out
 
@@ -201,12 +242,24 @@ class Road:
         return np.interp(xc, grid, left), np.interp(xc, grid, right)
 
 
-def build_road(route: list[dict], dx: float, rng, blend_m: float = 1.0, events: list[Impulse] = ()) -> Road:
-    """Concatenate terrain segments ``[{terrain, length_m}]`` with 1 m cross-fades, add events."""
+def build_road(route: list[dict], dx: float, rng, blend_m: float = 1.0, events: list[Impulse] = (),
+               families: bool = False) -> Road:
+    """Concatenate terrain segments ``[{terrain, length_m}]`` with 1 m cross-fades, add events.
+    ``families``: each segment a member of its terrain's family (:func:`family_spec`), with,
+    on a third of the segments, a patch of 5-15 % of its length of the surface that is usually
+    found beside it (:data:`PATCHES`; the segment keeps its label)."""
     lefts, rights, segments = [], [], []
     x0 = 0.0
     for seg in route:
-        L, R = terrain_profile(seg["terrain"], seg["length_m"] + blend_m, dx, rng)
+        spec = family_spec(seg["terrain"], rng) if families else None
+        L, R = terrain_profile(seg["terrain"], seg["length_m"] + blend_m, dx, rng, spec)
+        if families and rng.random() < 1 / 3 and seg["length_m"] > 20:
+            n_patch = int(rng.uniform(0.05, 0.15) * seg["length_m"] / dx)
+            other = PATCHES[seg["terrain"]]
+            pl, pr = terrain_profile(other, n_patch * dx, dx, rng, family_spec(other, rng))
+            at = int(rng.uniform(0.1, 0.9) * (L.size - n_patch))
+            L[at:at + pl.size] = pl[: L.size - at] - pl.mean() + L[at:at + pl.size].mean()
+            R[at:at + pr.size] = pr[: R.size - at] - pr.mean() + R[at:at + pr.size].mean()
         L -= L.mean()
         R -= R.mean()
         if lefts:

@@ -92,6 +92,8 @@ class Sensors(_Strict):
     can_delay_ms: tuple[float, float] = (0.0, 0.0)  # powertrain messages: mean, sd
     jitter: float = Field(0.05, ge=0, le=0.5)
     body_accel_x_m: float = Field(0.0, ge=-3, le=3)  # the body accelerometer this far ahead of the c.g.
+    mount_resonance_hz: float = Field(0.0, ge=0, le=2000)  # wheel accelerometers' bracket resonance (0: rigid)
+    mount_q: float = Field(8.0, gt=0.5, le=50)
 
 
 class Trip(_Strict):
@@ -107,6 +109,8 @@ class Trip(_Strict):
     formats: list[Literal["blf", "asc", "mcap"]] = Field(default_factory=lambda: ["blf"])
     messages: list[str] | None = Field(None, description="send only these DBC messages (default: all)")
     seed: int = 0
+    terrain_families: bool = Field(False, description="each segment a member of its terrain's family, some "
+                                   "with a patch of another surface (sim/road.py FAMILIES)")
 
 
 class Scenario(_Strict):
@@ -114,6 +118,33 @@ class Scenario(_Strict):
     trip: Trip | None = None
     set: list[dict] | None = None
     base: dict = Field(default_factory=dict)
+
+
+# fields added after the sample logs were made: left out of the truth at their defaults, so a
+# scenario that does not use them gives the same truth.json as before
+LATER_SENSOR_FIELDS = {"body_accel_x_m": 0.0, "mount_resonance_hz": 0.0, "mount_q": 8.0}
+LATER_TRIP_FIELDS = {"terrain_families": False}
+
+
+def _mounted(accel: np.ndarray, s: Sensors, fs: float) -> np.ndarray:
+    """What an accelerometer on a bracket with a resonance ``f0`` and quality ``Q`` reports:
+    ``H(s) = w0^2 / (s^2 + w0 s / Q + w0^2)`` (bilinear transform at the physics rate, ``w0``
+    prewarped)."""
+    if not s.mount_resonance_hz:
+        return accel
+    from scipy.signal import bilinear, lfilter
+
+    w0 = 2 * fs * np.tan(np.pi * min(s.mount_resonance_hz, 0.45 * fs) / fs)  # prewarped: the peak stays at f0
+    b, a = bilinear([w0 * w0], [1.0, w0 / s.mount_q, w0 * w0], fs)
+    return lfilter(b, a, accel - accel[0]) + accel[0]
+
+
+def _dump(model: BaseModel, later: dict) -> dict:
+    out = model.model_dump()
+    for k, default in later.items():
+        if out.get(k) == default:
+            out.pop(k)
+    return out
 
 
 def load_scenario(path: str | Path) -> list[Trip]:
@@ -181,7 +212,8 @@ def simulate_trip(trip: Trip, seed: int):
     # road along the route, long enough for the rear axle and the last metres
     events = [make_impulse(e.type, e.at_m, rng, e.height_m, e.length_m, e.sides) for e in trip.events]
     road = build_road([{"terrain": s.terrain, "length_m": s.length_m} for s in trip.route] +
-                      [{"terrain": trip.route[-1].terrain, "length_m": 20.0}], 0.01, rng, events=events)
+                      [{"terrain": trip.route[-1].terrain, "length_m": 20.0}], 0.01, rng, events=events,
+                      families=trip.terrain_families)
     fs = trip.physics_hz
     duration = float(drive.t[-1])
     t = np.arange(int(duration * fs)) / fs
@@ -210,7 +242,7 @@ def simulate_trip(trip: Trip, seed: int):
     physical = {
         "SUSP_ACCEL": {"AccZ_Body": noisy(ride.accel_body + s.body_accel_x_m * np.gradient(ride.pitch_rate, 1 / fs),
                                           s.accel_noise, biases[0]),
-                       **{f"AccZ_{c}": noisy(ride.accel_wheel[:, i], s.accel_noise, biases[i + 1])
+                       **{f"AccZ_{c}": noisy(_mounted(ride.accel_wheel[:, i], s, fs), s.accel_noise, biases[i + 1])
                           for i, c in enumerate(("FL", "FR", "RL", "RR"))}},
         "IMU_DATA": {"AccX": noisy(acc + G * np.sin(grade) + G * ride.pitch, s.imu_noise),
                      "AccY": noisy(vel ** 2 * kappa - G * ride.roll, s.imu_noise),
@@ -270,9 +302,10 @@ def simulate_trip(trip: Trip, seed: int):
                       "height_m": e.height_m, "length_m": e.length_m, "sides": e.sides} for e in road.impulses],
         "grade": [{"x_m": g[0], "percent": g[1]} for g in trip.grade],
         "turns": [tt.model_dump() for tt in trip.turns], "stops": [st.model_dump() for st in trip.stops],
-        "sensors": {**s.model_dump(), "accel_biases": biases.tolist(), "wheel_speed_scales": scale.tolist()},
+        "sensors": {**_dump(s, LATER_SENSOR_FIELDS), "accel_biases": biases.tolist(),
+                    "wheel_speed_scales": scale.tolist()},
         "lift_off_fraction": float(ride.lift_off.any(axis=1).mean()),
-        "scenario": trip.model_dump(),
+        "scenario": {**_dump(trip, LATER_TRIP_FIELDS), "sensors": _dump(s, LATER_SENSOR_FIELDS)},
     }
     imu = physical.get("IMU_DATA"), physical.get("IMU_RATES")
     frames.truth = {"duration_s": duration, "seed": seed}

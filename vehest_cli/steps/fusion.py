@@ -2,7 +2,7 @@
 test (``estimators/fusion.py``).  The pipeline appends it last when the config does not place
 it; placed explicitly, it fuses what ran before it.
 
-    - fusion: {sprung_model_rel_sd: 0.03, unsprung_sd_kg: 10, z: 2.58}
+    - fusion: {unsprung_sd_kg: 10, z: 2.58, sprung_model_rel_sd: 0}
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from .base import Step, StepOptions, StepResult
 
 
 class FusionOptions(StepOptions):
-    sprung_model_rel_sd: float = Field(FusionSettings.sprung_model_rel_sd, ge=0, description="model-error floor of a sprung estimate (relative)")
+    sprung_model_rel_sd: float = Field(FusionSettings.sprung_model_rel_sd, ge=0, description="extra relative model floor of a sprung estimate (each carries its own already)")
     unsprung_sd_kg: float = Field(FusionSettings.unsprung_sd_kg, ge=0, description="uncertainty of the configured unsprung mass")
     z: float = Field(FusionSettings.z, gt=0, description="consistency limit in sigma (2.58: 99 %)")
 

@@ -30,6 +30,8 @@ class SprungOptions(StepOptions):
     """Options every sprung estimator has: a prior that replaces the vehicle's."""
 
     prior: RidePrior | None = Field(None, description="replaces vehicle.prior for this estimator")
+    model_floor: float | None = Field(None, ge=0, le=0.5, description="relative model error added to the "
+                                      "interval; null: the one measured for this estimator (MODEL_FLOOR)")
 
 
 class OrderOptions(SprungOptions):
@@ -167,6 +169,15 @@ def scaled_fixed_point(vehicle, geo: RideGeometry, m_kg: float) -> float:
     return 0.5 * (lo + hi)
 
 
+# The relative error each estimator's own interval does not explain, ``sqrt(mean(e^2 - s^2))``
+# over the 12 tuning trips of benchmarks/bench_sprung_random.py (randomised vehicles, loads and
+# springs, the springs' law in the config; run of 2026-12-17), then scored on its 24 other
+# trips: 95 % intervals held the truth on 92-96 % of them, RTLS 100 % (docs/benchmarks.md).  2nd-order exact ML shares PC-ML's
+# model, the UKF the EKF's.
+MODEL_FLOOR = {"pc_ml": 0.039, "exact_ml": 0.039, "pc_ml_pitch": 0.049, "exact_ml_pitch": 0.0, "rls": 0.152,
+               "rtls": 0.112, "ekf": 0.0, "ukf": 0.0}
+
+
 RATE_TOLERANCE = 0.002  # the iteration stops when the wheel rates move less than this (relative)
 MAX_RATE_ITERATIONS = 4
 MAX_ELASTICITY = 0.8  # beyond: the ride frequency hardly changes with the load
@@ -176,8 +187,9 @@ def at_operating_point(step, x: SprungInputs, prior, options, vehicle, res: Esti
     """Mass and spring rates made consistent, and the rate's uncertainty in the interval
     (``models/springs.py``).  With springs that follow the load, the estimate is rerun with the
     wheel rates at the corner loads of the mass it implies (:func:`scaled_fixed_point`), until
-    the rates move less than ``RATE_TOLERANCE`` (two or three runs).  Then ``sd = sqrt(sd_fit^2 + (spring_rate_sd m)^2) / (1 - e)`` with the
-    rate's load elasticity ``e``: the base-excitation response fixes only ``k/m``, so a rate error
+    the rates move less than ``RATE_TOLERANCE`` (two or three runs).  Then
+    ``sd = sqrt(sd_fit^2 + (spring_rate_sd m)^2 + (floor m)^2) / (1 - e)`` with the rate's load
+    elasticity ``e`` and the estimator's measured model floor (``MODEL_FLOOR``): the base-excitation response fixes only ``k/m``, so a rate error
     is the same error in the mass, amplified where the rate itself grows with the mass; beyond
     ``e = MAX_ELASTICITY`` no number (``ride_cannot_weigh``)."""
     if res.value is None:
@@ -212,6 +224,8 @@ def at_operating_point(step, x: SprungInputs, prior, options, vehicle, res: Esti
         return res
     if res.std is not None:
         amp = amplification(e)
-        res.std = float(amp * np.hypot(res.std, vehicle.spring_rate_sd * m))
+        floor = options.model_floor if options.model_floor is not None else (MODEL_FLOOR.get(res.name) or 0.0)
+        res.std = float(amp * np.sqrt(res.std ** 2 + (vehicle.spring_rate_sd * m) ** 2 + (floor * m) ** 2))
         res.details["springs"]["amplification"] = amp
+        res.details["model_floor"] = floor
     return res

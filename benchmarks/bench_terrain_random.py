@@ -1,0 +1,237 @@
+"""Terrain classification that has to generalise (issue 17): held-out vehicles, road
+realisations and speeds, on terrain families, against the paper's plain pipeline.
+
+    python benchmarks/bench_terrain_random.py
+
+Trips (cached in benchmarks/.cache/terrain_random): 4 vehicles (Altima and BMW 325 presets,
+each with spring, damper, tyre and masses drawn +-20 %, half of them with the wheel
+accelerometers on a bracket resonating at 150-400 Hz, accelerometer noise 0.02-0.1 m/s^2) x 3
+road realisations (seeds).  Each trip drives the five trained terrains and grass (untrained),
+each twice: once at a "training" speed (4, 9, 16 or 25 m/s) and once at a "held-out" speed
+(6, 12, 20 or 29 m/s), 140 m per patch.  The roads are terrain *families* (``sim/road.py``
+FAMILIES: roughness level, waviness, stone size, cobble pitch, cracks, ruts drawn per patch;
+a third of the patches contain a stretch of a neighbouring surface).  The estimator is told the
+preset's nominal quarter car only.
+
+Protocols, the classifier frozen before its held-out trip is scored:
+
+* held-out vehicle and realisation: for each (vehicle v, seed r), train on the trips of the
+  other vehicles *and* other seeds, test on trip (v, r), all speeds;
+* held-out speeds: the same folds, trained on training-speed patches only, tested on the
+  held-out-speed patches.
+
+Two pipelines on exactly the same data: the shipped chain (``vehest train-terrain``'s
+defaults: four wheels, 8 m segments, impulse removal, the novelty gate) and the paper's plain
+pipeline (one wheel, 4 m segments, impulse removal, PCA to 10, RBF SVM, 65 % threshold, no
+novelty gate), both on the fixed spatial band.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+REPO = Path(__file__).resolve().parents[1]
+CACHE = REPO / "benchmarks" / ".cache" / "terrain_random"
+TRAINED = ("smooth_asphalt", "rough_asphalt", "gravel", "brick", "dirt_road")
+UNTRAINED = "grass"
+TRAIN_SPEEDS = (4.0, 9.0, 16.0, 25.0)
+HELD_SPEEDS = (6.0, 12.0, 20.0, 29.0)
+VEHICLES = 4
+SEEDS = 3
+
+
+def vehicle(v: int) -> dict:
+    rng = np.random.default_rng(700 + v)
+    name = "altima" if v % 2 == 0 else "bmw325"
+    from vehest_cli.sim.vehicle import preset
+
+    base = preset(name)
+    over = {k: getattr(base, k) * float(rng.uniform(0.8, 1.2))
+            for k in ("spring_front_npm", "spring_rear_npm", "damper_front_comp", "damper_front_reb",
+                      "damper_rear_comp", "damper_rear_reb", "tyre_stiffness_npm", "unsprung_front_kg",
+                      "unsprung_rear_kg")}
+    sensors = {"accel_noise": float(rng.uniform(0.02, 0.1)), "accel_bias": 0.1}
+    if v >= VEHICLES // 2:
+        sensors.update(mount_resonance_hz=float(rng.uniform(150, 400)), mount_q=float(rng.uniform(4, 12)))
+    return {"preset": name, "sprung_mass_kg": base.sprung_mass_kg * float(rng.uniform(0.85, 1.2)), "overrides": over,
+            "sensors": sensors}
+
+
+def scenario(v: int, r: int) -> dict:
+    rng = np.random.default_rng(9000 + 100 * v + r)
+    patches = [(t, float(rng.choice(TRAIN_SPEEDS))) for t in (*TRAINED, UNTRAINED)] + \
+              [(t, float(rng.choice(HELD_SPEEDS))) for t in (*TRAINED, UNTRAINED)]
+    order = rng.permutation(len(patches))
+    route = [{"terrain": patches[i][0], "length_m": 140.0, "speed_kmh": patches[i][1] * 3.6} for i in order]
+    veh = vehicle(v)
+    return {"name": f"v{v}_r{r}", "vehicle": {k: veh[k] for k in ("preset", "sprung_mass_kg", "overrides")},
+            "route": route, "sensors": veh["sensors"], "terrain_families": True,
+            "messages": ["SUSP_ACCEL", "VEHICLE_CCVS", "WHEEL_SPEEDS", "IMU_DATA"], "physics_hz": 1000,
+            "seed": 40_000 + 10 * r}  # the road's seed: the same realisation number, the same road family draw
+
+
+def build(args) -> str:
+    import yaml
+
+    from vehest_cli.sim.scenario import run_scenario
+
+    v, r = args
+    name = f"v{v}_r{r}"
+    d = CACHE / name
+    if (d / "done").exists():
+        return name
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "s.yaml").write_text(yaml.safe_dump(scenario(v, r)))
+    files = run_scenario(d / "s.yaml", d)
+    truth = json.loads(next(f for f in files if f.suffix == ".json").read_text())
+    blf = next(f for f in files if f.suffix == ".blf")
+    speeds = {i: seg["speed_kmh"] / 3.6 for i, seg in enumerate(truth["scenario"]["route"])}
+    with open(d / "labels.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["file", "t_start", "t_end", "label"])
+        for i, seg in enumerate(truth["terrain_segments"]):
+            w.writerow([blf.name, round(seg["t_start_front"], 3), round(seg["t_end_front"], 3), seg["label"]])
+    (d / "speeds.json").write_text(json.dumps([speeds[i] for i in range(len(speeds))]))
+    (d / "done").write_text("")
+    return name
+
+
+def features(name: str, settings: dict) -> dict:
+    """Segments of one trip under one pipeline's settings: X, labels, segment speeds and which
+    patch (training or held-out speed) each came from."""
+    from vehest_cli.config import load_config
+    from vehest_cli.io.ingest import read_channels
+    from vehest_cli.terrain.features import FeatureSettings, band_for
+    from vehest_cli.terrain.labels import label_of, read_labels
+    from vehest_cli.terrain.model import usable_hz
+    from vehest_cli.terrain.trip import ImpulseSettings, analyse, quarter_car
+    from vehest_cli.vehicles import VehicleConfig
+
+    import yaml
+
+    d = CACHE / name
+    told = VehicleConfig(preset=yaml.safe_load((d / "s.yaml").read_text())["vehicle"]["preset"])
+    cfg = load_config(REPO / "configs" / "default.yaml")
+    rows = read_labels(d)
+    (log, rs), = rows.items()
+    cols, rate, source = read_channels(d / log, cfg, settings["channels"], 500.0)
+    lo, hi = band_for(usable_hz(rate, source, 0.35), 33.0, settings["segment_m"])
+    fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0)
+    tt = analyse(cols, rate, quarter_car(told), fs, ImpulseSettings(enabled=True), settings["channels"])
+    speeds = json.loads((d / "speeds.json").read_text())
+    X, y, v, held = [], [], [], []
+    k = 0
+    for t0, t1, _x0, _x1, vel, reason in tt.info:
+        if reason:
+            continue
+        lab = label_of(rs, t0, t1)
+        if lab is not None:
+            seg = next(i for i, r_ in enumerate(rs) if r_.start <= t0 and t1 <= r_.end)
+            X.append(tt.X[k])
+            y.append(lab)
+            v.append(vel)
+            held.append(speeds[seg] in HELD_SPEEDS)
+        k += 1
+    return {"X": np.array(X), "y": np.array(y, dtype=object), "speed": np.array(v), "held": np.array(held)}
+
+
+PIPELINES = {
+    "shipped chain": {"channels": ["accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr"], "segment_m": 8.0,
+                      "novelty": 0.999},
+    "paper plain": {"channels": ["accel_z_fl"], "segment_m": 4.0, "novelty": None},
+}
+
+
+def fit_predict(train: list[dict], test: dict, mask_train, mask_test, novelty):
+    from vehest_cli.terrain.classifier import label, train as fit
+
+    X = np.concatenate([t["X"][mask_train(t)] for t in train])
+    y = np.concatenate([t["y"][mask_train(t)] for t in train])
+    keep = y != UNTRAINED
+    gated, _, _, _ = fit(X[keep], y[keep], None, 10, 5, novelty_quantile=novelty)
+    Xt = test["X"][mask_test(test)]
+    labels, _ = label(gated.predict_proba(Xt), gated.classes_, 0.65, gated.novelty(Xt) if novelty else None)
+    return test["y"][mask_test(test)], labels, test["speed"][mask_test(test)]
+
+
+def score(truth, pred) -> dict:
+    trained = truth != UNTRAINED
+    t, p = truth[trained], pred[trained]
+    correct = float(np.mean(t == p)) if t.size else float("nan")
+    unknown = float(np.mean(p == "unknown")) if t.size else float("nan")
+    labelled = p != "unknown"
+    of_lab = float(np.mean(t[labelled] == p[labelled])) if labelled.any() else float("nan")
+    grass = pred[~trained]
+    return {"n": int(t.size), "correct": correct, "unknown": unknown, "of_labelled": of_lab,
+            "grass_unknown": float(np.mean(grass == "unknown")) if grass.size else float("nan")}
+
+
+def main() -> None:
+    t0 = time.perf_counter()
+    pairs = [(v, r) for v in range(VEHICLES) for r in range(SEEDS)]
+    with ProcessPoolExecutor(2) as pool:
+        names = list(pool.map(build, pairs))
+        t1 = time.perf_counter()
+        feats = {}
+        for pname, settings in PIPELINES.items():
+            feats[pname] = dict(zip(names, pool.map(features, names, [settings] * len(names))))
+    t2 = time.perf_counter()
+    print(f"{len(names)} trips ({VEHICLES} vehicles x {SEEDS} road realisations) built in {t1 - t0:.0f} s, "
+          f"features in {t2 - t1:.0f} s\n")
+    results = {}
+    for pname, settings in PIPELINES.items():
+        F = feats[pname]
+        for proto in ("held-out vehicle+realisation", "held-out speeds"):
+            truth_all, pred_all, speed_all, veh_all = [], [], [], []
+            for v, r in pairs:
+                train = [F[f"v{a}_r{b}"] for a, b in pairs if a != v and b != r]
+                test = F[f"v{v}_r{r}"]
+                if proto.startswith("held-out speeds"):
+                    tr_mask, te_mask = (lambda t: ~t["held"]), (lambda t: t["held"])
+                else:
+                    tr_mask = te_mask = (lambda t: np.ones(t["y"].size, bool))
+                tr, pr, sp = fit_predict(train, test, tr_mask, te_mask, settings["novelty"])
+                truth_all.append(tr)
+                pred_all.append(pr)
+                speed_all.append(sp)
+                veh_all.append(np.full(tr.size, v))
+            results[(pname, proto)] = (np.concatenate(truth_all), np.concatenate(pred_all), np.concatenate(speed_all),
+                                       np.concatenate(veh_all))
+    print(f"training and scoring: {time.perf_counter() - t2:.0f} s\n")
+    print("| pipeline | protocol | segments | correct | unknown | of labelled correct | grass unknown | worst class |")
+    print("|---|---|---:|---:|---:|---:|---:|---|")
+    for (pname, proto), (truth, pred, _, _) in results.items():
+        s = score(truth, pred)
+        per = {c: float(np.mean(pred[truth == c] == c)) for c in TRAINED if (truth == c).any()}
+        worst = min(per, key=per.get)
+        print(f"| {pname} | {proto} | {s['n']} | {100 * s['correct']:.1f} % | {100 * s['unknown']:.1f} % | "
+              f"{100 * s['of_labelled']:.1f} % | {100 * s['grass_unknown']:.0f} % | {worst} {100 * per[worst]:.0f} % |")
+    for proto in ("held-out vehicle+realisation", "held-out speeds"):
+        print(f"\n{proto}: correct per class, per speed and per vehicle (shipped chain / paper plain)\n")
+        print("| | shipped chain | paper plain |")
+        print("|---|---:|---:|")
+        a, b = results[("shipped chain", proto)], results[("paper plain", proto)]
+        groups = [(f"class {c}", lambda t, s, v, c=c: t == c) for c in TRAINED]
+        speeds = sorted(set(np.round(a[2]).astype(int)) | set(np.round(b[2]).astype(int)))
+        groups += [(f"speed {sp} m/s", lambda t, s, v, sp=sp: (np.round(s) == sp) & (t != UNTRAINED)) for sp in speeds]
+        groups += [(f"vehicle {v}", lambda t, s, v_, v=v: (v_ == v) & (t != UNTRAINED)) for v in range(VEHICLES)]
+        for gname, sel in groups:
+            cells = []
+            for truth, pred, sp, veh in (a, b):
+                m = sel(truth, sp, veh)
+                cells.append(f"{100 * np.mean(pred[m] == truth[m]):.0f} % ({m.sum()})" if m.any() else "-")
+            if any(c != "-" for c in cells):
+                print(f"| {gname} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
