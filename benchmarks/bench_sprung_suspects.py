@@ -2,9 +2,10 @@
 
     python benchmarks/bench_sprung_suspects.py
 
-A linearised Altima (linear springs, symmetric linear dampers, a very stiff tyre, no anti-roll
-bar, the body accelerometer at the c.g.) is the base: on it the estimators' model is nearly
-exact.  Each row switches on one thing a real car has, alone, on the same two roads (rough
+A linearised Altima (linear springs, symmetric linear dampers, no anti-roll bar, the body
+accelerometer at the c.g.; the tyre as built, since the model's input is the measured unsprung
+acceleration, and a rigid tyre puts the road's raw texture into it, aliased by the 500 Hz bus)
+is the base: on it the estimators' model is nearly exact.  Each row switches on one thing a real car has, alone, on the same two roads (rough
 asphalt at 50 km/h, dirt at 35 km/h, 1296 kg, the same seeds), and reports the error of the
 2nd-order PC-ML (p = 5) and the 4th-order exact ML, the estimators' spring rates being the
 datasheet's.  The prefilter rows change only the estimation side, on the base car's data; the
@@ -25,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 BASE = {"spring_progression": 0.0, "damper_front_comp": 3100.0, "damper_front_reb": 3100.0,
         "damper_rear_comp": 2600.0, "damper_rear_reb": 2600.0, "damper_knee_mps": 100.0, "damper_high_ratio": 1.0,
-        "tyre_stiffness_npm": 5.0e6, "arb_front_npm": 0.0, "arb_rear_npm": 0.0}
+        "arb_front_npm": 0.0, "arb_rear_npm": 0.0}
 SUSPECTS = {
     "base (linearised car)": ({}, {}, {}),
     "progressive spring (cubic, k3/k = 40 /m^2)": ({"spring_progression": 40.0}, {}, {}),
@@ -35,9 +36,11 @@ SUSPECTS = {
     "damper asymmetry (rebound 1.6x compression)": ({"damper_front_comp": 2400.0, "damper_front_reb": 3800.0,
                                                      "damper_rear_comp": 2000.0, "damper_rear_reb": 3200.0}, {}, {}),
     "damper blow-off (slope 0.45x above 0.25 m/s)": ({"damper_knee_mps": 0.25, "damper_high_ratio": 0.45}, {}, {}),
-    "tyre compliance (220 kN/m)": ({"tyre_stiffness_npm": 220_000.0}, {}, {}),
+    "tyre 1.5x stiffer (330 kN/m)": ({"tyre_stiffness_npm": 330_000.0}, {}, {}),
     "anti-roll bars": ({"arb_front_npm": 18_000.0, "arb_rear_npm": 8_000.0}, {}, {}),
     "body accelerometer 0.5 m ahead of the c.g.": ({}, {"body_accel_x_m": 0.5}, {}),
+    "no accelerometer noise or bias": ({}, {"accel_noise": 0.0, "accel_bias": 0.0}, {}),
+    "accelerometer noise 0.1 m/s^2 (not 0.03)": ({}, {"accel_noise": 0.1}, {}),
     "motion ratio 0.9 not in the config": ({}, {}, {"config_rate_scale": 1 / 0.81}),
     "prefilter 3 Hz (not 5)": ({}, {}, {"prefilter": {"cutoff_hz": 3.0}}),
     "prefilter 10 Hz": ({}, {}, {"prefilter": {"cutoff_hz": 10.0}}),
@@ -45,7 +48,7 @@ SUSPECTS = {
     "the real car (all of the above but the config errors)": (
         {"spring_progression": 40.0, "damper_front_comp": 2400.0, "damper_front_reb": 3800.0,
          "damper_rear_comp": 2000.0, "damper_rear_reb": 3200.0, "damper_knee_mps": 0.25, "damper_high_ratio": 0.45,
-         "tyre_stiffness_npm": 220_000.0, "arb_front_npm": 18_000.0, "arb_rear_npm": 8_000.0}, {}, {}),
+         "arb_front_npm": 18_000.0, "arb_rear_npm": 8_000.0}, {}, {}),
 }
 ROADS = {"rough": {"terrain": "rough_asphalt", "length_m": 1700, "speed_kmh": 50},
          "dirt": {"terrain": "dirt_road", "length_m": 1200, "speed_kmh": 35}}
