@@ -172,8 +172,8 @@ def scaled_fixed_point(vehicle, geo: RideGeometry, m_kg: float) -> float:
 # The relative error each estimator's own interval does not explain, ``sqrt(mean(e^2 - s^2))``
 # over the 12 tuning trips of benchmarks/bench_sprung_random.py (randomised vehicles, loads and
 # springs, the springs' law in the config; run of 2026-12-17), then scored on its 24 other
-# trips: 95 % intervals held the truth on 92-96 % of them, RTLS 100 % (docs/benchmarks.md).  2nd-order exact ML shares PC-ML's
-# model, the UKF the EKF's.
+# trips: 95 % intervals held the truth on 92-96 % of them, RTLS 100 % (docs/benchmarks.md).
+# 2nd-order exact ML shares PC-ML's model, the UKF the EKF's.
 MODEL_FLOOR = {"pc_ml": 0.039, "exact_ml": 0.039, "pc_ml_pitch": 0.049, "exact_ml_pitch": 0.0, "rls": 0.152,
                "rtls": 0.112, "ekf": 0.0, "ukf": 0.0}
 
@@ -189,13 +189,14 @@ def at_operating_point(step, x: SprungInputs, prior, options, vehicle, res: Esti
     wheel rates at the corner loads of the mass it implies (:func:`scaled_fixed_point`), until
     the rates move less than ``RATE_TOLERANCE`` (two or three runs).  Then
     ``sd = sqrt(sd_fit^2 + (spring_rate_sd m)^2 + (floor m)^2) / (1 - e)`` with the rate's load
-    elasticity ``e`` and the estimator's measured model floor (``MODEL_FLOOR``): the base-excitation response fixes only ``k/m``, so a rate error
-    is the same error in the mass, amplified where the rate itself grows with the mass; beyond
-    ``e = MAX_ELASTICITY`` no number (``ride_cannot_weigh``)."""
+    elasticity ``e`` and the estimator's measured model floor (``MODEL_FLOOR``): the
+    base-excitation response fixes only ``k/m``, so a rate error is the same error in the mass,
+    amplified where the rate itself grows with the mass; beyond ``e = MAX_ELASTICITY`` no number
+    (``ride_cannot_weigh``).  The trace's band gets the same terms."""
     if res.value is None:
         return res
     moves = []
-    if vehicle.springs_follow_load:
+    if vehicle.springs_follow_load and vehicle.rate_elasticity(float(res.value)) <= MAX_ELASTICITY:
         for _ in range(MAX_RATE_ITERATIONS):
             geo = vehicle.ride_geometry(scaled_fixed_point(vehicle, x.geometry, float(res.value)))
             move = max(abs(geo.spring_front_npm / x.geometry.spring_front_npm - 1),
@@ -225,7 +226,10 @@ def at_operating_point(step, x: SprungInputs, prior, options, vehicle, res: Esti
     if res.std is not None:
         amp = amplification(e)
         floor = options.model_floor if options.model_floor is not None else (MODEL_FLOOR.get(res.name) or 0.0)
-        res.std = float(amp * np.sqrt(res.std ** 2 + (vehicle.spring_rate_sd * m) ** 2 + (floor * m) ** 2))
+        rel2 = vehicle.spring_rate_sd ** 2 + floor ** 2
+        res.std = float(amp * np.sqrt(res.std ** 2 + rel2 * m ** 2))
+        if res.trace_std.size:
+            res.trace_std = amp * np.sqrt(res.trace_std ** 2 + rel2 * res.trace_value ** 2)
         res.details["springs"]["amplification"] = amp
         res.details["model_floor"] = floor
     return res
