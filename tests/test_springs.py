@@ -115,3 +115,7 @@ def test_a_spring_table_must_rise(tmp_path, capsys):
     assert code == 2, err
     assert "spring_front_curve" in err and "increase" in err
     assert not (tmp_path / "o").exists()
+    from vehest_cli.vehicles import VehicleConfig
+
+    with pytest.raises(ValueError, match="finite"):
+        VehicleConfig(preset="altima", spring_front_curve=[[0.0, 0.0], [0.05, float("nan")], [0.1, 4000.0]])

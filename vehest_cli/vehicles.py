@@ -15,6 +15,7 @@ the preset's whole block).  An unknown key is an error naming the closest valid 
 from __future__ import annotations
 
 import difflib
+import math
 from typing import Any
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
@@ -182,6 +183,8 @@ class VehicleConfig(_Strict):
                 raise ValueError(f"{name}: needs 3 to 1000 [deflection_m, force_n] points, got {len(curve)}")
             c = [p[0] for p in curve]
             f = [p[1] for p in curve]
+            if not all(math.isfinite(x) and abs(x) < 1e9 for x in c + f):
+                raise ValueError(f"{name}: every deflection and force must be a finite number")
             if any(b <= a for a, b in zip(c, c[1:])) or any(b <= a for a, b in zip(f, f[1:])):
                 raise ValueError(f"{name}: deflection and force must both increase from point to point")
         return self
