@@ -151,6 +151,8 @@ class VehicleConfig(_Strict):
     wheelbase_m: float | None = Field(None, gt=0)
     cg_to_front_m: float | None = Field(None, gt=0, description="c.g. behind the front axle")
     pitch_gyration_m: float = Field(1.2, gt=0, description="pitch radius of gyration")
+    body_accel_x_m: float = Field(0.0, ge=-3, le=3, description="the body accelerometer this far ahead of the "
+                                  "c.g. (negative: behind); the 4th-order models allow for it, the 2nd-order cannot")
     unsprung_mass_kg: float = Field(0.0, ge=0, description="added to the sprung mass for the total")
     prior: RidePrior | None = None
     # powertrain (Randon et al.)
@@ -212,7 +214,7 @@ class VehicleConfig(_Strict):
         if self.springs_follow_load or self.motion_ratio_front != 1 or self.motion_ratio_rear != 1:
             kf, kr = wheel_rates(*self.spring_laws(), self.operating_sprung_kg(sprung_kg), self.cg_to_front_m,
                                  self.wheelbase_m)
-        return RideGeometry(kf, kr, self.cg_to_front_m, self.wheelbase_m, self.pitch_gyration_m)
+        return RideGeometry(kf, kr, self.cg_to_front_m, self.wheelbase_m, self.pitch_gyration_m, self.body_accel_x_m)
 
     def spring_laws(self) -> tuple[SpringLaw, SpringLaw]:
         def law(rate, rated, curve, ratio):

@@ -68,6 +68,7 @@ class RideGeometry:
     cg_to_front_m: float  # a
     wheelbase_m: float
     pitch_gyration_m: float = 1.2
+    body_accel_x_m: float = 0.0  # the body accelerometer this far ahead of the c.g. (4th order only)
 
     @property
     def a(self) -> float:
@@ -108,7 +109,8 @@ def second_order(geo: RideGeometry, m: float, c: float):
 
 
 def fourth_order(geo: RideGeometry, m: float, c: float):
-    """(A, B, C, D) of the 4th-order model (states z, z', th, th'; inputs z_u'', th_u'')."""
+    """(A, B, C, D) of the 4th-order model (states z, z', th, th'; inputs z_u'', th_u''); the
+    output is the body acceleration where the accelerometer sits (``body_accel_x_m``)."""
     a, b, Kf, Kr, K = geo.a, geo.b, geo.K_f, geo.K_r, geo.K
     Cf, Cr = c * Kf / K, c * Kr / K
     iy = m * geo.pitch_gyration_m ** 2
@@ -120,7 +122,9 @@ def fourth_order(geo: RideGeometry, m: float, c: float):
     A[2, 3] = 1.0
     A[3] = my / iy
     B = np.array([[0.0, 0.0], [-1.0, 0.0], [0.0, 0.0], [0.0, -1.0]])
-    C = (f / m)[None, :]
+    # the body accelerometer at x ahead of the c.g. feels z'' - x th'' (th positive front down,
+    # as th_u = (rear - front) / L): the absolute heave and pitch accelerations are F/m and M/I_y
+    C = (f / m - geo.body_accel_x_m * my / iy)[None, :]
     return A, B, C, np.zeros((1, 2))
 
 
