@@ -113,7 +113,7 @@ class ExactMlEstimator:
             leave = [_refine((J - Jb).reshape(fm.size, fc.size), fm, fc, n_used)[0] for Jb in parts]
             jk = jackknife_std(np.asarray(leave))
             notes.append("refined on a 21 x 11 grid")
-            if np.isfinite(jk) and (not np.isfinite(sd) or jk > sd):
+            if np.isfinite(jk) and np.isfinite(sd) and jk > sd:  # no curvature: the minimum is at the grid's edge
                 notes.append(f"std by a {JACKKNIFE_BLOCKS}-block jackknife: {jk:.1f} kg (the curvature says {sd:.1f})")
                 sd = jk
             tr_m[-1], tr_c[-1], tr_sd[-1] = m, c, sd

@@ -86,11 +86,13 @@ def auto_order(x, prior, st, run):
     an answer that fits worse than a lower order's."""
     history, results = [], {}
     reason = f"reached p={AUTO_ORDERS[-1]}"
+    failed = None
     for p in AUTO_ORDERS:
         nxt = run(p)
         if nxt.value is None:
-            if not results:
-                return nxt
+            if not results:  # a low order can fail where a higher one fits: try the next
+                failed = nxt
+                continue
             reason = f"p={p} gave no estimate"
             break
         damping = nxt.final_extras.get("damping_nspm", prior.damping_mean)
@@ -107,6 +109,8 @@ def auto_order(x, prior, st, run):
             if cost >= prev_best:
                 reason = f"the likelihood stopped improving at p={p}"
                 break
+    if not history:
+        return failed
     best_p, best_value, best_cost = min(history, key=lambda h: h[2])
     res = results[best_p]
     j0 = history[0][2]
