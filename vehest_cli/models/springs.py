@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-G0 = 9.80665
+G0 = 9.80665  # channels.G0's value: models/ sits below channels in the layers (.ci/check_imports.py)
 
 
 @dataclass(frozen=True)
