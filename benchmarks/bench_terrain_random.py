@@ -1,7 +1,8 @@
 """Terrain classification that has to generalise (issue 17): held-out vehicles, road
 realisations and speeds, on terrain families, against the paper's plain pipeline.
 
-    python benchmarks/bench_terrain_random.py
+    python benchmarks/bench_terrain_random.py            # the set the features were chosen on
+    python benchmarks/bench_terrain_random.py --fresh    # new vehicles and roads, never looked at
 
 Trips (cached in benchmarks/.cache/terrain_random): 4 vehicles (Altima and BMW 325 presets,
 each with spring, damper, tyre and masses drawn +-20 %, half of them with the wheel
@@ -21,9 +22,16 @@ Protocols, the classifier frozen before its held-out trip is scored:
   held-out-speed patches.
 
 Two pipelines on exactly the same data: the shipped chain (``vehest train-terrain``'s
-defaults: four wheels, 8 m segments, impulse removal, the novelty gate) and the paper's plain
-pipeline (one wheel, 4 m segments, impulse removal, PCA to 10, RBF SVM, 65 % threshold, no
-novelty gate), both on the fixed spatial band.
+defaults: four wheels, 8 m segments, impulse removal, left-right coherence with speed
+augmentation, the novelty gate) and the paper's plain pipeline (one wheel, 4 m segments,
+impulse removal, PCA to 10, RBF SVM, 65 % threshold, no novelty gate), both on the fixed
+spatial band.  Each fold's training also reports its own cross-validation, grouped by vehicle
+as ``train-terrain`` groups it by labels.csv's ``group`` column, beside the held-out score it
+should predict.
+
+The coherence bands and the augmentation factors were chosen looking at the default set's
+held-out scores; ``--fresh`` draws four other vehicles and three other road realisations
+(other seeds), which no choice was made on.
 """
 
 from __future__ import annotations
@@ -40,7 +48,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 REPO = Path(__file__).resolve().parents[1]
-CACHE = REPO / "benchmarks" / ".cache" / "terrain_random"
+FRESH = "--fresh" in sys.argv
+CACHE = REPO / "benchmarks" / ".cache" / ("terrain_random_fresh" if FRESH else "terrain_random")
+SEED_OFFSET = 50 if FRESH else 0  # vehicle and road draws of the fresh set
 TRAINED = ("smooth_asphalt", "rough_asphalt", "gravel", "brick", "dirt_road")
 UNTRAINED = "grass"
 TRAIN_SPEEDS = (4.0, 9.0, 16.0, 25.0)
@@ -50,7 +60,7 @@ SEEDS = 3
 
 
 def vehicle(v: int) -> dict:
-    rng = np.random.default_rng(700 + v)
+    rng = np.random.default_rng(700 + v + SEED_OFFSET)
     name = "altima" if v % 2 == 0 else "bmw325"
     from vehest_cli.sim.vehicle import preset
 
@@ -67,7 +77,7 @@ def vehicle(v: int) -> dict:
 
 
 def scenario(v: int, r: int) -> dict:
-    rng = np.random.default_rng(9000 + 100 * v + r)
+    rng = np.random.default_rng(9000 + 100 * v + r + 7 * SEED_OFFSET)
     patches = [(t, float(rng.choice(TRAIN_SPEEDS))) for t in (*TRAINED, UNTRAINED)] + \
               [(t, float(rng.choice(HELD_SPEEDS))) for t in (*TRAINED, UNTRAINED)]
     order = rng.permutation(len(patches))
@@ -76,7 +86,7 @@ def scenario(v: int, r: int) -> dict:
     return {"name": f"v{v}_r{r}", "vehicle": {k: veh[k] for k in ("preset", "sprung_mass_kg", "overrides")},
             "route": route, "sensors": veh["sensors"], "terrain_families": True,
             "messages": ["SUSP_ACCEL", "VEHICLE_CCVS", "WHEEL_SPEEDS", "IMU_DATA"], "physics_hz": 1000,
-            "seed": 40_000 + 10 * r}  # the road's seed: the same realisation number, the same road family draw
+            "seed": 40_000 + 10 * r + 1000 * SEED_OFFSET}  # the road's seed: the same realisation number, the same road family draw
 
 
 def build(args) -> str:
@@ -125,7 +135,7 @@ def features(name: str, settings: dict) -> dict:
     (log, rs), = rows.items()
     cols, rate, source = read_channels(d / log, cfg, settings["channels"], 500.0)
     lo, hi = band_for(usable_hz(rate, source, 0.35), 33.0, settings["segment_m"])
-    fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0)
+    fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0, coherence=settings["coherence"])
     tt = analyse(cols, rate, quarter_car(told), fs, ImpulseSettings(enabled=True), settings["channels"])
     speeds = json.loads((d / "speeds.json").read_text())
     X, y, v, held = [], [], [], []
@@ -141,26 +151,45 @@ def features(name: str, settings: dict) -> dict:
             v.append(vel)
             held.append(speeds[seg] in HELD_SPEEDS)
         k += 1
-    return {"X": np.array(X), "y": np.array(y, dtype=object), "speed": np.array(v), "held": np.array(held)}
+    return {"X": np.array(X), "y": np.array(y, dtype=object), "speed": np.array(v), "held": np.array(held),
+            "settings": fs, "vehicle": int(name[1:].split("_")[0])}
+
+
+def _shipped():
+    from vehest_cli.terrain.settings import TrainSettings
+
+    ts = TrainSettings()
+    return {"channels": ts.channels, "segment_m": ts.segment_m, "novelty": ts.novelty_quantile,
+            "coherence": ts.coherence, "augment": ts.speed_augment}
 
 
 PIPELINES = {
-    "shipped chain": {"channels": ["accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr"], "segment_m": 8.0,
-                      "novelty": 0.999},
-    "paper plain": {"channels": ["accel_z_fl"], "segment_m": 4.0, "novelty": None},
+    "shipped chain": _shipped(),
+    "paper plain": {"channels": ["accel_z_fl"], "segment_m": 4.0, "novelty": None, "coherence": False, "augment": []},
 }
 
 
-def fit_predict(train: list[dict], test: dict, mask_train, mask_test, novelty):
+def fit_predict(args):
+    """One fold: train on ``train`` (grouped cross-validation by vehicle, as train-terrain's),
+    score ``test``; ``(truth, labels, speeds, cross-validated correct of the training)``."""
     from vehest_cli.terrain.classifier import label, train as fit
+    from vehest_cli.terrain.features import mask_unresolved
 
+    train, test, held_out_speeds, novelty, augment = args
+    mask_train = (lambda t: ~t["held"]) if held_out_speeds else (lambda t: np.ones(t["y"].size, bool))
+    mask_test = (lambda t: t["held"]) if held_out_speeds else (lambda t: np.ones(t["y"].size, bool))
     X = np.concatenate([t["X"][mask_train(t)] for t in train])
     y = np.concatenate([t["y"][mask_train(t)] for t in train])
+    v = np.concatenate([t["speed"][mask_train(t)] for t in train])
+    g = np.concatenate([np.full(mask_train(t).sum(), t["vehicle"]) for t in train])
     keep = y != UNTRAINED
-    gated, _, _, _ = fit(X[keep], y[keep], None, 10, 5, novelty_quantile=novelty)
+    X, y, v, g = X[keep], y[keep], v[keep], g[keep]
+    copies = [mask_unresolved(X, v, train[0]["settings"], f) for f in augment]
+    gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies)
+    cv_labels, _ = label(proba, search.classes_, 0.65, nov if novelty else None)
     Xt = test["X"][mask_test(test)]
     labels, _ = label(gated.predict_proba(Xt), gated.classes_, 0.65, gated.novelty(Xt) if novelty else None)
-    return test["y"][mask_test(test)], labels, test["speed"][mask_test(test)]
+    return test["y"][mask_test(test)], labels, test["speed"][mask_test(test)], float(np.mean(cv_labels == y))
 
 
 def score(truth, pred) -> dict:
@@ -187,34 +216,29 @@ def main() -> None:
     t2 = time.perf_counter()
     print(f"{len(names)} trips ({VEHICLES} vehicles x {SEEDS} road realisations) built in {t1 - t0:.0f} s, "
           f"features in {t2 - t1:.0f} s\n")
-    results = {}
-    for pname, settings in PIPELINES.items():
-        F = feats[pname]
-        for proto in ("held-out vehicle+realisation", "held-out speeds"):
-            truth_all, pred_all, speed_all, veh_all = [], [], [], []
-            for v, r in pairs:
-                train = [F[f"v{a}_r{b}"] for a, b in pairs if a != v and b != r]
-                test = F[f"v{v}_r{r}"]
-                if proto.startswith("held-out speeds"):
-                    tr_mask, te_mask = (lambda t: ~t["held"]), (lambda t: t["held"])
-                else:
-                    tr_mask = te_mask = (lambda t: np.ones(t["y"].size, bool))
-                tr, pr, sp = fit_predict(train, test, tr_mask, te_mask, settings["novelty"])
-                truth_all.append(tr)
-                pred_all.append(pr)
-                speed_all.append(sp)
-                veh_all.append(np.full(tr.size, v))
-            results[(pname, proto)] = (np.concatenate(truth_all), np.concatenate(pred_all), np.concatenate(speed_all),
-                                       np.concatenate(veh_all))
-    print(f"training and scoring: {time.perf_counter() - t2:.0f} s\n")
-    print("| pipeline | protocol | segments | correct | unknown | of labelled correct | grass unknown | worst class |")
-    print("|---|---|---:|---:|---:|---:|---:|---|")
+    results, cv_pred = {}, {}
+    with ProcessPoolExecutor(2) as pool:
+        for pname, settings in PIPELINES.items():
+            F = feats[pname]
+            for proto in ("held-out vehicle+realisation", "held-out speeds"):
+                jobs = [([F[f"v{a}_r{b}"] for a, b in pairs if a != v and b != r], F[f"v{v}_r{r}"],
+                         proto == "held-out speeds", settings["novelty"], settings["augment"]) for v, r in pairs]
+                out = list(pool.map(fit_predict, jobs))
+                results[(pname, proto)] = tuple(np.concatenate(x) for x in (
+                    [o[0] for o in out], [o[1] for o in out], [o[2] for o in out],
+                    [np.full(o[0].size, v) for o, (v, _r) in zip(out, pairs)]))
+                cv_pred[(pname, proto)] = float(np.mean([o[3] for o in out]))
+    print(f"{'fresh set' if FRESH else 'default set'}; training and scoring: {time.perf_counter() - t2:.0f} s\n")
+    print("| pipeline | protocol | segments | correct | unknown | of labelled correct | grass unknown | worst class "
+          "| training's grouped CV |")
+    print("|---|---|---:|---:|---:|---:|---:|---|---:|")
     for (pname, proto), (truth, pred, _, _) in results.items():
         s = score(truth, pred)
         per = {c: float(np.mean(pred[truth == c] == c)) for c in TRAINED if (truth == c).any()}
         worst = min(per, key=per.get)
         print(f"| {pname} | {proto} | {s['n']} | {100 * s['correct']:.1f} % | {100 * s['unknown']:.1f} % | "
-              f"{100 * s['of_labelled']:.1f} % | {100 * s['grass_unknown']:.0f} % | {worst} {100 * per[worst]:.0f} % |")
+              f"{100 * s['of_labelled']:.1f} % | {100 * s['grass_unknown']:.0f} % | {worst} {100 * per[worst]:.0f} % | "
+              f"{100 * cv_pred[(pname, proto)]:.1f} % |")
     for proto in ("held-out vehicle+realisation", "held-out speeds"):
         print(f"\n{proto}: correct per class, per speed and per vehicle (shipped chain / paper plain)\n")
         print("| | shipped chain | paper plain |")

@@ -484,7 +484,9 @@ def _print_training(r: dict) -> None:
     con.print(f"{r['segments']} segments from {len(r['logs'])} logs, band {r['band_cpm'][0]:.2f}-"
               f"{r['band_cpm'][1]:.2f} cycles/m; best of the grid search: "
               + ", ".join(f"{k.rsplit('__', 1)[-1]} = {v:g}" for k, v in r["best_params"].items()))
-    con.print(f"cross-validated: {100 * cv['correct']:.1f} % correct, {100 * cv['unknown']:.1f} % unknown, "
+    _warn(r.get("notes", []))
+    con.print(f"cross-validated ({r['cv_folds']} folds, each holding out whole {r['cv_grouping'].split(' ', 1)[-1]}): "
+              f"{100 * cv['correct']:.1f} % correct, {100 * cv['unknown']:.1f} % unknown, "
               f"{100 * cv['wrong']:.1f} % wrong, {100 * cv['correct_of_labelled']:.1f} % of labelled correct")
     cm = r["cv_confusion"]
     t = Table("true \\ predicted", *cm["columns"], "correct")

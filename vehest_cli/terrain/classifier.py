@@ -5,9 +5,10 @@ ALGORITHMS.md section 6.5-6.6).
     maximum) -> SVC (RBF) with probabilities by Platt scaling (``CalibratedClassifierCV``,
     sigmoid, what ``SVC(probability=True)`` did before scikit-learn 1.9 deprecated it)
 
-with ``C`` and ``gamma`` chosen by ``GridSearchCV`` over stratified k-fold cross-validation
-(folds grouped by log when there are enough logs, so a log's neighbouring segments never sit
-on both sides of a split).  Labels whose best probability is below ``threshold`` (0.65)
+with ``C`` and ``gamma`` chosen by ``GridSearchCV`` over stratified k-fold cross-validation,
+folds grouped (by log, or by labels.csv's ``group`` column, e.g. the vehicle) whenever there
+are two groups or more, so a log's neighbouring segments, or one vehicle's, never sit on both
+sides of a split and the cross-validated accuracy predicts a new vehicle's (issue 17).  Labels whose best probability is below ``threshold`` (0.65)
 become ``unknown``.
 
 Beyond the paper, a **novelty gate**: the SVM's probabilities say which trained class a
@@ -73,23 +74,40 @@ class GatedClassifier:
 
 
 def _splitter(y: np.ndarray, groups: np.ndarray | None, folds: int):
+    """Folds grouped whenever there are at least two groups (``min(folds, groups)`` folds: a
+    group, a log or a vehicle, never sits on both sides of a split); with one group the
+    segments are split ungrouped, which overstates accuracy (``cv_grouping`` says so)."""
     from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 
-    if groups is not None and len(set(groups)) >= folds:
-        return StratifiedGroupKFold(folds, shuffle=True, random_state=0), groups
+    n_groups = len(set(groups)) if groups is not None else 0
+    if n_groups >= 2:
+        return StratifiedGroupKFold(min(folds, n_groups), shuffle=True, random_state=0), groups
     return StratifiedKFold(folds, shuffle=True, random_state=0), None
 
 
+def _augmented_splits(splits, n: int, copies: int):
+    """Each fold's training rows with their ``copies`` augmented versions (rows ``i + j n``);
+    its test rows the originals only, so a fold is never scored on copies of what it trained on."""
+    return [(np.concatenate([tr + j * n for j in range(copies + 1)]), te) for tr, te in splits]
+
+
 def train(X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None, n_components: int = 10, folds: int = 5,
-          grid: dict | None = None, progress=None, novelty_quantile: float | None = 0.999):
+          grid: dict | None = None, progress=None, novelty_quantile: float | None = 0.999,
+          copies: list[np.ndarray] = ()):
     """``(GatedClassifier on all data, GridSearchCV, cross-validated probabilities and novelty
-    of the best settings)``."""
+    of the best settings)``.  ``copies``: augmented versions of ``X`` (row for row, e.g.
+    ``features.mask_unresolved``), trained on with their originals and never scored."""
     from sklearn.base import clone
     from sklearn.metrics import accuracy_score
     from sklearn.model_selection import GridSearchCV
 
     grid = grid or DEFAULT_GRID
     cv, g = _splitter(y, groups, folds)
+    n = len(y)
+    splits = _augmented_splits(list(cv.split(X, y, g)), n, len(copies))
+    folds = len(splits)
+    Xa = np.vstack([X, *copies]) if len(copies) else X
+    ya = np.concatenate([y] * (len(copies) + 1))
     n_fits = folds * int(np.prod([len(v) for v in grid.values()])) + folds
     done = [0]
 
@@ -99,22 +117,22 @@ def train(X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None, n_comp
             progress(done[0], n_fits)
         return accuracy_score(ys, est.predict(Xs))
 
-    search = GridSearchCV(make_pipeline(n_components, X.shape[1]), grid, cv=cv, scoring=scorer, refit=True,
+    search = GridSearchCV(make_pipeline(n_components, X.shape[1]), grid, cv=splits, scoring=scorer, refit=True,
                           n_jobs=1, error_score="raise")
-    search.fit(X, y, groups=g)
+    search.fit(Xa, ya)
     best = make_pipeline(n_components, X.shape[1]).set_params(**search.best_params_)
     classes = list(search.classes_)
-    proba = np.zeros((len(y), len(classes)))
-    novelty = np.zeros(len(y))
-    for tr, te in cv.split(X, y, g):  # the gate refitted per fold too: an honest estimate
-        fold = GatedClassifier(clone(best).fit(X[tr], y[tr]), novelty_quantile).fit_gate(X[tr], y[tr])
+    proba = np.zeros((n, len(classes)))
+    novelty = np.zeros(n)
+    for tr, te in splits:  # the gate refitted per fold too: an honest estimate
+        fold = GatedClassifier(clone(best).fit(Xa[tr], ya[tr]), novelty_quantile).fit_gate(Xa[tr], ya[tr])
         cols = [classes.index(c) for c in fold.classes_]
         proba[np.ix_(te, cols)] = fold.predict_proba(X[te])
         novelty[te] = fold.novelty(X[te])
         done[0] += 1
         if progress:
             progress(done[0], n_fits)
-    final = GatedClassifier(search.best_estimator_, novelty_quantile).fit_gate(X, y)
+    final = GatedClassifier(search.best_estimator_, novelty_quantile).fit_gate(Xa, ya)
     return final, search, proba, novelty
 
 

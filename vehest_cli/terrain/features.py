@@ -14,6 +14,23 @@ supported speed resolves: ``band_hi = usable_hz / max_speed_mps``, and a segment
 faster than ``max_speed_mps`` (or slower than ``min_speed_mps``) is not classified
 (``unknown``, reason ``speed``).  The profile's high-pass (a temporal 0.5 Hz) attenuates the
 band's low end at low speed by a known amount, which is divided out per segment.
+
+**Left-right coherence** (issue 17, ``coherence``; needs a left and a right wheel of one axle):
+per band, the in-phase part of the two tracks' normalised cross-spectrum over the segment,
+
+    rho_b = Re sum_{n in b} L(n) R*(n) / sqrt(sum |L(n)|^2 sum |R(n)|^2)
+
+(Hann-windowed periodograms, averaged over the axles).  A random road's tracks decorrelate at
+short wavelengths (ISO 8608 roads; Bogsjö, Vehicle System Dynamics 2008, coherence falling
+with frequency), and cracks and potholes lie under one wheel, while a cobble or brick joint, a
+sett row or an expansion joint runs across the lane and meets both wheels at once.  Three
+bands split the fixed band; two more lie above it (``band_hi`` to ``2 band_hi`` to
+``4 band_hi``, at most 25 cycles/m), where brick joints are, and are used only at speeds
+that resolve them (``usable_hz / v``, with ``usable_hz = band_hi x max_speed_mps``); a band a
+segment's speed does not resolve reads 0 (no coherence), and training shows the classifier
+copies of its segments as if driven faster (``mask_unresolved``) so that it does not learn to
+expect a band only slow driving resolves.  On the randomised benchmark
+(``benchmarks/bench_terrain_random.py``) this raised held-out accuracy from 79 to about 87 %.
 """
 
 from __future__ import annotations
@@ -39,13 +56,38 @@ class FeatureSettings:
     max_speed_mps: float = 33.0
     highpass_hz: float = 0.5
     usable_fraction: float = 0.35
+    coherence: bool = False  # left-right coherence features (module docstring); models before 0.3 lack it
 
     def as_dict(self) -> dict:
         return asdict(self)
 
     @property
     def n_features(self) -> int:
-        return bins_for(self) + len(STAT_NAMES)
+        return bins_for(self) + len(STAT_NAMES) + (len(coherence_bands(self)) if self.coherence else 0)
+
+    @property
+    def usable_hz(self) -> float:
+        """The temporal bandwidth the band was set from (``band_for``; lowered with the top speed
+        for a slower sensor by ``model.trip_settings``)."""
+        return self.band_hi * self.max_speed_mps
+
+
+NYQUIST_CPM = 25.0  # the 0.02 m grid's Nyquist spatial frequency
+
+
+def coherence_bands(s: FeatureSettings) -> list[tuple[float, float]]:
+    """The coherence bands [cycles/m]: the fixed band in three log-spaced parts, then up to two
+    octaves above it (as far as the grid's Nyquist frequency allows)."""
+    edges = np.geomspace(s.band_lo, s.band_hi, 4)
+    bands = [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:])]
+    lo = s.band_hi
+    for _ in range(2):
+        hi = min(2 * lo, NYQUIST_CPM * 0.96)
+        if hi < 1.2 * lo:
+            break
+        bands.append((lo, hi))
+        lo = hi
+    return bands
 
 
 def bins_for(s: FeatureSettings) -> int:
@@ -116,25 +158,80 @@ def features_batch(Z: np.ndarray, speeds: np.ndarray, s: FeatureSettings) -> np.
     return np.column_stack([bins, np.log10(rms), np.log10(slope), kurt, crest])
 
 
+def coherence_batch(ZL: np.ndarray, ZR: np.ndarray, speeds: np.ndarray, s: FeatureSettings) -> np.ndarray:
+    """In-phase left-right coherence per ``coherence_bands`` of segments ``ZL``, ``ZR``
+    (n_segments, samples) driven at ``speeds``; 0 in a band the speed does not resolve."""
+    from scipy import fft as sfft
+
+    n = ZL.shape[1]
+    nu = np.fft.rfftfreq(n, s.dx)
+    w = np.hanning(n)
+    A = sfft.rfft((ZL - ZL.mean(axis=1, keepdims=True)) * w, axis=1)
+    B = sfft.rfft((ZR - ZR.mean(axis=1, keepdims=True)) * w, axis=1)
+    speeds = np.asarray(speeds, float)
+    out = np.zeros((ZL.shape[0], len(coherence_bands(s))))
+    for k, (lo, hi) in enumerate(coherence_bands(s)):
+        sel = (nu >= lo) & (nu < hi)
+        if not sel.any():
+            continue
+        cross = np.real(np.sum(A[:, sel] * np.conj(B[:, sel]), axis=1))
+        power = np.sqrt(np.sum(np.abs(A[:, sel]) ** 2, axis=1) * np.sum(np.abs(B[:, sel]) ** 2, axis=1))
+        rho = cross / np.maximum(power, 1e-300)
+        out[:, k] = np.where(s.usable_hz / np.maximum(speeds, 1e-9) >= hi, rho, 0.0)
+    return out
+
+
+def mask_unresolved(X: np.ndarray, speeds: np.ndarray, s: FeatureSettings, factor: float) -> np.ndarray:
+    """``X`` as if each segment had been driven ``factor`` times faster: the coherence bands that
+    speed would not resolve read 0 (training's speed augmentation); other features unchanged."""
+    X = np.array(X, float, copy=True)
+    if not s.coherence:
+        return X
+    first = bins_for(s) + len(STAT_NAMES)
+    v = np.asarray(speeds, float) * factor
+    for k, (_lo, hi) in enumerate(coherence_bands(s)):
+        X[s.usable_hz / np.maximum(v, 1e-9) < hi, first + k] = 0.0
+    return X
+
+
+def axle_pairs(channels: list[str]) -> list[tuple[int, int]]:
+    """(left, right) positions in ``channels`` of the axles with both wheels (``*_fl``/``*_fr``,
+    ``*_rl``/``*_rr``)."""
+    pairs = []
+    for left, right in (("_fl", "_fr"), ("_rl", "_rr")):
+        li = [i for i, c in enumerate(channels) if c.endswith(left)]
+        ri = [i for i, c in enumerate(channels) if c.endswith(right)]
+        if li and ri:
+            pairs.append((li[0], ri[0]))
+    return pairs
+
+
 def features(z: np.ndarray, speed: float, s: FeatureSettings) -> np.ndarray:
     """Feature vector of one gap-free segment driven at ``speed`` (m/s)."""
     return features_batch(z[None, :], np.array([speed]), s)[0]
 
 
-def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, index: np.ndarray | None = None):
+def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, index: np.ndarray | None = None,
+                  zs: list[np.ndarray] | None = None, pairs: list[tuple[int, int]] = ()):
     """``(X, info)`` for every classifiable segment of a spatial profile; ``z``/``index``: the
-    impulse-free profile and where its samples were in ``profile`` (default: as is).
+    impulse-free profile and where its samples were in ``profile`` (default: as is); ``zs``:
+    several wheels' impulse-free profiles on that axis instead of ``z`` (features averaged over
+    the wheels; a segment is classified when every wheel's profile is finite there), ``pairs``
+    their (left, right) axles for the coherence features.
     ``info`` rows: ``(t_start, t_end, x_start_m, x_end_m, speed, reason)`` with reason ``""``
     for a classified segment, or why not (``gap``, ``speed``)."""
-    z = profile.z if z is None else z
-    index = np.arange(z.size) if index is None else index
-    bounds = segment_bounds(z.size, s)
+    zs = list(zs) if zs is not None else [profile.z if z is None else z]
+    index = np.arange(zs[0].size) if index is None else index
+    if s.coherence and not pairs:
+        raise ConfigError("terrain: the model's coherence features need a left and a right wheel accelerometer of "
+                          "one axle (accel_z_fl and accel_z_fr, or accel_z_rl and accel_z_rr)")
+    bounds = segment_bounds(zs[0].size, s)
     info, rows, speeds = [], [], []
     for a, b in bounds:
         ia, ib = index[a], index[b - 1]
         row = (float(profile.t[ia]), float(profile.t[ib]), float(profile.x[ia]), float(profile.x[ib]))
         v = float(np.mean(profile.v[index[a:b]]))
-        if not np.isfinite(z[a:b]).all():
+        if not all(np.isfinite(z_[a:b]).all() for z_ in zs):
             info.append((*row, v, "gap"))
         elif not s.min_speed_mps <= v <= s.max_speed_mps:
             info.append((*row, v, "speed"))
@@ -145,5 +242,11 @@ def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, inde
     if not rows:
         return np.zeros((0, s.n_features)), info
     length = bounds[0][1] - bounds[0][0]
-    Z = z[np.asarray(rows)[:, None] + np.arange(length)[None, :]]
-    return features_batch(Z, np.array(speeds), s), info
+    take = np.asarray(rows)[:, None] + np.arange(length)[None, :]
+    v = np.array(speeds)
+    Zs = [z_[take] for z_ in zs]
+    X = np.mean([features_batch(Z, v, s) for Z in Zs], axis=0)
+    if s.coherence:
+        C = np.mean([coherence_batch(Zs[i], Zs[j], v, s) for i, j in pairs], axis=0)
+        X = np.column_stack([X, C])
+    return X, info

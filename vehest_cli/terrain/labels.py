@@ -1,5 +1,7 @@
 """``labels.csv`` of a labelled folder: ``file,t_start,t_end,label`` (seconds since the log's
-first frame), optionally ``x_start_m,x_end_m`` instead of times (distance since the start).
+first frame), optionally ``x_start_m,x_end_m`` instead of times (distance since the start),
+and optionally ``group`` (the vehicle, or whatever the model must generalise over: training's
+cross-validation holds whole groups out; default: each log its own group).
 
 Checked before anything is read: every file exists inside the folder (a ``../``, an absolute
 path or a link out of it is refused: a labels.csv from elsewhere cannot make training read
@@ -26,6 +28,7 @@ class LabelRow:
     end: float
     label: str
     by_distance: bool = False
+    group: str = ""
 
 
 def read_labels(folder: Path) -> dict[str, list[LabelRow]]:
@@ -69,12 +72,15 @@ def read_labels(folder: Path) -> dict[str, list[LabelRow]]:
             if not target.is_file():
                 errors.append(f"line {i}: {r['file']} is not in {folder}")
                 continue
-            rows.append(LabelRow(i, r["file"], s, e, r["label"].strip(), by_distance))
+            rows.append(LabelRow(i, r["file"], s, e, r["label"].strip(), by_distance, (r.get("group") or "").strip()))
     out: dict[str, list[LabelRow]] = {}
     for row in rows:
         out.setdefault(row.file, []).append(row)
     for f, rs in out.items():
         rs.sort(key=lambda r: r.start)
+        if len({r.group for r in rs}) > 1:
+            errors.append(f"lines {', '.join(str(r.line) for r in rs)}: {f} has more than one group "
+                          f"({', '.join(sorted({r.group or '(empty)' for r in rs}))}); a log belongs to one group")
         for p, q in zip(rs, rs[1:]):
             if q.start < p.end:
                 errors.append(f"lines {p.line} and {q.line}: {f} rows overlap ({p.start:g}-{p.end:g} and "
@@ -85,6 +91,11 @@ def read_labels(folder: Path) -> dict[str, list[LabelRow]]:
     if not out:
         raise ConfigError(f"{path}: no rows")
     return out
+
+
+def group_of(file: str, rows: list[LabelRow]) -> str:
+    """The cross-validation group of a log: its rows' ``group``, or the log itself."""
+    return rows[0].group or file
 
 
 def label_of(rows: list[LabelRow], start: float, end: float) -> str | None:

@@ -74,9 +74,13 @@ def _number(v, where: str, lo=None, hi=None, integer=False) -> None:
         raise ValueError(f"{where}: {v!r} outside {lo:g}-{hi:g}")
 
 
-def _settings(raw, cls, where: str, required: bool, limits: dict | None = None) -> None:
-    """``raw`` has exactly the fields of the dataclass ``cls`` (all of them when ``required``),
-    each of the default's type, numbers within ``limits``."""
+LATER_FEATURES = ("coherence",)  # feature settings added after models were first shipped (default when absent)
+
+
+def _settings(raw, cls, where: str, required: bool, limits: dict | None = None, later=()) -> None:
+    """``raw`` has exactly the fields of the dataclass ``cls`` (all of them when ``required``,
+    but for the ``later`` ones, which older models lack), each of the default's type, numbers
+    within ``limits``."""
     limits = limits or {}
     if not isinstance(raw, dict):
         raise ValueError(f"{where}: expected a mapping, got {type(raw).__name__}")
@@ -86,7 +90,7 @@ def _settings(raw, cls, where: str, required: bool, limits: dict | None = None) 
             raise ValueError(f"{where}.{k}: unknown key (known: {', '.join(names)})")
     for name, f in names.items():
         if name not in raw:
-            if required or f.default is MISSING:
+            if (required and name not in later) or f.default is MISSING:
                 raise ValueError(f"{where}.{name}: missing")
             continue
         v = raw[name]
@@ -108,7 +112,8 @@ def check_meta(meta: dict) -> None:
     classes = meta["classes"]
     if not isinstance(classes, list) or not classes or not all(isinstance(c, str) and c for c in classes):
         raise ValueError("classes: expected a non-empty list of labels")
-    _settings(meta["features"], FeatureSettings, "features", required=True, limits=FEATURE_LIMITS)
+    _settings(meta["features"], FeatureSettings, "features", required=True, limits=FEATURE_LIMITS,
+              later=LATER_FEATURES)
     _settings(meta["impulses"], ImpulseSettings, "impulses", required=False)
     _settings(meta["quarter_car"], QuarterCar, "quarter_car", required=True)
     try:  # masses, rates and dampings positive: the vehicle section's own rules

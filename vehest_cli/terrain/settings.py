@@ -24,3 +24,6 @@ class TrainSettings:
     min_segments: int = 10
     novelty_quantile: float | None = 0.999
     exclude: list[str] = field(default_factory=list)
+    coherence: bool = True  # left-right coherence features, when the channels hold an axle's two wheels
+    # training copies of each segment as if driven this many times faster (features.mask_unresolved)
+    speed_augment: list[float] = field(default_factory=lambda: [1.5, 2.5])

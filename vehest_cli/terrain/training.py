@@ -9,8 +9,8 @@ import numpy as np
 from ..errors import ConfigError
 from ..io.ingest import read_channels
 from .classifier import label, scores, train
-from .features import FeatureSettings, band_for
-from .labels import check_counts, label_of, read_labels
+from .features import FeatureSettings, axle_pairs, band_for, mask_unresolved
+from .labels import check_counts, group_of, label_of, read_labels
 from ..predictors import SvmClassifier
 from .model import TerrainModel, probe_outputs, save_terrain_model, usable_hz
 from .settings import WHEELS, TrainSettings  # noqa: F401 - the settings train-terrain takes
@@ -18,7 +18,8 @@ from .trip import ImpulseSettings, analyse, quarter_car
 
 
 def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
-    """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats)``."""
+    """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats)``;
+    ``groups``: each segment's cross-validation group (labels.csv's ``group``, else its log)."""
     rows = read_labels(folder)
     qc = quarter_car(cfg.vehicle)
     X, y, groups, speeds, per_log = [], [], [], [], []
@@ -28,7 +29,7 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
         if settings is None:
             lo, hi = band_for(usable_hz(rate, source, 0.35), ts.max_speed_mps, ts.segment_m)
             settings = FeatureSettings(ts.segment_m, ts.overlap, 0.02, ts.n_bins, lo, hi, ts.min_speed_mps,
-                                       ts.max_speed_mps)
+                                       ts.max_speed_mps, coherence=ts.coherence and bool(axle_pairs(ts.channels)))
         tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channels)
         k, used = 0, 0
         for t0, t1, x0, x1, v, reason in tt.info:
@@ -39,7 +40,7 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
             if lab is not None and lab not in ts.exclude:
                 X.append(tt.X[k])
                 y.append(lab)
-                groups.append(name)
+                groups.append(group_of(name, rs))
                 speeds.append(v)
                 used += 1
             k += 1
@@ -58,9 +59,17 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
     from dataclasses import replace
 
     X, y, groups, speeds, settings, qc, per_log = collect(folder, cfg, ts, progress_logs)
+    copies = [mask_unresolved(X, speeds, settings, f) for f in ts.speed_augment] if settings.coherence else []
     gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
-                                          novelty_quantile=ts.novelty_quantile)
+                                          novelty_quantile=ts.novelty_quantile, copies=copies)
     classes = [str(c) for c in search.classes_]
+    notes = []
+    if ts.coherence and not settings.coherence:
+        notes.append(f"no left-right coherence features: the channels ({', '.join(ts.channels)}) hold no axle's "
+                     "two wheels (accel_z_fl with accel_z_fr, or accel_z_rl with accel_z_rr)")
+    if len(set(groups)) < 2:
+        notes.append("cross-validation could not be grouped (one log, one group): neighbouring segments sit on both "
+                     "sides of a split, so its accuracy is optimistic; label more logs, or add a group column")
     cv_labels, _ = label(proba, search.classes_, ts.threshold, novelty)
     from sklearn.metrics import confusion_matrix
 
@@ -73,9 +82,19 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
                 "segments_per_class": {c: int((y == c).sum()) for c in classes},
                 "speed_range_mps": [float(speeds.min()), float(speeds.max())],
                 "best_params": {k: float(v) for k, v in search.best_params_.items()},
-                "cv_folds": ts.folds, "novelty_quantile": ts.novelty_quantile, "cv": scores(y, cv_labels), "cv_per_class_correct": per_class,
+                "cv_folds": len(search.cv), "cv_grouping": _grouping(groups, per_log),
+                "coherence": settings.coherence, "speed_augment": list(ts.speed_augment) if copies else [],
+                "notes": notes, "novelty_quantile": ts.novelty_quantile, "cv": scores(y, cv_labels), "cv_per_class_correct": per_class,
                 "cv_confusion": {"rows": classes, "columns": cols, "counts": cm.tolist()},
                 "excluded_labels": list(ts.exclude)}
     probe = X[:: max(1, len(X) // 16)][:16]
     path = save_terrain_model(out_dir, replace(model), training, probe, probe_outputs(gated, probe))
     return {"model": str(path), "band_cpm": [settings.band_lo, settings.band_hi], **training}
+
+
+def _grouping(groups: np.ndarray, per_log: list[dict]) -> str:
+    """What the cross-validation held out together."""
+    n = len(set(groups))
+    if n < 2:
+        return "segments (ungrouped)"
+    return f"{n} logs" if set(groups) <= {r["file"] for r in per_log} else f"{n} groups (labels.csv group column)"

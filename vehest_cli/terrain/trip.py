@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, MissingChannelError
-from .features import FeatureSettings, trip_segments
+from .features import FeatureSettings, axle_pairs, trip_segments
 from .impulses import Impulse, detect, events, remove
 from .quarter_car import QuarterCar, road_profile
 from .spatial import SpatialProfile, spatial_profiles
@@ -57,7 +57,8 @@ def analyse(cols: dict, fs_hz: float, qc: QuarterCar, fs: FeatureSettings, imp: 
     """Profile, impulses and segment features of one trip.  With several wheel channels the
     wheels share one distance axis: impulses are cut where any wheel has one, and each
     segment's features are the mean over the wheels (left and right tracks are independent
-    realisations of the same terrain, so the mean halves the spectral estimate's variance)."""
+    realisations of the same terrain, so the mean halves the spectral estimate's variance),
+    plus, when ``fs.coherence``, the left-right coherence of each axle (``features``)."""
     chans = [channel] if isinstance(channel, str) else list(channel)
     missing = [c for c in (*chans, "speed") if c not in cols]
     if missing:
@@ -89,6 +90,5 @@ def analyse(cols: dict, fs_hz: float, qc: QuarterCar, fs: FeatureSettings, imp: 
                  if e.peak_to_peak_m >= imp.min_event_m]
         cut = [remove(z, mask) for z in zs]
         zs, index = [c[0] for c in cut], cut[0][1]
-    per_wheel = _map(lambda z: trip_segments(prof, fs, z, index), zs)
-    X = np.mean([pw[0] for pw in per_wheel], axis=0) if len(per_wheel) > 1 else per_wheel[0][0]
-    return TripTerrain(prof, found, X, per_wheel[0][1])
+    X, info = trip_segments(prof, fs, index=index, zs=zs, pairs=axle_pairs(chans))
+    return TripTerrain(prof, found, X, info)

@@ -1,0 +1,136 @@
+"""Left-right coherence features, speed augmentation and grouped cross-validation (issue 17):
+the coherence against tracks whose answer is known (one track twice, a mirrored track,
+independent tracks), the simulator's joints against its cracks, the augmentation against the
+features recomputed at the faster speed, and folds that hold whole groups out."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from vehest_cli.terrain.features import (FeatureSettings, axle_pairs, bins_for, coherence_bands, coherence_batch,
+                                         mask_unresolved, STAT_NAMES)
+
+from .conftest import DEFAULT_CONFIG, REPO
+
+S = FeatureSettings(segment_m=8.0, band_lo=0.25, band_hi=5.3, coherence=True)  # 175 Hz up to 33 m/s
+
+
+def _tracks(n_seg: int, rng, samples: int = 400) -> np.ndarray:
+    return np.cumsum(rng.standard_normal((n_seg, samples)), axis=1) * 1e-3  # a rough, red road
+
+
+def test_one_track_twice_is_coherent_a_mirrored_one_anti_and_independent_tracks_are_not():
+    rng = np.random.default_rng(1)
+    Z = _tracks(200, rng)
+    v = np.full(200, 5.0)  # slow enough to resolve every band
+    assert np.allclose(coherence_batch(Z, Z, v, S), 1.0)
+    assert np.allclose(coherence_batch(Z, -Z, v, S), -1.0)
+    indep = coherence_batch(Z, _tracks(200, rng), v, S)
+    # each band's estimate from a few periodogram lines scatters about 0; the mean is 0
+    assert np.all(np.abs(indep.mean(axis=0)) < 0.1) and np.all(np.abs(indep) <= 1.0 + 1e-12)
+
+
+def test_a_band_the_speed_does_not_resolve_reads_zero_and_augmentation_equals_driving_faster():
+    rng = np.random.default_rng(2)
+    Z = _tracks(50, rng)
+    v = rng.uniform(3.0, 30.0, 50)
+    C = coherence_batch(Z, Z, v, S)
+    tops = np.array([hi for _lo, hi in coherence_bands(S)])
+    resolved = S.usable_hz / v[:, None] >= tops[None, :]
+    assert np.array_equal(C != 0, resolved) and (~resolved).any() and resolved.any()
+    first = bins_for(S) + len(STAT_NAMES)
+    X = np.column_stack([rng.standard_normal((50, first)), C])
+    for factor in (1.5, 2.5):
+        Xm = mask_unresolved(X, v, S, factor)
+        assert np.array_equal(Xm[:, :first], X[:, :first])  # only the coherence columns change
+        assert np.allclose(Xm[:, first:], coherence_batch(Z, Z, v * factor, S))
+
+
+def test_the_simulators_brick_joints_are_coherent_and_its_asphalt_cracks_are_not():
+    """The physical claim the features rest on, on roads the simulator draws: joints run across
+    the lane, cracks and random roughness do not."""
+    from vehest_cli.sim.road import family_spec, terrain_profile
+    from vehest_cli.terrain.features import segment_bounds
+
+    rng = np.random.default_rng(3)
+    out = {}
+    for terrain in ("brick", "rough_asphalt"):
+        rows = []
+        for _ in range(6):
+            left, right = terrain_profile(terrain, 80.0, 0.02, rng, family_spec(terrain, rng))
+            for a, b in segment_bounds(left.size, S):
+                rows.append((left[a:b], right[a:b]))
+        L, R = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+        out[terrain] = coherence_batch(L, R, np.full(len(rows), 5.0), S).mean(axis=0)
+    above = [k for k, (lo, _hi) in enumerate(coherence_bands(S)) if lo >= S.band_hi]
+    assert above and np.all(out["brick"][above] > 0.3) and np.all(np.abs(out["rough_asphalt"][above]) < 0.15)
+
+
+def test_axle_pairs_are_found_by_the_wheel_suffix():
+    assert axle_pairs(["accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr"]) == [(0, 1), (2, 3)]
+    assert axle_pairs(["accel_z_rr", "accel_z_fl", "accel_z_rl"]) == [(2, 0)]
+    assert axle_pairs(["accel_z_fl"]) == []
+
+
+def test_folds_hold_whole_groups_out_and_never_score_augmented_copies():
+    from vehest_cli.terrain.classifier import _augmented_splits, _splitter
+
+    y = np.array(["a", "b"] * 30)
+    groups = np.repeat(["v1", "v2", "v3"], 20)
+    cv, g = _splitter(y, groups, 5)
+    splits = list(cv.split(np.zeros((60, 1)), y, g))
+    assert len(splits) == 3  # min(folds, groups): three vehicles, three folds
+    for tr, te in splits:
+        assert len(set(groups[te])) == 1 and not set(groups[tr]) & set(groups[te])
+    for tr, te in _augmented_splits(splits, 60, 2):
+        assert te.max() < 60  # only originals are scored
+        assert not set(tr % 60) & set(te)  # no copy of a scored row is trained on
+        assert len(tr) == 3 * len(set(tr % 60))
+
+
+def test_a_group_column_groups_training_and_a_log_in_two_groups_is_refused(tmp_path):
+    from vehest_cli.errors import ConfigError
+    from vehest_cli.terrain.labels import group_of, read_labels
+
+    for f in ("a.blf", "b.blf"):
+        (tmp_path / f).write_bytes(b"x")
+    (tmp_path / "labels.csv").write_text("file,t_start,t_end,label,group\na.blf,0,10,gravel,van\n"
+                                         "b.blf,0,5,brick,\n")
+    rows = read_labels(tmp_path)
+    assert group_of("a.blf", rows["a.blf"]) == "van" and group_of("b.blf", rows["b.blf"]) == "b.blf"
+    (tmp_path / "labels.csv").write_text("file,t_start,t_end,label,group\na.blf,0,10,gravel,van\n"
+                                         "a.blf,10,20,brick,truck\n")
+    with pytest.raises(ConfigError, match="lines 2, 3: a.blf has more than one group"):
+        read_labels(tmp_path)
+
+
+def test_training_by_group_on_one_wheel_says_so_and_a_model_without_coherence_still_loads(tmp_path):
+    """One wheel: no axle, so no coherence (said, not silent); two groups of two logs each:
+    two folds, each holding a group out.  Its model.json without the coherence key (as models
+    before it was added are) loads and classifies."""
+    from vehest_cli.config import load_config
+    from vehest_cli.terrain.model import load_terrain_model
+    from vehest_cli.terrain.training import TrainSettings, train_terrain
+
+    src = REPO / "sample_logs" / "terrain"
+    folder = tmp_path / "labelled"
+    folder.mkdir()
+    for f in src.glob("*.blf"):
+        shutil.copy(f, folder / f.name)
+    lines = (src / "labels.csv").read_text().splitlines()
+    grouped = [lines[0] + ",group"] + [ln + ("," + ("early" if ln.split(",")[0] in ("terrain_00.blf", "terrain_01.blf")
+                                                      else "late")) for ln in lines[1:]]
+    (folder / "labels.csv").write_text("\n".join(grouped) + "\n")
+    report = train_terrain(folder, load_config(DEFAULT_CONFIG), tmp_path / "m",
+                           TrainSettings(channels=["accel_z_fl"], exclude=["grass"]))
+    assert report["cv_folds"] == 2 and report["cv_grouping"] == "2 groups (labels.csv group column)"
+    assert not report["coherence"] and any("no left-right coherence" in n for n in report["notes"])
+    meta = json.loads((tmp_path / "m" / "model.json").read_text())
+    del meta["features"]["coherence"]
+    (tmp_path / "m" / "model.json").write_text(json.dumps(meta))
+    model = load_terrain_model(tmp_path / "m")
+    assert model.features.coherence is False and model.classifier.n_features == model.features.n_features
