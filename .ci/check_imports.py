@@ -33,7 +33,7 @@ LAYERS = {
     "steps": 3,
     "pipeline": 4,
     "report": 5, "jobs": 5, "estimate": 5, "batch": 5, "api": 5,
-    "cli": 6, "__init__": 0, "__main__": 6,
+    "cli": 6, "console": 6, "__init__": 0, "__main__": 6,
 }
 
 

@@ -55,3 +55,13 @@ def test_missing_config_file():
 def test_unit_conversions(unit, value, si):
     factor, offset = unit_conversion(unit)
     assert value * factor + offset == pytest.approx(si)
+
+
+def test_a_misnamed_channel_is_pointed_at_the_channel_meant():
+    from vehest_cli.channels import canonical, suggestions
+
+    assert suggestions("vehicle_speed")[0] == "speed"  # not engine_speed, which is closer in spelling
+    assert suggestions("wheel_speed")[0].startswith("wheel_speed_")
+    assert suggestions("yaw")[0] == "yaw_rate"
+    with pytest.raises(KeyError, match="did you mean speed"):
+        canonical("vehicle_speed")

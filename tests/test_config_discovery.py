@@ -58,7 +58,7 @@ def test_estimate_an_mcap_with_no_other_argument_says_its_config_and_records_it(
     with pytest.raises(SystemExit) as exc:
         main(["estimate", str(REPO / "sample_logs" / "demo_drive.mcap")])
     out = capsys.readouterr()
-    assert exc.value.code == 0 and "total (fused)" in out.out
+    assert exc.value.code == 0 and "fused" in out.out and "total mass" in out.out
     assert f"config: {BUILTIN} (the built-in default)" in out.err
     summ = json.loads((tmp_path / "out" / "demo_drive" / "summary.json").read_text())
     assert summ["config"] == {"path": str(BUILTIN), "found_by": "the built-in default"}

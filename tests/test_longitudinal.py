@@ -355,3 +355,44 @@ def test_calibrate_then_estimate_with_the_model(tmp_path, capsys):
         lo, hi = e["interval_95_kg"]
         assert lo < e["value_kg"] < hi
         assert e["value_kg"] == pytest.approx(truth["masses"]["total_kg"], rel=0.08)
+
+
+def test_a_calibration_keeps_every_parameter_physical_and_says_which_the_bounds_held():
+    """Trips generated with a *negative* drag (air pushing the car, non-physical): the bounded
+    fit holds aero at 0 and reports the free fit's value (other parameters the misfit pushes to
+    a limit are reported too); every parameter is within its bounds; the torque gain stays
+    near the generating one; the reported physical values follow from theta."""
+    from vehest_cli.longitudinal.calibrate import BOUNDS
+    from vehest_cli.longitudinal.calibrate import fit_theta, physical_values
+
+    theta = np.array([0.012, 40.0, 1 / 0.31, -45.0, -0.2, +0.3, 0.0])
+    trips = _calibration_trips(np.random.default_rng(16), theta, [1300, 1450, 1600, 1700])
+    rep: dict = {}
+    got = fit_theta(trips, rep)
+    assert got[5] == pytest.approx(0.0, abs=1e-12) and rep["at_bounds"]["aero"] == pytest.approx(0.3, rel=0.1)
+    for name, v in zip(THETA[:6], got):
+        lo, hi = BOUNDS[name]
+        assert lo <= v <= hi, name
+    phys = physical_values(dict(zip(THETA, got)))
+    assert phys["effective_wheel_radius_m"] == pytest.approx(0.31, rel=0.1)
+    assert phys["rotating_mass_kg"] == pytest.approx(-got[3]) and phys["cda_m2"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_torque_that_does_not_push_the_vehicle_is_refused():
+    from vehest_cli.longitudinal.calibrate import NonPhysicalFit, fit_theta
+
+    theta = np.array([0.012, 40.0, 1 / 0.31, -45.0, -0.2, -0.4, 0.0])
+    trips = _calibration_trips(np.random.default_rng(17), theta, [1300, 1450, 1600])
+    for tr in trips:
+        tr.z[:, 3] *= -1  # the torque channel mapped with the wrong sign
+    with pytest.raises(NonPhysicalFit, match="sign, unit and mapping"):
+        fit_theta(trips)
+
+
+def test_trips_of_the_same_name_from_different_folders_are_told_apart():
+    from pathlib import Path
+
+    from vehest_cli.jobs.calibrate import unique_names
+
+    paths = [Path("fleet/mon/commute.blf"), Path("fleet/tue/commute.blf"), Path("fleet/tue/school.blf")]
+    assert unique_names(paths) == ["mon/commute.blf", "tue/commute.blf", "school.blf"]

@@ -64,12 +64,30 @@ _CHANNELS = [
 CANONICAL: dict[str, Channel] = {c.name: c for c in _CHANNELS}
 
 
+ALIASES = {"velocity": "speed", "v": "speed", "ax": "accel_x", "long_accel": "accel_x", "yaw": "yaw_rate",
+           "torque": "wheel_torque", "rpm": "engine_speed", "alt": "altitude", "elevation": "altitude"}
+
+
+def suggestions(name: str, n: int = 3) -> list[str]:
+    """Canonical channels a user may have meant by ``name``: an alias; a canonical name that is
+    one of its words (``vehicle_speed`` -> ``speed``, where spelling alone says
+    ``engine_speed``); then the closest spellings.  Names it begins come first
+    (``wheel_speed`` -> ``wheel_speed_fl``)."""
+    key = name.strip().lower().replace("-", "_").replace(" ", "_")
+    out = [c for c in CANONICAL if c.startswith(key + "_")]  # wheel_speed -> wheel_speed_fl ...
+    out += [ALIASES[key]] if key in ALIASES else []
+    words = key.split("_")
+    out += [c for c in CANONICAL if c in words]
+    out += difflib.get_close_matches(key, list(CANONICAL), n=n)
+    return list(dict.fromkeys(c for c in out if c != name))[:n]
+
+
 def canonical(name: str) -> Channel:
     """Return the canonical channel ``name`` or raise ``KeyError`` naming the closest ones."""
     try:
         return CANONICAL[name]
     except KeyError:
-        close = difflib.get_close_matches(name, list(CANONICAL), n=3)
+        close = suggestions(name)
         hint = f"; did you mean {', '.join(close)}?" if close else ""
         raise KeyError(f"unknown canonical channel '{name}'{hint}") from None
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,6 +23,7 @@ from pathlib import Path
 import click
 
 from . import __version__
+from .console import emit, is_tty, setup as setup_console
 from .errors import EXIT_OUTPUT, EXIT_TRIP_FAILED, EXIT_USAGE, WRITE_ERRNOS, ConfigError, VehestError, output_error
 from .terrain.settings import WHEELS, TrainSettings
 
@@ -35,18 +37,29 @@ class State:
 
 def _say_config(path, how: str) -> None:
     """One line on stderr naming the config a command found (nothing when ``-c`` gave it)."""
-    if not State.quiet and how != "-c" and path is not None:
-        click.echo(f"config: {path} ({how})", err=True)
+    if how != "-c" and path is not None:
+        emit("config", how if "own config" in how else f"{path} ({how})")
 
 
 def _load(config: str | None, pipeline: bool = True, near=None):
-    """The config for a command (``jobs/configs.py``: ``-c``, ``$VEHEST_CONFIG``, the nearest
+    """The config for a command (``jobs/configs.py``: ``-c``, ``$VEHEST_CONFIG``, a parquet trip
+    table's own (the config it was ingested with, kept in its metadata), the nearest
     ``vehest.yaml`` to the log, ``./vehest.yaml``, the built-in default), its pipeline parsed
     when the command runs one; one line on stderr says which.  Imported here, not at the top:
     pydantic and the pipeline's imports (scipy, filterpy, the step models) cost 0.1 s and 0.3 s
     that ``vehest --help`` and ``vehest info`` / ``ingest`` (``pipeline=False``) do not need."""
     from .jobs.configs import find
 
+    if pipeline and not config and not os.environ.get("VEHEST_CONFIG") and isinstance(near, Path) \
+            and near.suffix == ".parquet" and near.is_file():
+        from .jobs.configs import table_config
+
+        found = table_config(near)  # a trip table keeps the config it was ingested with
+        if found:
+            cfg, how = found
+            _say_config(near, how)
+            cfg._found_by = how
+            return cfg
     path, how = find(config, near if not isinstance(near, str) or "://" not in near else None, builtin=pipeline)
     _say_config(path, how)
     if not pipeline:
@@ -84,7 +97,7 @@ def _name(log) -> str:
 @contextmanager
 def _progress(label: str, enabled: bool):
     """A byte-based progress bar on stderr; silent when not a TTY or with --quiet."""
-    if not enabled or State.quiet or not sys.stderr.isatty():
+    if not enabled or State.quiet or not is_tty():
         yield None
         return
     from rich.console import Console
@@ -104,7 +117,7 @@ def _progress(label: str, enabled: bool):
 @contextmanager
 def _status():
     """A spinner with a line of status on stderr (TTY only, not with --quiet)."""
-    if State.quiet or not sys.stderr.isatty():
+    if State.quiet or not is_tty():
         yield None
         return
     from rich.console import Console
@@ -114,21 +127,21 @@ def _status():
 
 
 def _warn(warnings: list[str]) -> None:
-    if State.quiet:
-        return
     for w in warnings:
-        click.echo(f"warning: {w}", err=True)
+        emit("warning", w)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="vehest")
 @click.option("--debug", is_flag=True, help="Show tracebacks and debug logging.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bars or warnings on stderr.")
-def cli(debug: bool, quiet: bool) -> None:
-    """vehest: vehicle logs (BLF, ASC, MCAP) to trip tables, mass estimates and terrain maps."""
+@click.option("--log-json", is_flag=True, help="Warnings and errors on stderr as one JSON object per line (for cron).")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool, quiet: bool, log_json: bool) -> None:
+    """vehest: vehicle logs (BLF, ASC, MCAP, MF4, candump, TRC) to trip tables, mass estimates
+    and terrain maps."""
     State.debug, State.quiet = debug, quiet
-    logging.basicConfig(level=logging.DEBUG if debug else (logging.ERROR if quiet else logging.WARNING),
-                        format="%(levelname)s %(name)s: %(message)s")
+    setup_console(debug, quiet, log_json, ctx.invoked_subcommand)
 
 
 J1939_OPTION = click.option(
@@ -244,32 +257,46 @@ def estimate(log_file, config: str | None, dbc: tuple[Path, ...], out_dir: Path 
     _print_estimates(summ, files)
 
 
+def _interval(value, std) -> str:
+    return "-" if value is None or std is None else f"{value - 1.96 * std:.0f}-{value + 1.96 * std:.0f}"
+
+
 def _print_estimates(summ: dict, files: list[Path]) -> None:
+    """The estimates as a table that fits 80 columns: the numbers never wrap (only the flags
+    do), the quantity shortened to what the mass is of."""
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
-    con = Console(width=None if sys.stdout.isatty() else 120)
+    con = Console(width=None if sys.stdout.isatty() else 100)
     tr = summ["trip"]
     dist = f", {tr['distance_m'] / 1000:.1f} km" if tr.get("distance_m") else ""
-    con.print(f"[bold]{tr['source']}[/bold]  {tr['duration_s']:.0f} s{dist}")
-    table = Table("estimator", "quantity", "value kg", "95 % interval kg", "converged", "t 5 % s", "flags")
+    con.print(f"[bold]{tr['source']}[/bold]  {tr['duration_s']:.0f} s{dist}", soft_wrap=True)
+    table = Table(box=box.SIMPLE_HEAD, pad_edge=False, show_edge=False)
+    for name, kw in (("estimator", {}), ("of", {}), ("kg", {"justify": "right"}),
+                     ("95 % kg", {"justify": "right"}), ("conv.", {}), ("t 5 % s", {"justify": "right"}),
+                     ("flags", {"overflow": "fold", "ratio": 1})):
+        table.add_column(name, no_wrap=name != "flags", **kw)
+    of = {"sprung_mass": "sprung", "total_mass": "total"}
     for name, e in summ["estimates"].items():
         val = "-" if e["value_kg"] is None else f"{e['value_kg']:.0f}"
-        iv = "-" if e["std_kg"] is None else f"{e['value_kg'] - 1.96 * e['std_kg']:.0f}-{e['value_kg'] + 1.96 * e['std_kg']:.0f}"
         ttc = "-" if e["time_to_converge_s"] is None else f"{e['time_to_converge_s']:.0f}"
-        table.add_row(name, e["quantity"], val, iv, "yes" if e["converged"] else "no", ttc,
-                      "; ".join(e.get("flags", [])))
+        table.add_row(name, of.get(e["quantity"], e["quantity"]), val, _interval(e["value_kg"], e["std_kg"]),
+                      "yes" if e["converged"] else "no", ttc, ", ".join(e.get("flags", [])))
     m = summ["mass"]
     if m["total_kg"] is not None:
         lo, hi = m["interval_95_kg"]
-        table.add_row("[bold]total (fused)[/bold]", "total_mass", f"[bold]{m['total_kg']:.0f}[/bold]",
-                      f"{lo:.0f}-{hi:.0f}", "", "", "; ".join(m.get("flags", [])))
+        table.add_row("[bold]fused[/bold]", "total", f"[bold]{m['total_kg']:.0f}[/bold]", f"{lo:.0f}-{hi:.0f}", "",
+                      "", ", ".join(m.get("flags", [])))
     if table.row_count:
         con.print(table)
     else:
         con.print("no estimator ran on this trip (the warnings say why; summary.json keeps them)")
-    con.print(f"no total mass: {m['method'].removeprefix('none: ')}" if m["total_kg"] is None else
-              f"total mass {m['total_kg']:.0f} kg ({m['method']})")
+    if m["total_kg"] is None:
+        con.print(f"no total mass: {m['method'].removeprefix('none: ')}")
+    else:
+        lo, hi = m["interval_95_kg"]
+        con.print(f"total mass {m['total_kg']:.0f} kg, 95 % interval {lo:.0f}-{hi:.0f} kg ({m['method']})")
     r = summ.get("reported_weight")
     if r:
         diff = (f"; vehest's total differs by {r['difference_kg']:+.0f} kg ({r['difference_pct']:+.1f} %)"
@@ -279,7 +306,7 @@ def _print_estimates(summ: dict, files: list[Path]) -> None:
     if ter:
         con.print("terrain: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in ter["fractions"].items())
                   + f"; {ter['impulses']} impulses")
-    con.print("wrote " + ", ".join(str(p) for p in files))
+    con.print("wrote " + ", ".join(str(p) for p in files), soft_wrap=True)
 
 
 @cli.command()
@@ -327,7 +354,7 @@ def batch(inputs: tuple[str, ...], config: str | None, out_dir: Path, jobs: int,
                    + (f", {unsupported} not logs ({kinds})" if unsupported else "")
                    + f" in {rep.seconds:.1f} s; wrote {', '.join(rep.files[:2])}")
         for f in rep.failed:
-            click.echo(f"  failed: {f.get('vehicle') or '-'}/{f.get('trip')}: {f.get('error')}", err=True)
+            emit("failed", f"{f.get('vehicle') or '-'}/{f.get('trip')}: {f.get('error')}")
     if rep.failed:
         sys.exit(EXIT_TRIP_FAILED)
 
@@ -335,7 +362,7 @@ def batch(inputs: tuple[str, ...], config: str | None, out_dir: Path, jobs: int,
 @contextmanager
 def _batch_progress():
     """A progress bar with trips done, failed, skipped and throughput (TTY, not --quiet)."""
-    if State.quiet or not sys.stderr.isatty():
+    if State.quiet or not is_tty():
         yield None
         return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -424,8 +451,17 @@ def calibrate_longitudinal(trips: tuple[Path, ...], masses: Path, config: str | 
             k = meta[kind]
             click.echo(f"{kind:10s} leave-one-trip-out rms error {k['cv_rms_error_kg']:.1f} kg, "
                        f"model std {100 * k['model_rel_sd']:.1f} %")
-    th = meta["calibrated"]["theta"]
-    click.echo("parameters: " + ", ".join(f"{n} {v:.4g}" for n, v in th.items()))
+    for c in meta["calibrated"]["cv"]:
+        click.echo(f"  held out {c['trip']}: {c['mass_kg']:.0f} kg, estimated {c['estimate_kg']:.0f} kg "
+                   f"({c['error_kg']:+.0f} kg)")
+    units = {"rolling_resistance": "", "constant_force_n": " N", "effective_wheel_radius_m": " m",
+             "rotating_mass_kg": " kg", "cda_m2": " m^2", "engine_inertia_kgm2": " kg m^2"}
+    phys = meta["calibrated"]["physical"]
+    click.echo("fitted: " + ", ".join(f"{(n.rsplit('_', 1)[0] if units[n].strip() else n).replace('_', ' ')} {v:.4g}{units[n]}"
+                                      for n, v in phys.items() if v is not None))
+    for name, free in meta["calibrated"].get("at_bounds", {}).items():
+        emit("warning", f"{name} was held at its physical limit (the unconstrained fit gave {free:.4g}): these trips "
+                        "do not separate it from the other forces; add trips at other speeds and loads")
     click.echo(f"wrote {meta['model']}")
 
 
@@ -436,7 +472,7 @@ _TS = TrainSettings()  # train-terrain's defaults live in terrain/settings.py
 @click.argument("folder", type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("-c", "--config", type=click.Path(dir_okay=False), help="YAML config (vehicle quarter car, channels).")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Model folder to write (model.json, model.pkl).")
+              help="Model folder to write (model.json, model.npz).")
 @click.option("--channel", "channels", multiple=True, help="Wheel-carrier accelerometer channel (repeatable: "
               "features averaged over the wheels; default: all four accel_z_fl/fr/rl/rr).")
 @click.option("--rate", "rate_hz", type=float, default=_TS.rate_hz, show_default=True,
@@ -544,7 +580,10 @@ def simulate(scenario: Path, out_dir: Path, seed: int | None, formats: str | Non
         bad = [f for f in fmts if f not in ("blf", "asc", "mcap")]
         if bad:
             raise click.UsageError(f"--format: unknown {', '.join(bad)} (use blf, asc, mcap)")
-    written = run_scenario(scenario, out_dir, seed=seed, formats=fmts)
+    with _status() as status:
+        if status is not None:
+            status(f"simulating {scenario.name} (the full-car model at its physics rate)")
+        written = run_scenario(scenario, out_dir, seed=seed, formats=fmts)
     if as_json:
         click.echo(json.dumps([str(p) for p in written], indent=2))
     else:
@@ -566,7 +605,11 @@ def simulate_truck(out_dir: Path, seed: int, minutes: float | None, gross_kg: fl
     """Simulate a heavy truck's trip on its J1939 bus (estimate it with -c configs/j1939-truck.yaml)."""
     from .sim.j1939_bus import write_truck_trip
 
-    for p in write_truck_trip(out_dir, seed, minutes, gross_kg, payload_change, imu):
+    with _status() as status:
+        if status is not None:
+            status(f"simulating the truck's trip (seed {seed})")
+        written = write_truck_trip(out_dir, seed, minutes, gross_kg, payload_change, imu)
+    for p in written:
         click.echo(str(p))
 
 
@@ -601,37 +644,46 @@ def _print_info(out: dict) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the click group, turning errors into messages and exit codes."""
-    debug = "--debug" in (argv if argv is not None else sys.argv[1:])
+    args = argv if argv is not None else sys.argv[1:]
+    debug = "--debug" in args
+    from .console import Style
+
+    Style.json = "--log-json" in args  # before click parses: a usage error is JSON too
     try:
         cli.main(args=argv, prog_name="vehest", standalone_mode=False)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.ClickException as exc:
-        exc.show()
+        if Style.json:
+            emit("error", exc.format_message(), exit_code=EXIT_USAGE)
+        else:
+            exc.show()
         sys.exit(EXIT_USAGE)
     except click.exceptions.Abort:
-        click.echo("aborted", err=True)
+        emit("error", "aborted", exit_code=EXIT_TRIP_FAILED)
         sys.exit(EXIT_TRIP_FAILED)
     except VehestError as exc:
         if debug:
             raise
-        click.echo(f"error: {exc}", err=True)
+        emit("error", exc, exit_code=exc.exit_code)
         sys.exit(exc.exit_code)
     except KeyboardInterrupt:
-        click.echo("interrupted", err=True)
+        emit("error", "interrupted", exit_code=130)
         sys.exit(130)
     except OSError as exc:
         if debug or exc.errno not in WRITE_ERRNOS:
             if debug:
                 raise
-            click.echo(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", err=True)
+            emit("internal error", f"{type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+                 exit_code=EXIT_TRIP_FAILED)
             sys.exit(EXIT_TRIP_FAILED)
-        click.echo(f"error: {output_error(exc.filename or 'an output', exc)}", err=True)
+        emit("error", output_error(exc.filename or "an output", exc), exit_code=EXIT_OUTPUT)
         sys.exit(EXIT_OUTPUT)
     except Exception as exc:  # an internal error: short message unless --debug
         if debug:
             raise
-        click.echo(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", err=True)
+        emit("internal error", f"{type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+             exit_code=EXIT_TRIP_FAILED)
         sys.exit(EXIT_TRIP_FAILED)
     sys.exit(0)
 

@@ -135,6 +135,7 @@ def run_pipeline(trip, steps: list[PlannedStep], context: StepContext) -> Pipeli
     """Run ``steps`` over ``trip`` in order; ``context`` carries the vehicle, the reader and the
     estimates so far."""
     out = PipelineResult()
+    skipped: dict[str, list[str]] = {}  # reason -> the steps it skipped: one warning per reason
     for ps in steps:
         context.say(f"running: {ps.label}")
         try:
@@ -142,8 +143,7 @@ def run_pipeline(trip, steps: list[PlannedStep], context: StepContext) -> Pipeli
         except StepUnavailable as exc:
             if not ps.options.optional:
                 raise exc.error from None
-            why = str(exc).split("\n")[0]
-            out.warnings.append(f"{ps.label} skipped (optional): {why}")
+            skipped.setdefault(" ".join(str(exc).split()), []).append(ps.label)
             out.skipped.append(ps.label)
             continue
         out.ran.append(ps.label)
@@ -155,6 +155,7 @@ def run_pipeline(trip, steps: list[PlannedStep], context: StepContext) -> Pipeli
         if res.mass is not None:
             out.mass = res.mass
         out.warnings.extend(res.warnings)
+    out.warnings[:0] = [f"{', '.join(labels)} skipped (optional): {why}" for why, labels in skipped.items()]
     out.estimates = dict(context.estimates)
     return out
 

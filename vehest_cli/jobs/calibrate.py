@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ..errors import ConfigError, MissingChannelError
 from ..longitudinal.artifact import save_model
-from ..longitudinal.calibrate import calibrate, trip_for_calibration
+from ..longitudinal.calibrate import NonPhysicalFit, calibrate, physical_values, trip_for_calibration
 from ..longitudinal.selection import select
 from ..longitudinal.signals import derive, powertrain
 from ..pipeline import parse_pipeline
@@ -47,6 +47,20 @@ def _mass_for(path: Path, masses: dict[str, float]) -> float:
     raise ConfigError(f"--masses: no row for {path} (add `{path.name},<total mass kg>`)")
 
 
+def unique_names(paths: list[Path]) -> list[str]:
+    """Each trip's shortest trailing path that no other trip shares (``commute.blf``, or
+    ``monday/commute.blf`` beside ``tuesday/commute.blf``), for the cross-validation table."""
+    parts = [Path(p).parts for p in paths]
+    out = []
+    for i, pp in enumerate(parts):
+        for k in range(1, len(pp) + 1):
+            tail = pp[-k:]
+            if all(q[-k:] != tail for j, q in enumerate(parts) if j != i):
+                break
+        out.append("/".join(tail))
+    return out
+
+
 def longitudinal_step(cfg) -> LongitudinalOptions:
     """The config's longitudinal step options (its signal settings and rules), else the defaults."""
     if cfg.pipeline is not None:
@@ -66,6 +80,7 @@ def calibrate_logs(paths: list[Path], masses_csv: Path, cfg, out_dir: Path, hybr
     st = longitudinal_step(cfg)
     pt = powertrain(cfg.vehicle.params())
     trips, stats = [], []
+    names = unique_names(list(wanted))
     for i, (p, mass) in enumerate(wanted.items()):
         if status:
             status(f"reading {p.name} ({i + 1}/{len(wanted)})")
@@ -77,13 +92,20 @@ def calibrate_logs(paths: list[Path], masses_csv: Path, cfg, out_dir: Path, hybr
                                       "fits rolling resistance and the torque's gain, which needs a measured grade; "
                                       "calibrate on trips with an IMU or GNSS (the estimate itself works without)")
         sel = select(sig, st.rules())
-        trips.append(trip_for_calibration(p.name, mass, sig, sel))
+        trips.append(trip_for_calibration(names[i], mass, sig, sel))
         stats.append({"file": str(p), "sha256": trip.meta.get("sha256"), "total_mass_kg": mass,
                       "selected_s": sel.kept_s, "duration_s": float(cols["t"][-1] - cols["t"][0])})
     if status:
         status("calibrating (leave-one-trip-out cross-validation)")
     kw = {"memory_s": st.memory_s, "hac_lag_s": st.hac_lag_s, "report_s": st.report_s}
-    fit = calibrate(trips, hybrid, hidden, kw, progress)
+    try:
+        fit = calibrate(trips, hybrid, hidden, kw, progress)
+    except NonPhysicalFit as exc:
+        raise ConfigError(f"calibrate-longitudinal: no physical force model fits these {len(trips)} trips: {exc}") \
+            from None
+    for k in ("calibrated", "hybrid"):
+        if k in fit:
+            fit[k]["physical"] = physical_values(fit[k]["theta"], pt.air_density)
     network, probe = fit.pop("network"), fit.pop("probe_X")
     meta = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"), "vehicle": pt.fingerprint(),
             "settings": st.signal_settings(), "selection": st.selection.model_dump(),

@@ -64,3 +64,31 @@ def validate_pipeline(cfg: Config, source: str = "config") -> None:
         parse_pipeline(cfg)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
+
+
+def table_config(path: str | Path) -> tuple[Config, str] | None:
+    """The config a parquet trip table was ingested with (kept in its metadata), its relative
+    paths (the terrain model) resolved where that config file was; ``None`` when the table holds
+    none.  Its DBC list is dropped: the table is decoded already."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    from ..io.tripfile import META_KEY
+
+    try:
+        raw = (pq.read_schema(path).metadata or {}).get(META_KEY)
+        meta = json.loads(raw) if raw else {}
+    except Exception:  # not a readable table: the reader says so with its own message
+        return None
+    stored = meta.get("config")
+    if not isinstance(stored, dict):
+        return None
+    stored = dict(stored)
+    stored["sources"] = {**(stored.get("sources") or {}), "dbc": []}
+    where = meta.get("config_path")
+    source = f"{Path(path).name}'s own config" + (f" (ingested with {where})" if where else "")
+    cfg = config_from_dict(stored, source=source)
+    cfg.path = Path(where) if where else Path(path).resolve().with_name("(table config)")
+    validate_pipeline(cfg, source)
+    return cfg, source

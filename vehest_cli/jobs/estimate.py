@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,17 +44,26 @@ def _truth_beside(log: Path, warnings: list[str]) -> tuple[str | None, dict | No
     return None, None
 
 
-def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,
-                  source_name: str | None = None):
-    """Read the trip, run the pipeline, write the outputs: ``(summary, files)``.
-    ``path``: a local path, an fsspec URL or a binary file object; ``source_name``: what to
-    call the log in the outputs (default: the path or URL)."""
-    path = LogSource(path)
-    trip = load_trip(path, cfg, extra_dbc, progress)
-    if source_name:
-        trip.meta["source"] = source_name
-    res = run_config(trip, cfg, status=status,
-                     reader=lambda channels, rate_hz: read_channels(path, cfg, channels, rate_hz, extra_dbc))
+@dataclass
+class EstimateRun:
+    """What one trip's estimation produced, before anything is written: the summary.json dict,
+    the estimators' results, the terrain, the 1 Hz overview and the simulator's truth (if any)."""
+
+    summary: dict
+    results: dict
+    terrain: object = None
+    overview: dict | None = None
+    truth: dict | None = None
+
+    def write(self, out_dir: Path, decimation: int = 1) -> list[Path]:
+        """The command's output folder (summary.json last)."""
+        return write_outputs(out_dir, self.summary, self.results, decimation, self.terrain, self.overview, self.truth)
+
+
+def run_estimate(trip, cfg: Config, reader, local: Path | None = None, status=None) -> EstimateRun:
+    """The pipeline over a trip table and the summary of what it found (no I/O but ``reader``,
+    which reads channels again at another rate, and a truth file beside ``local``)."""
+    res = run_config(trip, cfg, status=status, reader=reader)
     warnings = list(trip.meta.get("warnings", [])) + res.warnings
     results = res.results
     if not results:
@@ -64,13 +74,27 @@ def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Pat
     summ["data_quality"] = data_quality(cols, trip.meta)
     summ["config"] = {"path": str(cfg.path) if getattr(cfg, "path", None) else None,
                       "found_by": getattr(cfg, "_found_by", None) or "given by the caller"}
-    truth_name, truth = _truth_beside(path.local, summ["warnings"]) if path.local is not None else (None, None)
+    truth_name, truth = _truth_beside(local, summ["warnings"]) if local is not None else (None, None)
     summ["trip"]["truth"] = truth_name
     over = overview(cols)
     for name, r in results.items():
         if "selected" in r.series:
             ts, keep = r.series["selected"]
             over[f"{name}_selected"] = np.interp(over["t"], ts, keep)
-    summ = rounded(summ)
-    files = write_outputs(out_dir, summ, results, cfg.outputs.trace_decimation, terrain, over, truth)
-    return summ, files
+    return EstimateRun(rounded(summ), results, terrain, over, truth)
+
+
+def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,
+                  source_name: str | None = None):
+    """Read the trip, run the pipeline, write the outputs: ``(summary, files)``.
+    ``path``: a local path, an fsspec URL or a binary file object; ``source_name``: what to
+    call the log in the outputs (default: the path or URL)."""
+    path = LogSource(path)
+    trip = load_trip(path, cfg, extra_dbc, progress)
+    if source_name:
+        trip.meta["source"] = source_name
+    run = run_estimate(trip, cfg, lambda channels, rate_hz: read_channels(path, cfg, channels, rate_hz, extra_dbc),
+                       path.local, status)
+    if status is not None:
+        status("writing the report and traces")
+    return run.summary, run.write(out_dir, cfg.outputs.trace_decimation)

@@ -5,8 +5,15 @@ Per selected sample of trip j (mass ``m_j``) the model is linear in ``theta``::
 
     m_j (x'' + g sin alpha) = th0 + th1 T_w + th2 x'' + th2g x'' R^2 + th3 x'^2 - th_rr m_j g cos alpha
 
-fitted by robust regression (scikit-learn's ``HuberRegressor`` on standardised columns: CAN
-glitches and unmodelled stretches get linear, not quadratic, weight).  The **hybrid** model
+fitted by robust regression (Huber loss: CAN glitches and unmodelled stretches get linear, not
+quadratic, weight) **within physical bounds** (``BOUNDS``: a rolling-resistance coefficient in
+[0, 0.05], an effective wheel radius ``1/th1`` of 0.1-5 m, rotating masses, engine inertia
+and ``rho CdA / 2`` that cannot be negative; scipy's ``least_squares`` with ``loss="huber"``
+and bounds).  A parameter the free fit put outside its bounds is reported
+(``at_bounds``: the data did not identify it, for instance trips too alike in speed to
+separate aerodynamic drag from rolling resistance); a torque gain at its bound is refused
+(``NonPhysicalFit``): the torque does not push the vehicle as a torque can, so its channel's
+sign, unit or mapping is wrong.  The **hybrid** model
 then trains a small ``MLPRegressor`` (the paper's 10-5-2 ReLU by default) on the residual
 ``m_j a - f_theta`` from CAN features without acceleration or grade
 (``force_model.HYBRID_FEATURES``), so it models gravity-independent forces only.
@@ -54,23 +61,62 @@ def _design(trips: list[CalibrationTrip], with_gear: bool):
     return np.vstack(rows), np.concatenate(target), np.concatenate(groups)
 
 
-def fit_theta(trips: list[CalibrationTrip]) -> np.ndarray:
-    """Robust fit of ``theta`` (THETA order; ``hybrid_gain`` 0)."""
-    from sklearn.linear_model import HuberRegressor
+# physical bounds of theta (THETA order, without hybrid_gain): lower, upper.  th2 = -rotating
+# mass, th2g = -engine inertia, th3 = -rho CdA / 2; th0 (a constant force) is free.
+BOUNDS = {"rolling_resistance": (0.0, 0.05), "constant_n": (-np.inf, np.inf), "per_wheel_torque": (0.2, 10.0),
+          "wheel_rotating_mass": (-np.inf, 0.0), "engine_inertia": (-50.0, 0.0), "aero": (-8.0, 0.0)}
+
+
+class NonPhysicalFit(ValueError):
+    """The calibration's best physical fit is not a vehicle's (its message says what to check)."""
+
+
+def fit_theta(trips: list[CalibrationTrip], report: dict | None = None) -> np.ndarray:
+    """Robust fit of ``theta`` (THETA order; ``hybrid_gain`` 0) within ``BOUNDS``.  ``report``
+    (a dict) receives ``at_bounds``: ``{name: the free fit's value}`` of each parameter the
+    bounds held."""
+    from scipy.optimize import least_squares
 
     with_gear = any(np.any(tr.z[tr.keep, 5] != 0) for tr in trips)
     X, y, _ = _design(trips, with_gear)
     ok = np.isfinite(X).all(axis=1) & np.isfinite(y)
     X, y = X[ok], y[ok]
-    sx = X.std(axis=0)
-    sx[sx == 0] = 1.0
-    sx[1] = 1.0  # the constant column: no scaling
-    sy = y.std() or 1.0
-    reg = HuberRegressor(fit_intercept=False, alpha=0.0, epsilon=1.35, max_iter=2000).fit(X / sx, y / sy)
-    coef = reg.coef_ * sy / sx
+    names = [n for n in THETA[:6] if with_gear or n != "engine_inertia"]
+    lo = np.array([BOUNDS[n][0] for n in names])
+    hi = np.array([BOUNDS[n][1] for n in names])
+    lo[names.index("wheel_rotating_mass")] = -0.5 * max(tr.mass_kg for tr in trips)  # half the vehicle at most
+    free = np.linalg.lstsq(X, y, rcond=None)[0]
+    r0 = y - X @ free
+    scale = 1.4826 * float(np.median(np.abs(r0 - np.median(r0)))) or float(np.std(r0)) or 1.0
+    with np.errstate(invalid="ignore"):  # infinite bounds: no margin needed
+        margin_lo = np.where(np.isfinite(lo), 1e-9 * (np.abs(lo) + 1), 0.0)
+        margin_hi = np.where(np.isfinite(hi), 1e-9 * (np.abs(hi) + 1), 0.0)
+    x0 = np.clip(np.where(np.isfinite(free), free, 0.0), lo + margin_lo, hi - margin_hi)
+    fit = least_squares(lambda th: X @ th - y, x0, jac=lambda th: X, bounds=(lo, hi), loss="huber",
+                        f_scale=1.35 * scale, x_scale="jac", method="trf", max_nfev=2000)
+    coef = fit.x
+    held = {n: float(free[i]) for i, n in enumerate(names) if fit.active_mask[i] != 0}
+    if "per_wheel_torque" in held:
+        raise NonPhysicalFit(
+            f"the fit wants a torque gain of {held['per_wheel_torque']:.3g} 1/m (an effective wheel radius of "
+            f"{1 / held['per_wheel_torque'] if held['per_wheel_torque'] else float('inf'):.3g} m): the wheel torque does "
+            "not push the vehicle as a torque does. Check wheel_torque's (or engine_torque's) sign, unit and "
+            "mapping, and the gear ratios")
+    if report is not None:
+        report["at_bounds"] = held
     if not with_gear:
         coef = np.insert(coef, 4, 0.0)
     return np.r_[coef, 0.0]
+
+
+def physical_values(theta: dict, air_density: float = 1.2) -> dict:
+    """The fitted theta as the quantities a datasheet gives (for the user, with units)."""
+    out = {"rolling_resistance": theta["rolling_resistance"], "constant_force_n": theta["constant_n"],
+           "effective_wheel_radius_m": 1.0 / theta["per_wheel_torque"] if theta["per_wheel_torque"] else None,
+           "rotating_mass_kg": -theta["wheel_rotating_mass"], "cda_m2": -2.0 * theta["aero"] / air_density}
+    if theta.get("engine_inertia"):
+        out["engine_inertia_kgm2"] = -theta["engine_inertia"]
+    return {k: (float(v) if v is not None else None) for k, v in out.items()}
 
 
 def residual_target(trips: list[CalibrationTrip], theta: np.ndarray):
@@ -124,7 +170,8 @@ def calibrate(trips: list[CalibrationTrip], hybrid: bool = True, hidden: tuple[i
     kw = dict(estimator_kw or {})
     kw.setdefault("min_selected_s", 0.0)
     kw.setdefault("max_relative_std", 10.0)
-    theta = fit_theta(trips)
+    bounds_report: dict = {}
+    theta = fit_theta(trips, bounds_report)
     net, probe = None, None
     if hybrid:
         X, r = residual_target(trips, theta)
@@ -160,7 +207,8 @@ def calibrate(trips: list[CalibrationTrip], hybrid: bool = True, hidden: tuple[i
         ratios = [r for r in ratios if r is not None and np.isfinite(r)]
         out[k] = {"theta": {n: float(v) for n, v in zip(THETA, th)}, "model_rel_sd": float(np.sqrt(mse)),
                   "cv": cv[k], "cv_rms_error_kg": float(np.sqrt(np.nanmean([c["error_kg"] ** 2 for c in cv[k]]))),
-                  "residual_ratio": float(np.median(ratios)) if ratios else None}
+                  "residual_ratio": float(np.median(ratios)) if ratios else None,
+                  "at_bounds": bounds_report["at_bounds"]}
     if hybrid:
         mlp = net.regressor_[-1]
         out["hybrid"].update({"features": list(_features()), "hidden_layers": list(hidden),
@@ -178,4 +226,5 @@ def trip_for_calibration(name: str, mass: float, sig, sel) -> CalibrationTrip:
     return CalibrationTrip(name, float(mass), components(sig), hybrid_features(sig), sel.keep, sig.t, sig.fs_hz)
 
 
-__all__ = ["CalibrationTrip", "calibrate", "fit_theta", "trip_for_calibration", "COMPONENTS"]
+__all__ = ["BOUNDS", "CalibrationTrip", "NonPhysicalFit", "calibrate", "fit_theta", "physical_values",
+           "trip_for_calibration", "COMPONENTS"]

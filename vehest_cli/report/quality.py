@@ -10,8 +10,13 @@ import numpy as np
 from ..dsp.runs import true_runs
 
 
-def saturated_fraction(x: np.ndarray, min_run: int = 5) -> float:
-    """Share of samples equal to the column's max or min in runs of at least ``min_run``."""
+def saturated_fraction(x: np.ndarray, min_run: int = 5, grid_per_source: float = 1.0, min_runs: int = 3) -> float:
+    """Share of samples equal to the column's max or min in runs of at least ``min_run``
+    *source* samples (a grid sample stands for ``1 / grid_per_source`` of them: a 10 Hz signal
+    on a 100 Hz grid repeats each value ten times), counted only when the extreme is held in at
+    least ``min_runs`` separate runs: a clipped sensor or a full-scale signal meets its limit
+    again and again, while a trip's one highest peak, held a few samples by a quantised signal,
+    is not full scale (a false positive on a real RAV4's yaw_rate)."""
     x = np.asarray(x, float)
     ok = np.isfinite(x)
     if ok.sum() < 10:
@@ -19,12 +24,15 @@ def saturated_fraction(x: np.ndarray, min_run: int = 5) -> float:
     hi, lo = np.nanmax(x), np.nanmin(x)
     if hi == lo:
         return 0.0
+    need = min_run * max(grid_per_source, 1.0)
     total = 0
     for v in (hi, lo):
         at = ok & (x == v)
         r = true_runs(at)
         runs = r[:, 1] - r[:, 0]
-        total += int(runs[runs >= min_run].sum())
+        long = runs[runs >= need]
+        if long.size >= min_runs:
+            total += int(long.sum())
     return float(total / ok.sum())
 
 
@@ -35,7 +43,10 @@ def data_quality(cols: dict, meta: dict) -> dict:
             continue
         # saturation only where a flat top is implausible (accelerometers, rates): a speed held at
         # the trip's maximum or a pedal switch is not a clipped sensor
-        sat = saturated_fraction(cols[name]) if name.startswith("accel_") or name.endswith("_rate") else None
+        grid = meta.get("rate_hz") or 0.0
+        per = grid / st["rate_hz"] if grid and st.get("rate_hz") else 1.0
+        sat = saturated_fraction(cols[name], grid_per_source=per) \
+            if name.startswith("accel_") or name.endswith("_rate") else None
         chans[name] = {"rate_hz": st.get("rate_hz"), "samples": st.get("samples"), "gaps": st.get("gaps"),
                        "longest_gap_s": st.get("longest_gap_s"), "out_of_order": st.get("sorted"),
                        "duplicates": st.get("duplicates"), "saturated_fraction": sat}

@@ -37,17 +37,22 @@ class TerrainStep(Step):
         return ("speed",)
 
     def run(self, trip, st: TerrainOptions, context) -> StepResult:
-        context.say("classifying terrain")
         try:
-            res = classify_with(lambda ch, rate: context.read(ch, rate), Path(st.model), context.vehicle, st)
+            model = load_for_vehicle(Path(st.model), context.vehicle)
+            lacking = [c for c in (*(st.channels or model.channels), "speed") if c not in trip.columns]
+            if lacking:  # said before the log is read again (and before the status line claims it)
+                raise MissingChannelError(f"terrain: the trip has no {', '.join(lacking)} (the model reads "
+                                          f"{', '.join(st.channels or model.channels)} and speed)")
+            context.say("classifying terrain")
+            res = classify_with(lambda ch, rate: context.read(ch, rate), Path(st.model), context.vehicle, st, model)
         except (MissingChannelError, ArtifactError) as exc:
             raise StepUnavailable(exc) from None
         return StepResult(terrain=res, warnings=list(res.notes))
 
 
-def classify_with(read, model_path: Path, vehicle, st: TerrainOptions) -> TerrainResult:
-    """Load the model, read its channels with ``read(channels, rate_hz)``, classify."""
-    model = load_for_vehicle(model_path, vehicle)
+def classify_with(read, model_path: Path, vehicle, st: TerrainOptions, model=None) -> TerrainResult:
+    """Load the model (unless given), read its channels with ``read(channels, rate_hz)``, classify."""
+    model = model or load_for_vehicle(model_path, vehicle)
     if st.threshold is not None:
         model.threshold = st.threshold
     channels = st.channels or model.channels

@@ -1,0 +1,94 @@
+"""What the commands print (issue 18): the estimates table within 100 columns with whole
+intervals, one warning style, --log-json lines for cron, and a trip table estimated with the
+config it was ingested with."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+
+import pytest
+
+from .conftest import DEFAULT_CONFIG, REPO
+
+RIDE = REPO / "sample_logs" / "ride" / "mixed_ride.blf"
+
+
+def _main(capsys, *args):
+    from vehest_cli.cli import main
+
+    capsys.readouterr()
+    try:
+        main([str(a) for a in args])
+        code = 0
+    except SystemExit as exc:
+        code = exc.code or 0
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def ride_table(tmp_path_factory):
+    """The ride sample as a parquet trip table, ingested with the default config (from
+    another folder, so no vehest.yaml or built-in lookup can stand in for the table's own)."""
+    from vehest_cli.config import load_config
+    from vehest_cli.io.ingest import ingest_log
+    from vehest_cli.io.tripfile import write_trip
+
+    d = tmp_path_factory.mktemp("table")
+    write_trip(ingest_log(RIDE, load_config(DEFAULT_CONFIG), []), d / "ride.parquet")
+    return d / "ride.parquet"
+
+
+def test_the_estimates_table_fits_100_columns_and_never_cuts_an_interval(ride_table, tmp_path, capsys):
+    code, out, _ = _main(capsys, "-q", "estimate", RIDE, "-c", DEFAULT_CONFIG, "-o", tmp_path / "o")
+    assert code == 0
+    summ = json.loads((tmp_path / "o" / "summary.json").read_text())
+    lines = out.splitlines()
+    table = [ln for ln in lines if ln.split() and ln.split()[0] in summ["estimates"]]
+    assert len(table) == len(summ["estimates"])
+    for ln in lines[:-1]:  # the last line lists the files written, which wraps as the shell likes
+        assert len(ln) <= 100, ln
+    for ln in table:
+        name = ln.split()[0]
+        e = summ["estimates"][name]
+        if e["std_kg"] is not None:
+            lo, hi = e["value_kg"] - 1.96 * e["std_kg"], e["value_kg"] + 1.96 * e["std_kg"]
+            assert f"{lo:.0f}-{hi:.0f}" in ln, ln  # whole, on the estimator's own line
+    lo, hi = summ["mass"]["interval_95_kg"]
+    assert f"95 % interval {lo:.0f}-{hi:.0f} kg" in out
+
+
+def test_warnings_have_one_style_and_json_lines_for_cron(tmp_path, capsys):
+    log = tmp_path / "commute.blf"
+    shutil.copy(REPO / "sample_logs" / "commute" / "commute.blf", log)
+    code, _, err = _main(capsys, "estimate", log, "-c", DEFAULT_CONFIG, "-o", tmp_path / "o")
+    assert code == 0 and err.strip()
+    assert all(ln.startswith(("warning: ", "config: ")) for ln in err.splitlines()), err
+    # one warning per reason: the four sprung estimators lack the same channels
+    assert sum("skipped (optional)" in ln and "sprung-mass" in ln for ln in err.splitlines()) == 1
+    code, _, err = _main(capsys, "--log-json", "estimate", log, "-c", DEFAULT_CONFIG, "-o", tmp_path / "o2")
+    recs = [json.loads(ln) for ln in err.splitlines()]
+    assert code == 0 and recs and all(r["level"] == "warning" and r["command"] == "estimate" for r in recs)
+    code, _, err = _main(capsys, "--log-json", "estimate", tmp_path / "missing.blf", "-c", DEFAULT_CONFIG)
+    (rec,) = [json.loads(ln) for ln in err.splitlines()]
+    assert code == 3 and rec["level"] == "error" and rec["exit_code"] == 3 and "missing.blf" in rec["message"]
+
+
+def test_a_trip_table_is_estimated_with_the_config_it_was_ingested_with(ride_table, tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("VEHEST_CONFIG", raising=False)
+    monkeypatch.chdir(tmp_path)
+    code, _, err = _main(capsys, "estimate", ride_table, "-o", tmp_path / "o")
+    assert code == 0, err
+    assert "config: ride.parquet's own config (ingested with" in err and str(DEFAULT_CONFIG) in err
+    summ = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summ["config"]["found_by"].startswith("ride.parquet's own config")
+    # the default config's pipeline ran: its order-4 PC-ML key exists
+    assert "pc_ml_pitch" in summ["estimates"]
+
+
+def test_the_bad_input_messages_say_where_in_json_too(capsys):
+    code, _, err = _main(capsys, "--log-json", "estimate")
+    (rec,) = [json.loads(ln) for ln in err.splitlines()]
+    assert code == 2 and rec["level"] == "error" and re.search("LOG", rec["message"])
