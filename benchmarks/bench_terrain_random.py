@@ -185,7 +185,7 @@ def fit_predict(args):
     keep = y != UNTRAINED
     X, y, v, g = X[keep], y[keep], v[keep], g[keep]
     copies = [mask_unresolved(X, v, train[0]["settings"], f) for f in augment]
-    gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies)
+    gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies, threshold=0.65)
     cv_labels, _ = label(proba, search.classes_, 0.65, nov if novelty else None)
     Xt = test["X"][mask_test(test)]
     labels, _ = label(gated.predict_proba(Xt), gated.classes_, 0.65, gated.novelty(Xt) if novelty else None)

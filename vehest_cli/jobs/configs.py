@@ -66,10 +66,25 @@ def validate_pipeline(cfg: Config, source: str = "config") -> None:
         raise ConfigError(f"{source}: {exc}") from None
 
 
+def meta_config(meta: dict, name: str) -> tuple[Config, str] | None:
+    """The config a trip table was ingested with (``meta["config"]``, kept in its metadata),
+    its relative paths (the terrain model) resolved where that config file was; ``None`` when
+    the table holds none.  Its DBC list is dropped: the table is decoded already."""
+    stored = meta.get("config")
+    if not isinstance(stored, dict):
+        return None
+    stored = dict(stored)
+    stored["sources"] = {**(stored.get("sources") or {}), "dbc": []}
+    where = meta.get("config_path")
+    source = f"{name}'s own config" + (f" (ingested with {where})" if where else "")
+    cfg = config_from_dict(stored, source=source)
+    cfg.path = Path(where) if where else Path.cwd() / "(table config)"
+    validate_pipeline(cfg, source)
+    return cfg, source
+
+
 def table_config(path: str | Path) -> tuple[Config, str] | None:
-    """The config a parquet trip table was ingested with (kept in its metadata), its relative
-    paths (the terrain model) resolved where that config file was; ``None`` when the table holds
-    none.  Its DBC list is dropped: the table is decoded already."""
+    """``meta_config`` of a parquet trip table's metadata (read without its data)."""
     import json
 
     import pyarrow.parquet as pq
@@ -81,14 +96,7 @@ def table_config(path: str | Path) -> tuple[Config, str] | None:
         meta = json.loads(raw) if raw else {}
     except Exception:  # not a readable table: the reader says so with its own message
         return None
-    stored = meta.get("config")
-    if not isinstance(stored, dict):
-        return None
-    stored = dict(stored)
-    stored["sources"] = {**(stored.get("sources") or {}), "dbc": []}
-    where = meta.get("config_path")
-    source = f"{Path(path).name}'s own config" + (f" (ingested with {where})" if where else "")
-    cfg = config_from_dict(stored, source=source)
-    cfg.path = Path(where) if where else Path(path).resolve().with_name("(table config)")
-    validate_pipeline(cfg, source)
-    return cfg, source
+    found = meta_config(meta, Path(path).name)
+    if found and not meta.get("config_path"):
+        found[0].path = Path(path).resolve().with_name("(table config)")
+    return found

@@ -93,12 +93,14 @@ def _augmented_splits(splits, n: int, copies: int):
 
 def train(X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None, n_components: int = 10, folds: int = 5,
           grid: dict | None = None, progress=None, novelty_quantile: float | None = 0.999,
-          copies: list[np.ndarray] = ()):
+          copies: list[np.ndarray] = (), threshold: float = 0.65):
     """``(GatedClassifier on all data, GridSearchCV, cross-validated probabilities and novelty
     of the best settings)``.  ``copies``: augmented versions of ``X`` (row for row, e.g.
-    ``features.mask_unresolved``), trained on with their originals and never scored."""
+    ``features.mask_unresolved``), trained on with their originals and never scored.  The grid
+    search scores what the model will be judged by: the share of segments labelled correctly
+    with labels below ``threshold`` counted as unknown (plain accuracy preferred settings whose
+    probabilities were too flat to pass the threshold on new vehicles)."""
     from sklearn.base import clone
-    from sklearn.metrics import accuracy_score
     from sklearn.model_selection import GridSearchCV
 
     grid = grid or DEFAULT_GRID
@@ -111,11 +113,12 @@ def train(X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None, n_comp
     n_fits = folds * int(np.prod([len(v) for v in grid.values()])) + folds
     done = [0]
 
-    def scorer(est, Xs, ys):  # accuracy, ticking the progress bar once per fold fit
+    def scorer(est, Xs, ys):  # correct after the threshold, ticking the progress bar once per fold fit
         done[0] += 1
         if progress:
             progress(done[0], n_fits)
-        return accuracy_score(ys, est.predict(Xs))
+        labels, _ = label(est.predict_proba(Xs), est.classes_, threshold)
+        return float(np.mean(labels == np.asarray(ys, dtype=object)))
 
     search = GridSearchCV(make_pipeline(n_components, X.shape[1]), grid, cv=splits, scoring=scorer, refit=True,
                           n_jobs=1, error_score="raise")

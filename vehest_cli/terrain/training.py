@@ -61,7 +61,7 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
     X, y, groups, speeds, settings, qc, per_log = collect(folder, cfg, ts, progress_logs)
     copies = [mask_unresolved(X, speeds, settings, f) for f in ts.speed_augment] if settings.coherence else []
     gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
-                                          novelty_quantile=ts.novelty_quantile, copies=copies)
+                                          novelty_quantile=ts.novelty_quantile, copies=copies, threshold=ts.threshold)
     classes = [str(c) for c in search.classes_]
     notes = []
     if ts.coherence and not settings.coherence:
