@@ -4,6 +4,7 @@ the report in headless Chromium."""
 
 from __future__ import annotations
 
+import csv
 import json
 import shutil
 import subprocess
@@ -16,7 +17,7 @@ from vehest_cli.estimators.fusion import FusionSettings, fuse
 from .conftest import DEFAULT_CONFIG, REPO
 
 SCHEMA = json.loads((REPO / "vehest_cli" / "report" / "summary.schema.json").read_text())
-SECTIONS = ("overview", "mass", "estimators", "terrain", "longitudinal", "quality", "warnings")
+SECTIONS = ("overview", "mass", "why", "estimators", "terrain", "longitudinal", "quality", "warnings", "settings")
 
 
 def _est(v, s, q="sprung_mass"):
@@ -292,3 +293,58 @@ def test_a_wrong_shaped_summary_is_exit_3_naming_the_field(outputs, tmp_path, ca
     err = capsys.readouterr().err
     assert exc.value.code == 3 and "summary.json" in err and "Traceback" not in err
     assert (d / "report.html").read_bytes() == before
+
+
+# -- reading the page right (issue 18) ------------------------------------------------------------
+
+def _text(html_text: str) -> str:
+    import html as _h
+    import re
+
+    return _h.unescape(re.sub(r"<[^>]+>", " ", re.sub(r'src="data:[^"]*"', "", html_text)))
+
+
+def test_the_headline_says_its_interval_and_the_why_box_the_agreement(outputs, tmp_path):
+    from vehest_cli.report.html import render
+
+    d = outputs["ride/mixed_ride.blf"]
+    summ = json.loads((d / "summary.json").read_text())
+    text = _text((d / "report.html").read_text())
+    lo, hi = summ["mass"]["interval_95_kg"]
+    assert f"{summ['mass']['total_kg']:.0f} kg, 95 % interval {lo:.0f}-{hi:.0f} kg" in text
+    assert "95 % half-width, 1.96 standard deviations" in text and "std kg (1 sigma)" in text
+    pick = next(m["estimator"] for m in summ["mass"]["methods"] if m["method"] == "suspension")
+    assert f"{pick} speaks for the suspension" in text
+    assert f"vehest {summ['config']['vehest_version']}" in text and "steps that ran" in text
+    # two sprung estimators made to disagree beyond their intervals: the box says so, by name
+    o = tmp_path / "o"
+    shutil.copytree(d, o)
+    est = summ["estimates"]
+    est["rls"].update(value_kg=900.0, std_kg=5.0)
+    est["ekf"].update(std_kg=5.0)
+    (o / "summary.json").write_text(json.dumps(summ))
+    text = _text(render(o))
+    assert "they disagree beyond their intervals" in text and "rls and ekf" in text
+
+
+def test_the_terrain_is_compared_with_the_simulators_truth(outputs):
+    d = outputs["ride/mixed_ride.blf"]
+    truth = json.loads((REPO / "sample_logs" / "ride" / "truth.json").read_text())
+    copied = json.loads((d / "truth.json").read_text())
+    assert [s["label"] for s in copied["terrain_segments"]] == [s["label"] for s in truth["terrain_segments"]]
+    rows = list(csv.DictReader(open(d / "terrain.csv")))
+    # the agreement, recomputed here from terrain.csv and the simulator's own truth file
+    n = ok = 0
+    for r in rows:
+        x0, x1 = float(r["x_start_m"]), float(r["x_end_m"])
+        lab = next((s["label"] for s in truth["terrain_segments"] if s["x_start_m"] <= x0 and x1 <= s["x_end_m"]), None)
+        if lab is None or r["reason"] in ("gap", "speed"):
+            continue
+        n += 1
+        ok += r["label"] == lab
+    assert f"{100 * ok / n:.0f} % of {n} segments correct" in _text((d / "report.html").read_text())
+
+
+def test_the_selection_rules_are_named_in_words(outputs):
+    text = _text((outputs["commute/commute.blf"] / "report.html").read_text())
+    assert "selection rules" in text and "grade_unstable: grade changing too fast" in text

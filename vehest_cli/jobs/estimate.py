@@ -12,7 +12,7 @@ from ..io.ingest import ingest_log, read_channels
 from ..io.sources import LogSource, Source
 from ..io.tripfile import read_trip
 from ..pipeline import run_config
-from ..report.html import ReportInputError, read_truth_file
+from ..report.html import ReportInputError, read_truth_file, truth_terrain_file
 from ..report.outputs import rounded, summary, write_outputs
 from ..report.quality import data_quality, overview
 
@@ -29,18 +29,25 @@ def load_trip(path: Source, cfg: Config, extra_dbc: list[Path], progress=None):
     return ingest_log(src, cfg, extra_dbc, progress)
 
 
+def _truth_path(log: Path) -> Path | None:
+    for cand in (log.with_name(log.name.split(".")[0] + ".truth.json"), log.parent / "truth.json"):
+        if cand.is_file():
+            return cand
+    return None
+
+
 def _truth_beside(log: Path, warnings: list[str]) -> tuple[str | None, dict | None]:
     """A simulator's truth file next to the log, by name (``<name>.truth.json``, else
     ``truth.json``): its file name and masses; ``(None, None)`` when there is none or it is
     unreadable (a warning).  Copied into the output folder for the report, which reads
     nothing outside it."""
-    for cand in (log.with_name(log.name.split(".")[0] + ".truth.json"), log.parent / "truth.json"):
-        if cand.is_file():
-            try:
-                return cand.name, read_truth_file(cand)
-            except ReportInputError as exc:
-                warnings.append(f"truth file not used: {exc}")
-                return None, None
+    cand = _truth_path(log)
+    if cand is not None:
+        try:
+            return cand.name, read_truth_file(cand)
+        except ReportInputError as exc:
+            warnings.append(f"truth file not used: {exc}")
+            return None, None
     return None, None
 
 
@@ -54,10 +61,12 @@ class EstimateRun:
     terrain: object = None
     overview: dict | None = None
     truth: dict | None = None
+    truth_terrain: list[dict] | None = None
 
     def write(self, out_dir: Path, decimation: int = 1) -> list[Path]:
         """The command's output folder (summary.json last)."""
-        return write_outputs(out_dir, self.summary, self.results, decimation, self.terrain, self.overview, self.truth)
+        return write_outputs(out_dir, self.summary, self.results, decimation, self.terrain, self.overview, self.truth,
+                             self.truth_terrain)
 
 
 def run_estimate(trip, cfg: Config, reader, local: Path | None = None, status=None) -> EstimateRun:
@@ -72,8 +81,11 @@ def run_estimate(trip, cfg: Config, reader, local: Path | None = None, status=No
     terrain = res.terrain
     summ = summary(cols, trip.meta, results, warnings, terrain.summary if terrain else None, res.mass)
     summ["data_quality"] = data_quality(cols, trip.meta)
+    from .. import __version__
+
     summ["config"] = {"path": str(cfg.path) if getattr(cfg, "path", None) else None,
-                      "found_by": getattr(cfg, "_found_by", None) or "given by the caller"}
+                      "found_by": getattr(cfg, "_found_by", None) or "given by the caller",
+                      "vehest_version": __version__, "pipeline": list(res.ran)}
     truth_name, truth = _truth_beside(local, summ["warnings"]) if local is not None else (None, None)
     summ["trip"]["truth"] = truth_name
     over = overview(cols)
@@ -81,7 +93,8 @@ def run_estimate(trip, cfg: Config, reader, local: Path | None = None, status=No
         if "selected" in r.series:
             ts, keep = r.series["selected"]
             over[f"{name}_selected"] = np.interp(over["t"], ts, keep)
-    return EstimateRun(rounded(summ), results, terrain, over, truth)
+    tp = _truth_path(local) if truth is not None and terrain is not None else None
+    return EstimateRun(rounded(summ), results, terrain, over, truth, truth_terrain_file(tp) if tp else None)
 
 
 def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,

@@ -14,8 +14,12 @@ by ``vehest estimate`` from beside the log), never from a path stored in the sum
 Sections (element ids): ``overview`` (duration, distance, speed), ``mass`` (the fused total,
 each method, the consistency test), ``estimators`` (each trace with its 95 % band, +-10 %
 around the fused value, the truth when a simulator's ``truth.json`` is beside the log),
-``terrain`` (labels along distance, impulses marked), ``longitudinal`` (what the selection
-removed and kept), ``quality`` (channel rates, gaps, saturation, clock), ``warnings``.
+``terrain`` (labels along distance, impulses marked, against the simulator's terrain when its
+truth.json has it), ``longitudinal`` (what the selection removed and kept, rules in words),
+``quality`` (channel rates, gaps, saturation, clock), ``warnings``, ``settings`` (version,
+config, the steps that ran).  The headline says its interval is a 95 % one and the tables' a
+standard deviation; ``why`` says what the total rests on, whether the estimators agree and
+every flag in words.
 """
 
 from __future__ import annotations
@@ -33,6 +37,10 @@ import numpy as np
 from ..errors import LogFormatError
 from ..io.tripfile import atomic_write_bytes
 from ..smallfiles import read_regular
+
+RULE_WORDS = {"missing_data": "a channel missing", "speed": "too slow or too fast", "acceleration": "hard acceleration",
+              "braking": "braking", "clutch_or_shift": "clutch open or shifting", "not_straight": "turning",
+              "grade_unstable": "grade changing too fast", "low_torque": "too little drive torque"}
 
 TERRAIN_COLOURS = {"smooth_asphalt": "#4c72b0", "rough_asphalt": "#55a868", "gravel": "#c44e52", "brick": "#8172b2",
                    "dirt_road": "#ccb974", "unknown": "#bbbbbb"}
@@ -83,7 +91,7 @@ def _fig(h: float = 2.8):
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9.5, h))
+    fig, ax = plt.subplots(figsize=(12.5, h))
     ax.grid(alpha=0.3)
     return fig, ax
 
@@ -157,38 +165,125 @@ def _estimators(summ: dict, traces: list[dict], truth: dict | None) -> dict:
             ax.fill_between(t, v - 1.96 * s, v + 1.96 * s, color=line.get_color(), alpha=0.15, lw=0)
         ref = fused if quantity == "total_mass" else (fused - unsprung if fused is not None and unsprung is not None
                                                       else None)
-        if ref is not None:
-            ax.axhspan(0.9 * ref, 1.1 * ref, color="0.85", alpha=0.5, label="+-10 % of the fused value", zorder=0)
+        if ref is not None:  # the fused total, as a sprung mass on the sprung plot (minus the unsprung mass)
+            what = "the fused total" if quantity == "total_mass" else "the fused total's sprung part"
+            ax.axhspan(0.9 * ref, 1.1 * ref, color="0.85", alpha=0.5, label=f"+-10 % of {what} ({ref:.0f} kg)",
+                       zorder=0)
         tv = (truth or {}).get("sprung_kg" if quantity == "sprung_mass" else "total_kg")
         if tv is not None:
             ax.axhline(tv, color="k", ls="--", lw=1, label=f"truth {tv:.0f} kg")
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{title} [kg]")
-        ax.legend(fontsize=7, ncol=4, loc="lower right")
+        ax.set_title(f"{title}: each line an estimator, its shaded band the 95 % interval", fontsize=11)
+        ax.legend(fontsize=10, ncol=3, loc="lower right", framealpha=0.9)
         imgs.append({"src": _png(fig), "alt": f"{title} estimates over time"})
     return {"rows": rows, "imgs": imgs}
 
 
-def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None) -> dict | None:
+def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None, truth_rows: list[dict] | None) -> dict | None:
     ter = summ.get("terrain")
     if not ter or rows is None:
         return None
-    fig, ax = _fig(1.9)
+    fig, ax = _fig(2.6 if truth_rows else 1.9)
     seen = set()
+    y0, h = (0.5, 0.5) if truth_rows else (0.0, 1.0)
     for r in rows:
         c = TERRAIN_COLOURS.get(r["label"], "#444444")
-        ax.axvspan(r["x_start_m"], r["x_end_m"], color=c, lw=0, label=None if r["label"] in seen else r["label"])
+        ax.axvspan(r["x_start_m"], r["x_end_m"], ymin=y0, ymax=y0 + h, color=c, lw=0,
+                   label=None if r["label"] in seen else r["label"])
         seen.add(r["label"])
+    agree = None
+    if truth_rows:
+        for r in truth_rows:
+            c = TERRAIN_COLOURS.get(r["label"], "#444444")
+            ax.axvspan(r["x_start_m"], r["x_end_m"], ymin=0.0, ymax=0.45, color=c, lw=0,
+                       label=None if r["label"] in seen else r["label"])
+            seen.add(r["label"])
+        ax.set_yticks([0.22, 0.75], ["truth", "vehest"])
+        agree = _terrain_agreement(rows, truth_rows)
+    else:
+        ax.set_yticks([])
     for i in impulses or []:
-        ax.axvline(i["x_start_m"], color="k", lw=1.2)
-    ax.set_yticks([])
-    ax.set_xlabel("distance [m]  (black lines: impulses)")
-    ax.legend(fontsize=7, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.45))
+        ax.axvline(i["x_start_m"], color="#d62728", lw=2.2, ymin=y0, ymax=1.0)
+    ax.set_xlabel("distance [m]  (red lines: impulses: potholes, bumps, crossings)")
+    ax.legend(fontsize=10, ncol=1, loc="upper left", bbox_to_anchor=(1.005, 1.0), framealpha=0.9)
     return {"segments": ter["segments"], "impulses": ter["impulses"],
             "fractions": ", ".join(f"{k} {100 * v:.0f} %" for k, v in ter["fractions"].items()), "img": _png(fig),
+            "agreement": agree,
             "impulse_rows": [{"t": _f(i["t_start"], 1), "x": _f(i["x_start_m"], 1),
                               "ptp_mm": _kg(1000 * i["peak_to_peak_m"]), "ratio": _f(i["ratio"], 1)}
                              for i in impulses or []]}
+
+
+def _terrain_agreement(rows: list[dict], truth_rows: list[dict]) -> dict:
+    """Segments whose labelled stretch of the simulator's truth holds them whole: correct,
+    unknown, wrong (the paper's table)."""
+    n = ok = unk = 0
+    for r in rows:
+        lab = next((t["label"] for t in truth_rows if t["x_start_m"] <= r["x_start_m"] and r["x_end_m"] <= t["x_end_m"]),
+                   None)
+        if lab is None or r.get("reason") in ("gap", "speed"):
+            continue
+        n += 1
+        unk += r["label"] == "unknown"
+        ok += r["label"] == lab
+    pct = (lambda k: f"{100 * k / n:.0f}") if n else (lambda k: "-")
+    return {"segments": n, "correct": pct(ok), "unknown": pct(unk), "wrong": pct(n - ok - unk)}
+
+
+def _why(summ: dict) -> list[str]:
+    """The "why this estimate" box: which estimates the total rests on, whether the estimators
+    agree, and every flag in words."""
+    from ..flags import DESCRIPTIONS, Flag
+
+    def words(f):
+        try:
+            return DESCRIPTIONS[Flag(f)]
+        except ValueError:
+            return str(f)
+
+    m, est = summ["mass"], summ["estimates"]
+    out = []
+    used = [x for x in m.get("methods", []) if x.get("total_kg") is not None]
+    if m.get("total_kg") is None:
+        out.append(f"No total mass: {m.get('method', '').removeprefix('none: ')}.")
+    elif used:
+        out.append("The total rests on " + " and ".join(
+            f"{x['method']} ({x['estimator']}: {x['total_kg']:.0f} +- {1.96 * x['std_kg']:.0f} kg)" for x in used)
+            + f"; {m.get('method')}.")
+    sprung = {k: e for k, e in est.items() if e["quantity"] == "sprung_mass" and e["value_kg"] is not None}
+    pick = next((x["estimator"] for x in used if x["method"] == "suspension"), None)
+    if pick:
+        passed = [k for k, e in sprung.items() if "inconsistent_with_others" in e.get("flags", [])]
+        why = ("the first usable one in the fusion's order (the model with the body's pitch first, then the "
+               "polynomial-chaos and exact likelihoods, then the recursive and Kalman filters)")
+        out.append(f"{pick} speaks for the suspension: {why}"
+                   + (f"; passed over as inconsistent with the others: {', '.join(passed)}" if passed else "") + ".")
+    if len(sprung) >= 2:
+        vals = [e["value_kg"] for e in sprung.values()]
+        named = [(k, e["value_kg"], e["std_kg"]) for k, e in sprung.items() if e["std_kg"] is not None]
+        apart = [f"{a} and {b} ({abs(va - vb):.0f} kg apart)" for i, (a, va, sa) in enumerate(named)
+                 for b, vb, sb in named[i + 1:] if abs(va - vb) > 1.96 * math.hypot(sa, sb)]
+        text = f"The {len(sprung)} sprung estimators give {min(vals):.0f}-{max(vals):.0f} kg"
+        if named:
+            text += f" with 95 % half-widths of {1.96 * min(x[2] for x in named):.0f}-{1.96 * max(x[2] for x in named):.0f} kg"
+        out.append(text + (": every pair agrees within its combined 95 % interval." if not apart else
+                           f"; they disagree beyond their intervals: {'; '.join(apart)}. Read the total's interval "
+                           "with care: one of the models does not fit this vehicle."))
+    for k, e in est.items():
+        for f in e.get("flags", []):
+            out.append(f"{k}: {words(f)}.")
+    for f in m.get("flags", []):
+        out.append(f"total: {words(f)}.")
+    return out
+
+
+def _settings(summ: dict) -> dict:
+    """The collapsible "version, config and pipeline" section."""
+    cfg = summ.get("config") or {}
+    return {"version": cfg.get("vehest_version") or "(not recorded)", "schema": summ.get("schema", ""),
+            "config_path": cfg.get("path") or "(none)", "found_by": cfg.get("found_by") or "",
+            "pipeline": list(cfg.get("pipeline") or [])}
 
 
 def _longitudinal(summ: dict, over: list[dict] | None) -> dict | None:
@@ -198,7 +293,8 @@ def _longitudinal(summ: dict, over: list[dict] | None) -> dict | None:
             continue
         fig, ax = _fig(2.2)
         names = list(sel["removed_fraction"])
-        ax.barh(names, [100 * sel["removed_fraction"][n] for n in names], color="#c44e52")
+        ax.barh([RULE_WORDS.get(n, n) for n in names], [100 * sel["removed_fraction"][n] for n in names],
+                color="#c44e52")
         ax.set_xlabel("share of the trip the rule removes [%] (rules overlap)")
         imgs = [{"src": _png(fig), "alt": f"{k} selection rules"}]
         col = f"{k}_selected"
@@ -230,7 +326,8 @@ def _f(v, d: int) -> str:
     return "-" if v is None or not math.isfinite(v) else f"{v:.{d}f}"
 
 
-CSS = """body{font-family:sans-serif;max-width:1000px;margin:1em auto;color:#222}h1{font-size:1.4em}
+CSS = """body{font-family:sans-serif;max-width:1300px;margin:1em auto;color:#222}.why{background:#f4f6fa;
+border:1px solid #c8d0e0;padding:.3em .8em;margin:.6em 0}.why ul{margin:.2em 0}h1{font-size:1.4em}
 h2{font-size:1.15em;border-bottom:1px solid #ccc;margin-top:1.5em}table{border-collapse:collapse;margin:.5em 0;
 font-size:.85em}td,th{border:1px solid #ccc;padding:2px 6px;text-align:left}img{max-width:100%;display:block}
 .big{font-size:1.5em;font-weight:bold}.bad{color:#a00;font-weight:bold}.flag{background:#fdd;padding:1px 6px;
@@ -300,6 +397,35 @@ def read_truth(out_dir: Path) -> dict | None:
     return read_truth_file(tp) if tp.exists() else None
 
 
+def read_truth_terrain(out_dir: Path) -> list[dict] | None:
+    """The simulator's terrain stretches of ``OUTDIR/truth.json``, or None."""
+    return truth_terrain_file(Path(out_dir) / "truth.json")
+
+
+def truth_terrain_file(tp: Path) -> list[dict] | None:
+    """A simulator truth file's terrain stretches (``terrain_segments``): label and distances,
+    numbers and short labels only (at most 10 000); None when there are none or they are not
+    that shape."""
+    if not tp.exists():
+        return None
+    try:
+        segs = json.loads(_bounded_text(tp, TRUTH_LIMIT)).get("terrain_segments")
+    except (json.JSONDecodeError, AttributeError):
+        return None
+    if not isinstance(segs, list):
+        return None
+    out = []
+    for s_ in segs[:10_000]:
+        if not isinstance(s_, dict):
+            return None
+        a, b, lab = s_.get("x_start_m"), s_.get("x_end_m"), s_.get("label")
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (a, b)) \
+                or not isinstance(lab, str):
+            return None
+        out.append({"x_start_m": float(a), "x_end_m": float(b), "label": lab[:64]})
+    return out or None
+
+
 def read_truth_file(tp: Path) -> dict:
     """The masses of a simulator's truth file (bounded, numbers only)."""
     try:
@@ -339,13 +465,15 @@ def render(out_dir: Path, summ: dict | None = None) -> str:
             cols = next(csv.reader(fh), [])
         over = read_csv(op, tuple(cols))
     truth = read_truth(out_dir)
+    truth_terrain = read_truth_terrain(out_dir)
     page = _environment().get_template("report.html.j2")
     from markupsafe import Markup
 
     return page.render(
         title=Path(summ["trip"].get("source") or "trip").name, csp=CSP, css=Markup(CSS), script=Markup(SCRIPT),
         overview=_overview(summ, over), mass=_mass(summ), truth=truth, estimators=_estimators(summ, traces, truth),
-        terrain=_terrain(summ, terrain, impulses), longitudinal=_longitudinal(summ, over), quality=_quality(summ),
+        terrain=_terrain(summ, terrain, impulses, truth_terrain), longitudinal=_longitudinal(summ, over),
+        quality=_quality(summ), why=_why(summ), settings=_settings(summ), rule_words=RULE_WORDS,
         warnings=list(summ.get("warnings", [])), schema=summ["schema"])
 
 

@@ -163,7 +163,8 @@ def rounded(x, digits: int = 9):
 
 
 def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1,
-                  terrain=None, over: dict | None = None, truth: dict | None = None) -> list[Path]:
+                  terrain=None, over: dict | None = None, truth: dict | None = None,
+                  truth_terrain: list[dict] | None = None) -> list[Path]:
     """Write the files atomically; ``decimation``: keep every n-th trace row (the last always).
     summary.json is written last, so its presence marks a complete output folder: a failure
     writing any file before it (report.html included) raises, and the folder has no new
@@ -187,7 +188,8 @@ def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult],
         extra.append(write_overview(out_dir, over))
     if truth is not None:  # the simulator's masses, for the report (which reads only this folder)
         tp = out_dir / "truth.json"
-        atomic_write_bytes(tp, lambda tmp: Path(tmp).write_text(json.dumps({"masses": truth}, indent=1)))
+        doc = {"masses": truth, **({"terrain_segments": truth_terrain} if truth_terrain else {})}
+        atomic_write_bytes(tp, lambda tmp: Path(tmp).write_text(json.dumps(doc, indent=1)))
         extra.append(tp)
     from .html import write_report
 
