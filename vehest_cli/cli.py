@@ -352,7 +352,7 @@ def batch(inputs: tuple[str, ...], config: str | None, out_dir: Path, jobs: int,
         kinds = ", ".join(f"{n} {k}" for k, n in rep.unsupported.items())
         click.echo(f"{rep.done} done, {rep.skipped} skipped (unchanged), {len(rep.failed)} failed"
                    + (f", {unsupported} not logs ({kinds})" if unsupported else "")
-                   + f" in {rep.seconds:.1f} s; wrote {', '.join(rep.files[:2])}")
+                   + f" in {rep.seconds:.1f} s; wrote {', '.join(rep.files[:3])}")
         for f in rep.failed:
             emit("failed", f"{f.get('vehicle') or '-'}/{f.get('trip')}: {f.get('error')}")
     if rep.failed:
@@ -380,8 +380,16 @@ def _batch_progress():
 
 @cli.command()
 @click.argument("out_dir", metavar="OUTDIR", type=click.Path(file_okay=False, path_type=Path))
-def report(out_dir: Path) -> None:
-    """Rebuild OUTDIR/report.html from the files `vehest estimate` wrote there."""
+@click.option("--fleet", is_flag=True, help="OUTDIR is a `vehest batch` folder: rebuild its fleet.html from "
+              "fleet.parquet and mass_history.parquet.")
+def report(out_dir: Path, fleet: bool) -> None:
+    """Rebuild OUTDIR/report.html from the files `vehest estimate` wrote there (with --fleet,
+    OUTDIR/fleet.html from a batch's fleet tables)."""
+    if fleet:
+        from .report.fleet import write_fleet_page
+
+        click.echo(f"wrote {write_fleet_page(out_dir)}")
+        return
     from .report.html import write_report
 
     click.echo(f"wrote {write_report(out_dir)}")

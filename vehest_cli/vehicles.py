@@ -154,6 +154,8 @@ class VehicleConfig(_Strict):
     body_accel_x_m: float = Field(0.0, ge=-3, le=3, description="the body accelerometer this far ahead of the "
                                   "c.g. (negative: behind); the 4th-order models allow for it, the 2nd-order cannot")
     unsprung_mass_kg: float = Field(0.0, ge=0, description="added to the sprung mass for the total")
+    max_gross_kg: float | None = Field(None, gt=0, le=200_000, description="the vehicle's permitted gross mass: "
+                                       "vehest batch flags a trip whose 95 % interval lies wholly above it (overload)")
     prior: RidePrior | None = None
     # powertrain (Randon et al.)
     wheel_radius_m: float | None = Field(None, gt=0)

@@ -7,8 +7,8 @@ load (``mass_segments`` in its summary: the mass estimated again after each long
 **payload change** is a step between consecutive rows of a vehicle: within a trip, the
 segments' own test (``longitudinal/segments.py``); between trips, larger than both
 ``min_change_kg`` (50 kg) and 3 sigma of the two estimates.  An **overload** is a row whose
-95 % interval lies entirely above the configured limit (``--overload-kg``, or
-``vehicle.max_total_mass_kg`` in the config).
+95 % interval lies entirely above the vehicle's limit (``--overload-kg`` for every trip, else
+``vehicle.max_gross_kg`` of the config the trip was estimated with, kept in its row).
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def fleet_frame(rows: list[dict]):
 
 
 HISTORY = ["vehicle", "start", "trip", "segment", "segment_start_s", "total_mass_kg", "total_mass_std_kg", "change_kg",
-           "flags"]
+           "limit_kg", "flags"]
 
 
 def _rows_of_trip(r) -> list[dict]:
@@ -61,6 +61,14 @@ def _rows_of_trip(r) -> list[dict]:
              "total_mass_std_kg": x["std_kg"], "low": (x.get("interval_95_kg") or [None])[0],
              "within": (x.get("change_kg"), bool(x.get("payload_change"))) if i else None}
             for i, x in enumerate(segs)]
+
+
+def _number(v) -> float | None:
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return None
+    return v if np.isfinite(v) else None
 
 
 def history_frame(fleet, overload_kg: float | None, min_change_kg: float = 50.0):
@@ -86,12 +94,13 @@ def history_frame(fleet, overload_kg: float | None, min_change_kg: float = 50.0)
                     sigma = float(np.hypot(row["total_mass_std_kg"], prev["total_mass_std_kg"]))
                     if abs(change) > max(min_change_kg, 3 * sigma):
                         flags.append("payload_change")
-                if overload_kg is not None and row["low"] is not None and row["low"] > overload_kg:
+                limit = overload_kg if overload_kg is not None else _number(r.get("max_gross_kg"))
+                if limit is not None and row["low"] is not None and row["low"] > limit:
                     flags.append("overload")
                 out.append({"vehicle": vehicle, "start": r["start"], "trip": r["trip"], "segment": row["segment"],
                             "segment_start_s": row["segment_start_s"], "total_mass_kg": row["total_mass_kg"],
                             "total_mass_std_kg": row["total_mass_std_kg"], "change_kg": change,
-                            "flags": ",".join(flags)})
+                            "limit_kg": limit, "flags": ",".join(flags)})
                 prev = row
     return pd.DataFrame(out, columns=HISTORY)
 

@@ -262,7 +262,10 @@ def _run_locked(disc, inputs, config_path, cfg_sha, out_dir: Path, opts: BatchOp
                          60 * (rep.done + len(rep.failed)) / el if el > 0 else 0.0)
         rows = [dict(v) for v in man.trips.values()] + [r for r in this_run if r not in man.trips.values()]
         fleet, hist = write_fleet(out_dir, rows, opts.overload_kg)
-        rep.files = [str(fleet), str(hist), str(man.path), str(out_dir / "batch.log.jsonl")]
+        from ..report.fleet import write_fleet_page
+
+        page = write_fleet_page(out_dir)
+        rep.files = [str(fleet), str(hist), str(page), str(man.path), str(out_dir / "batch.log.jsonl")]
         rep.seconds = time.perf_counter() - t0
         log("end", done=rep.done, skipped=rep.skipped, failed=len(rep.failed), unsupported=sum(rep.unsupported.values()),
             seconds=round(rep.seconds, 3))

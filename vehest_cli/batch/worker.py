@@ -111,7 +111,7 @@ def _process_trip(job: dict, config_path: str | None, out_root: str, log_sha256:
         no_links(out_root, job["vehicle"], job["trip"])  # again: nothing was planted meanwhile
         _swap_in(work, final, tmp_dir)
         return {**base, "status": "ok", "error": None, **row_from_summary(summ), "outputs": outputs,
-                "seconds": time.perf_counter() - t0}
+                "max_gross_kg": cfg.vehicle.max_gross_kg, "seconds": time.perf_counter() - t0}
     except VehestError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return {**base, "status": "failed", "error": msg, "exit_code": exc.exit_code,

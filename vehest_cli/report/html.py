@@ -175,7 +175,8 @@ def _estimators(summ: dict, traces: list[dict], truth: dict | None) -> dict:
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{title} [kg]")
         ax.set_title(f"{title}: each line an estimator, its shaded band the 95 % interval", fontsize=11)
-        ax.legend(fontsize=10, ncol=3, loc="lower right", framealpha=0.9)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=10, ncol=3, loc="lower right", framealpha=0.9)
         imgs.append({"src": _png(fig), "alt": f"{title} estimates over time"})
     return {"rows": rows, "imgs": imgs}
 
