@@ -20,13 +20,13 @@ def realdata(*parts: str) -> Path:
     return p
 
 
-def run_cli(capsys, *args) -> tuple[int, str, str]:
-    """``vehest -q ARGS`` in this process: (exit code, stdout, stderr)."""
+def run_cli(capsys, *args, quiet: bool = True) -> tuple[int, str, str]:
+    """``vehest -q ARGS`` (``quiet=False``: ``vehest ARGS``) in this process: (exit code, stdout, stderr)."""
     from vehest_cli.cli import main
 
     capsys.readouterr()
     try:
-        main(["-q", *map(str, args)])
+        main([*(["-q"] if quiet else []), *map(str, args)])
         code = 0
     except SystemExit as exc:
         code = exc.code or 0

@@ -10,22 +10,13 @@ import shutil
 
 import pytest
 
-from .conftest import DEFAULT_CONFIG, REPO
+from .conftest import DEFAULT_CONFIG, REPO, run_cli
 
 RIDE = REPO / "sample_logs" / "ride" / "mixed_ride.blf"
 
 
 def _main(capsys, *args):
-    from vehest_cli.cli import main
-
-    capsys.readouterr()
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exc:
-        code = exc.code or 0
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    return run_cli(capsys, *args, quiet=False)
 
 
 @pytest.fixture(scope="module")

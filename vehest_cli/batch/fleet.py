@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.tripfile import atomic_write_bytes
+from ..report.fleet import finite_or_none
 
 ORDER = ["vehicle", "trip", "source", "start", "duration_s", "distance_m", "total_mass_kg", "total_mass_std_kg",
          "total_mass_low_kg", "total_mass_high_kg", "mass_flags", "status", "error", "log_sha256", "seconds"]
@@ -63,14 +64,6 @@ def _rows_of_trip(r) -> list[dict]:
             for i, x in enumerate(segs)]
 
 
-def _number(v) -> float | None:
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        return None
-    return v if np.isfinite(v) else None
-
-
 def history_frame(fleet, overload_kg: float | None, min_change_kg: float = 50.0):
     import pandas as pd
 
@@ -94,7 +87,7 @@ def history_frame(fleet, overload_kg: float | None, min_change_kg: float = 50.0)
                     sigma = float(np.hypot(row["total_mass_std_kg"], prev["total_mass_std_kg"]))
                     if abs(change) > max(min_change_kg, 3 * sigma):
                         flags.append("payload_change")
-                limit = overload_kg if overload_kg is not None else _number(r.get("max_gross_kg"))
+                limit = overload_kg if overload_kg is not None else finite_or_none(r.get("max_gross_kg"))
                 if limit is not None and row["low"] is not None and row["low"] > limit:
                     flags.append("overload")
                 out.append({"vehicle": vehicle, "start": r["start"], "trip": r["trip"], "segment": row["segment"],

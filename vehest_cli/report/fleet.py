@@ -49,12 +49,16 @@ CSP = (f"default-src 'none'; img-src data:; style-src {_sha(CSS)}; script-src {_
 TERRAIN_PREFIX = "terrain_"
 
 
-def _num(v) -> float | None:
+def finite_or_none(v) -> float | None:
+    """``v`` as a finite float, else None (a table cell may be None, NaN or text)."""
     try:
         v = float(v)
     except (TypeError, ValueError):
         return None
     return v if math.isfinite(v) else None
+
+
+_num = finite_or_none
 
 
 def _kg(v) -> str:
