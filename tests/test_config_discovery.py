@@ -61,4 +61,7 @@ def test_estimate_an_mcap_with_no_other_argument_says_its_config_and_records_it(
     assert exc.value.code == 0 and "fused" in out.out and "total mass" in out.out
     assert f"config: {BUILTIN} (the built-in default)" in out.err
     summ = json.loads((tmp_path / "out" / "demo_drive" / "summary.json").read_text())
-    assert summ["config"] == {"path": str(BUILTIN), "found_by": "the built-in default"}
+    assert {k: summ["config"][k] for k in ("path", "found_by")} == {"path": str(BUILTIN), "found_by": "the built-in default"}
+    from vehest_cli import __version__
+
+    assert summ["config"]["vehest_version"] == __version__ and "fusion" in summ["config"]["pipeline"]

@@ -28,8 +28,9 @@ class Style:
 
 
 def emit(level: str, message: str, **fields) -> None:
-    """One line on stderr.  Warnings and notes are silenced by ``--quiet``; errors never are."""
-    if Style.quiet and level not in ("error", "internal error"):
+    """One line on stderr.  Warnings and notes are silenced by ``--quiet``; errors (and a batch's failed
+    trips) never are."""
+    if Style.quiet and level not in ("error", "internal error", "failed"):
         return
     if Style.json:
         if level not in LEVELS:  # "config: ...", "failed: ...": a kind of line, not a level
