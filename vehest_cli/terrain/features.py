@@ -212,12 +212,13 @@ def features(z: np.ndarray, speed: float, s: FeatureSettings) -> np.ndarray:
 
 
 def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, index: np.ndarray | None = None,
-                  zs: list[np.ndarray] | None = None, pairs: list[tuple[int, int]] = ()):
+                  zs: list[np.ndarray] | None = None, pairs: list[tuple[int, int]] = (), mapper=None):
     """``(X, info)`` for every classifiable segment of a spatial profile; ``z``/``index``: the
     impulse-free profile and where its samples were in ``profile`` (default: as is); ``zs``:
     several wheels' impulse-free profiles on that axis instead of ``z`` (features averaged over
     the wheels; a segment is classified when every wheel's profile is finite there), ``pairs``
-    their (left, right) axles for the coherence features.
+    their (left, right) axles for the coherence features; ``mapper``: a ``map`` to compute
+    the wheels with (``trip.analyse`` passes a thread pool's: the FFTs release the GIL).
     ``info`` rows: ``(t_start, t_end, x_start_m, x_end_m, speed, reason)`` with reason ``""``
     for a classified segment, or why not (``gap``, ``speed``)."""
     zs = list(zs) if zs is not None else [profile.z if z is None else z]
@@ -245,8 +246,9 @@ def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, inde
     take = np.asarray(rows)[:, None] + np.arange(length)[None, :]
     v = np.array(speeds)
     Zs = [z_[take] for z_ in zs]
-    X = np.mean([features_batch(Z, v, s) for Z in Zs], axis=0)
+    mapper = mapper or (lambda fn, items: [fn(i) for i in items])
+    X = np.mean(mapper(lambda Z: features_batch(Z, v, s), Zs), axis=0)
     if s.coherence:
-        C = np.mean([coherence_batch(Zs[i], Zs[j], v, s) for i, j in pairs], axis=0)
+        C = np.mean(mapper(lambda ij: coherence_batch(Zs[ij[0]], Zs[ij[1]], v, s), list(pairs)), axis=0)
         X = np.column_stack([X, C])
     return X, info

@@ -90,5 +90,5 @@ def analyse(cols: dict, fs_hz: float, qc: QuarterCar, fs: FeatureSettings, imp: 
                  if e.peak_to_peak_m >= imp.min_event_m]
         cut = [remove(z, mask) for z in zs]
         zs, index = [c[0] for c in cut], cut[0][1]
-    X, info = trip_segments(prof, fs, index=index, zs=zs, pairs=axle_pairs(chans))
+    X, info = trip_segments(prof, fs, index=index, zs=zs, pairs=axle_pairs(chans), mapper=_map)
     return TripTerrain(prof, found, X, info)
