@@ -529,7 +529,9 @@ def _print_training(r: dict) -> None:
               f"{r['band_cpm'][1]:.2f} cycles/m; best of the grid search: "
               + ", ".join(f"{k.rsplit('__', 1)[-1]} = {v:g}" for k, v in r["best_params"].items()))
     _warn(r.get("notes", []))
-    con.print(f"cross-validated ({r['cv_folds']} folds, each holding out whole {r['cv_grouping'].split(' ', 1)[-1]}): "
+    grouping = r["cv_grouping"]
+    held = "ungrouped: optimistic" if "ungrouped" in grouping else f"each holding out whole {grouping.split(' ', 1)[-1]}"
+    con.print(f"cross-validated ({r['cv_folds']} folds, {held}): "
               f"{100 * cv['correct']:.1f} % correct, {100 * cv['unknown']:.1f} % unknown, "
               f"{100 * cv['wrong']:.1f} % wrong, {100 * cv['correct_of_labelled']:.1f} % of labelled correct")
     cm = r["cv_confusion"]
