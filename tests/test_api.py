@@ -28,11 +28,16 @@ def test_read_log_is_the_table_ingest_writes(tmp_path, capsys):
     assert df.attrs["units"]["speed"] == "m/s" and df.attrs["vehest"]["source"].endswith("demo_drive.blf")
 
 
-def test_estimate_gives_the_commands_summary(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def demo_result():
+    return api.estimate(DEMO, config=DEFAULT_CONFIG)
+
+
+def test_estimate_gives_the_commands_summary(demo_result, tmp_path, capsys):
     code, _, err = run_cli(capsys, "estimate", DEMO, "-c", DEFAULT_CONFIG, "-o", tmp_path / "o")
     assert code == 0, err
     ref = json.loads((tmp_path / "o" / "summary.json").read_text())
-    res = api.estimate(DEMO, config=DEFAULT_CONFIG)
+    res = demo_result
     for k in ("estimates", "mass", "trip", "terrain", "data_quality"):
         assert res.summary[k] == ref[k], k
     assert res.mass_kg == ref["mass"]["total_kg"]
@@ -44,12 +49,12 @@ def test_estimate_gives_the_commands_summary(tmp_path, capsys):
     assert (tmp_path / "again" / "summary.json") in files and (tmp_path / "again" / "report.html").is_file()
 
 
-def test_a_dataframe_with_a_datetime_index_goes_in_and_one_without_time_is_refused():
+def test_a_dataframe_with_a_datetime_index_goes_in_and_one_without_time_is_refused(demo_result):
     df = api.read_log(DEMO, config=DEFAULT_CONFIG)
     stamped = df.set_index(pd.Timestamp("2026-01-01") + pd.to_timedelta(df["t"], unit="s")).drop(columns="t")
     stamped.attrs = df.attrs
-    a, b = api.estimate(df), api.estimate(stamped)
-    assert a.summary["estimates"] == b.summary["estimates"]
+    b = api.estimate(stamped)
+    assert b.summary["estimates"] == demo_result.summary["estimates"]  # the same table as the log's
     with pytest.raises(ConfigError, match="needs a 't' column"):
         api.estimate(df.drop(columns="t").reset_index(drop=True))
     shuffled = df.sample(frac=1.0, random_state=0)
@@ -57,11 +62,14 @@ def test_a_dataframe_with_a_datetime_index_goes_in_and_one_without_time_is_refus
         api.estimate(shuffled)
 
 
-def test_the_notebook_view_escapes_what_came_from_the_file():
-    df = api.read_log(DEMO, config=DEFAULT_CONFIG)
-    df.attrs["vehest"]["source"] = "<script>alert(1)</script>.blf"
-    view = api.estimate(df)._repr_html_()
-    assert "<script>" not in view and "&lt;script&gt;" in view
+def test_the_notebook_view_escapes_what_came_from_the_file(demo_result):
+    import copy
+
+    summ = copy.deepcopy(demo_result.summary)
+    summ["trip"]["source"] = "<script>alert(1)</script>.blf"
+    summ["warnings"].append("<img src=x onerror=alert(2)>")
+    view = api.result_html(summ)
+    assert "<script>" not in view and "&lt;script&gt;" in view and "<img" not in view
     assert "95 % interval" in view
 
 

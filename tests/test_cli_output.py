@@ -51,7 +51,7 @@ def test_the_estimates_table_fits_100_columns_and_never_cuts_an_interval(ride_ta
     assert f"95 % interval {lo:.0f}-{hi:.0f} kg" in out
 
 
-def test_warnings_have_one_style_and_json_lines_for_cron(tmp_path, capsys):
+def test_warnings_have_one_style(tmp_path, capsys):
     log = tmp_path / "commute.blf"
     shutil.copy(REPO / "sample_logs" / "commute" / "commute.blf", log)
     code, _, err = _main(capsys, "estimate", log, "-c", DEFAULT_CONFIG, "-o", tmp_path / "o")
@@ -59,20 +59,24 @@ def test_warnings_have_one_style_and_json_lines_for_cron(tmp_path, capsys):
     assert all(ln.startswith(("warning: ", "config: ")) for ln in err.splitlines()), err
     # one warning per reason: the four sprung estimators lack the same channels
     assert sum("skipped (optional)" in ln and "sprung-mass" in ln for ln in err.splitlines()) == 1
-    code, _, err = _main(capsys, "--log-json", "estimate", log, "-c", DEFAULT_CONFIG, "-o", tmp_path / "o2")
-    recs = [json.loads(ln) for ln in err.splitlines()]
-    assert code == 0 and recs and all(r["level"] == "warning" and r["command"] == "estimate" for r in recs)
     code, _, err = _main(capsys, "--log-json", "estimate", tmp_path / "missing.blf", "-c", DEFAULT_CONFIG)
     (rec,) = [json.loads(ln) for ln in err.splitlines()]
     assert code == 3 and rec["level"] == "error" and rec["exit_code"] == 3 and "missing.blf" in rec["message"]
 
 
 def test_a_trip_table_is_estimated_with_the_config_it_was_ingested_with(ride_table, tmp_path, monkeypatch, capsys):
+    """In --log-json too: every line a JSON object (config and warnings) for cron."""
     monkeypatch.delenv("VEHEST_CONFIG", raising=False)
     monkeypatch.chdir(tmp_path)
-    code, _, err = _main(capsys, "estimate", ride_table, "-o", tmp_path / "o")
+    code, _, err = _main(capsys, "--log-json", "estimate", ride_table, "-o", tmp_path / "o")
     assert code == 0, err
-    assert "config: ride.parquet's own config (ingested with" in err and str(DEFAULT_CONFIG) in err
+    recs = [json.loads(ln) for ln in err.splitlines()]
+    assert all(r["command"] == "estimate" and r["level"] in ("info", "warning") for r in recs)
+    config = [r["message"] for r in recs if r["level"] == "info"]
+    assert len(config) == 1 and config[0].startswith("config: ride.parquet's own config (ingested with")
+    assert str(DEFAULT_CONFIG) in config[0]
+    # the 100 Hz table cannot give the terrain model its band at speed: said, as a warning record
+    assert any(r["level"] == "warning" and "resolves the model's band only up to" in r["message"] for r in recs)
     summ = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summ["config"]["found_by"].startswith("ride.parquet's own config")
     # the default config's pipeline ran: its order-4 PC-ML key exists

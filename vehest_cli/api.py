@@ -32,7 +32,7 @@ import numpy as np
 from .config import Config, config_from_dict
 from .errors import ConfigError, MissingChannelError
 
-__all__ = ["Result", "classify", "estimate", "load_config", "read_log", "simulate"]
+__all__ = ["Result", "classify", "estimate", "load_config", "read_log", "result_html", "simulate"]
 
 
 def load_config(path: str | Path | None = None, near: str | Path | None = None) -> Config:
