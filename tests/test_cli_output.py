@@ -12,7 +12,7 @@ import pytest
 
 from .conftest import DEFAULT_CONFIG, REPO, run_cli
 
-RIDE = REPO / "sample_logs" / "ride" / "mixed_ride.blf"
+DEMO = REPO / "sample_logs" / "demo_drive.blf"
 
 
 def _main(capsys, *args):
@@ -20,20 +20,20 @@ def _main(capsys, *args):
 
 
 @pytest.fixture(scope="module")
-def ride_table(tmp_path_factory):
-    """The ride sample as a parquet trip table, ingested with the default config (from
+def demo_table(tmp_path_factory):
+    """The demo drive as a parquet trip table, ingested with the default config (from
     another folder, so no vehest.yaml or built-in lookup can stand in for the table's own)."""
     from vehest_cli.config import load_config
     from vehest_cli.io.ingest import ingest_log
     from vehest_cli.io.tripfile import write_trip
 
     d = tmp_path_factory.mktemp("table")
-    write_trip(ingest_log(RIDE, load_config(DEFAULT_CONFIG), []), d / "ride.parquet")
-    return d / "ride.parquet"
+    write_trip(ingest_log(DEMO, load_config(DEFAULT_CONFIG), []), d / "demo.parquet")
+    return d / "demo.parquet"
 
 
-def test_the_estimates_table_fits_100_columns_and_never_cuts_an_interval(ride_table, tmp_path, capsys):
-    code, out, _ = _main(capsys, "-q", "estimate", RIDE, "-c", DEFAULT_CONFIG, "-o", tmp_path / "o")
+def test_the_estimates_table_fits_100_columns_and_never_cuts_an_interval(tmp_path, capsys):
+    code, out, _ = _main(capsys, "-q", "estimate", DEMO, "-c", DEFAULT_CONFIG, "-o", tmp_path / "o")
     assert code == 0
     summ = json.loads((tmp_path / "o" / "summary.json").read_text())
     lines = out.splitlines()
@@ -64,21 +64,21 @@ def test_warnings_have_one_style(tmp_path, capsys):
     assert code == 3 and rec["level"] == "error" and rec["exit_code"] == 3 and "missing.blf" in rec["message"]
 
 
-def test_a_trip_table_is_estimated_with_the_config_it_was_ingested_with(ride_table, tmp_path, monkeypatch, capsys):
+def test_a_trip_table_is_estimated_with_the_config_it_was_ingested_with(demo_table, tmp_path, monkeypatch, capsys):
     """In --log-json too: every line a JSON object (config and warnings) for cron."""
     monkeypatch.delenv("VEHEST_CONFIG", raising=False)
     monkeypatch.chdir(tmp_path)
-    code, _, err = _main(capsys, "--log-json", "estimate", ride_table, "-o", tmp_path / "o")
+    code, _, err = _main(capsys, "--log-json", "estimate", demo_table, "-o", tmp_path / "o")
     assert code == 0, err
     recs = [json.loads(ln) for ln in err.splitlines()]
     assert all(r["command"] == "estimate" and r["level"] in ("info", "warning") for r in recs)
     config = [r["message"] for r in recs if r["level"] == "info"]
-    assert len(config) == 1 and config[0].startswith("config: ride.parquet's own config (ingested with")
+    assert len(config) == 1 and config[0].startswith("config: demo.parquet's own config (ingested with")
     assert str(DEFAULT_CONFIG) in config[0]
     # the 100 Hz table cannot give the terrain model its band at speed: said, as a warning record
     assert any(r["level"] == "warning" and "resolves the model's band only up to" in r["message"] for r in recs)
     summ = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert summ["config"]["found_by"].startswith("ride.parquet's own config")
+    assert summ["config"]["found_by"].startswith("demo.parquet's own config")
     # the default config's pipeline ran: its order-4 PC-ML key exists
     assert "pc_ml_pitch" in summ["estimates"]
 
