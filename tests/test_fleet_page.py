@@ -14,6 +14,7 @@ import yaml
 
 from .conftest import REPO
 from .test_batch import _fleet, _run, _strict_config
+from .test_report import _chromium
 
 HOSTILE = '<img src=x onerror=alert(1)>'
 
@@ -98,13 +99,6 @@ def test_report_fleet_rebuilds_the_page_from_the_tables_alone(batch_out, tmp_pat
     (d / "mass_history.parquet").unlink()
     code, _, err = run_cli(capsys, "report", "--fleet", d)
     assert code == 3 and "mass_history.parquet: not found" in err
-
-
-def _chromium():
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        if shutil.which(name):
-            return shutil.which(name)
-    return None
 
 
 @pytest.mark.skipif(_chromium() is None, reason="headless Chromium not installed (Debian package 'chromium')")

@@ -396,3 +396,31 @@ def test_trips_of_the_same_name_from_different_folders_are_told_apart():
 
     paths = [Path("fleet/mon/commute.blf"), Path("fleet/tue/commute.blf"), Path("fleet/tue/school.blf")]
     assert unique_names(paths) == ["mon/commute.blf", "tue/commute.blf", "school.blf"]
+
+
+def test_calibrate_longitudinal_refuses_a_non_physical_fit_with_exit_2(tmp_path, monkeypatch, capsys):
+    """The command turns the fit's refusal into exit 2 with the reason, and writes no model."""
+    import shutil
+
+    import vehest_cli.jobs.calibrate as jc
+    from vehest_cli.cli import main
+    from vehest_cli.longitudinal.calibrate import NonPhysicalFit
+
+    logs = []
+    for i in range(3):
+        p = tmp_path / f"d{i}" / "demo.blf"
+        p.parent.mkdir()
+        shutil.copy(REPO / "sample_logs" / "demo_drive.blf", p)
+        logs.append(p)
+    (tmp_path / "m.csv").write_text("file,total_mass_kg\n" + "".join(f"{p},{1500 + 50 * i}\n" for i, p in enumerate(logs)))
+
+    def refuse(*a, **k):
+        raise NonPhysicalFit("the wheel torque does not push the vehicle as a torque does")
+
+    monkeypatch.setattr(jc, "calibrate", refuse)
+    with pytest.raises(SystemExit) as exc:
+        main(["-q", "calibrate-longitudinal", *map(str, logs), "--masses", str(tmp_path / "m.csv"),
+              "-c", str(DEFAULT_CONFIG), "-o", str(tmp_path / "model")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "no physical force model fits these 3 trips" in err and "Traceback" not in err
+    assert not (tmp_path / "model").exists()

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from .config import Config, config_from_dict
-from .errors import ConfigError, MissingChannelError
+from .errors import ConfigError
 
 __all__ = ["Result", "classify", "estimate", "load_config", "read_log", "result_html", "simulate"]
 
@@ -133,15 +133,9 @@ def _trip_from_frame(df):
 def _table_reader(trip):
     """``context.read`` over a table already in memory (the terrain step reads its channels at the
     table's own rate, as for a parquet file)."""
+    from .io.ingest import channels_of
 
-    def read(channels, rate_hz):
-        lacking = [c for c in [*channels, "speed"] if c not in trip.columns]
-        if lacking:
-            raise MissingChannelError(f"the table has no {' or '.join(lacking)}")
-        rates = [r for r in (trip.channel_rate_hz(c) for c in channels) if r]
-        return trip.columns, trip.rate_hz, (min(rates) if rates else None)
-
-    return read
+    return lambda channels, rate_hz: channels_of(trip, channels, "the table")
 
 
 def _trip_and_reader(trip_or_df, config, dbc):
@@ -218,17 +212,12 @@ class Result:
 def result_html(summ: dict) -> str:
     """The Jupyter view of a result: the headline with its kind of interval, the estimators and
     their flags in words, the warnings; every string from the trip escaped."""
-    from .flags import DESCRIPTIONS, Flag
+    from .flags import describe
 
     e = html.escape
 
     def words(flags):
-        out = []
-        for f in flags:
-            try:
-                out.append(DESCRIPTIONS[Flag(f)])
-            except ValueError:
-                out.append(str(f))
+        out = [describe(f) for f in flags]
         return "; ".join(e(w) for w in out)
 
     m = summ["mass"]

@@ -44,3 +44,11 @@ DESCRIPTIONS = {
     Flag.RIDE_CANNOT_WEIGH: "the spring rate grows almost as fast as the load: the ride cannot tell the mass",
     Flag.INCONSISTENT_WITH_OTHERS: "this estimate disagrees with the other sprung estimators beyond their intervals",
 }
+
+
+def describe(flag: str) -> str:
+    """A flag's name in words (an unknown name as it is)."""
+    try:
+        return DESCRIPTIONS[Flag(flag)]
+    except ValueError:
+        return str(flag)

@@ -413,8 +413,14 @@ def read_channels(path: Source, cfg: Config, channels: list[str], rate_hz: float
             "channels": {c: cfg.channels[c].model_copy(update={"required": True}) for c in wanted},
             "resample": cfg.resample.model_copy(update={"rate_hz": rate_hz})})
         trip = ingest_log(path, narrow, list(extra_dbc))
-    lacking = [c for c in wanted if c not in trip.columns]
+    return channels_of(trip, channels, path.name)
+
+
+def channels_of(trip: TripTable, channels: list[str], name: str = "the trip table"):
+    """``read_channels``' answer from a table already read: its columns, its rate and the
+    slowest source rate of ``channels`` (``MissingChannelError`` naming what it lacks)."""
+    lacking = [c for c in dict.fromkeys([*channels, "speed"]) if c not in trip.columns]
     if lacking:
-        raise MissingChannelError(f"{path.name} has no {' or '.join(lacking)}")
+        raise MissingChannelError(f"{name} has no {' or '.join(lacking)}")
     rates = [r for r in (trip.channel_rate_hz(c) for c in channels) if r]
     return trip.columns, trip.rate_hz, (min(rates) if rates else None)

@@ -235,13 +235,7 @@ def _terrain_agreement(rows: list[dict], truth_rows: list[dict]) -> dict:
 def _why(summ: dict) -> list[str]:
     """The "why this estimate" box: which estimates the total rests on, whether the estimators
     agree, and every flag in words."""
-    from ..flags import DESCRIPTIONS, Flag
-
-    def words(f):
-        try:
-            return DESCRIPTIONS[Flag(f)]
-        except ValueError:
-            return str(f)
+    from ..flags import describe as words
 
     m, est = summ["mass"], summ["estimates"]
     out = []
