@@ -23,7 +23,6 @@ from pathlib import Path
 
 from ..config import Config, config_from_dict, load_config
 from ..errors import ConfigError
-from ..pipeline import parse_pipeline
 
 
 BUILTIN = Path(__file__).resolve().parents[2] / "configs" / "default.yaml"
@@ -61,6 +60,8 @@ def validate_pipeline(cfg: Config, source: str = "config") -> None:
     if cfg.pipeline is None:
         return
     try:
+        from ..pipeline import parse_pipeline  # scipy and the step models: not for info / ingest
+
         parse_pipeline(cfg)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None

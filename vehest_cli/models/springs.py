@@ -26,7 +26,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 G0 = 9.80665  # channels.G0's value: models/ sits below channels in the layers (.ci/check_imports.py)
 
@@ -64,6 +63,8 @@ def curve_rate(curve, load_n: float) -> float:
     ``load_n`` (beyond the table: its end slope)."""
     c = np.array([p[0] for p in curve], float)
     f = np.array([p[1] for p in curve], float)
+    from scipy.interpolate import PchipInterpolator  # 0.6 s of import that vehest info never needs
+
     spline = PchipInterpolator(c, f)
     if load_n <= f[0]:
         return float(spline.derivative()(c[0]))
