@@ -17,7 +17,8 @@ from vehest_cli.estimators.fusion import FusionSettings, fuse
 from .conftest import DEFAULT_CONFIG, REPO
 
 SCHEMA = json.loads((REPO / "vehest_cli" / "report" / "summary.schema.json").read_text())
-SECTIONS = ("overview", "mass", "why", "estimators", "terrain", "longitudinal", "quality", "warnings", "settings")
+SECTIONS = ("overview", "mass", "why", "explore", "estimators", "terrain", "longitudinal", "spectra", "quality",
+            "warnings", "settings")
 
 
 def _est(v, s, q="sprung_mass"):
@@ -97,15 +98,30 @@ def test_the_schema_rejects_what_it_must():
         jsonschema.validate(bad, SCHEMA)
 
 
-def test_report_is_self_contained_and_has_every_section(outputs):
+def _outside_scripts(text: str) -> str:
     import re
 
-    text = (outputs["ride/mixed_ride.blf"] / "report.html").read_text()
+    return re.sub(r"<script\b[^>]*>.*?</script>", "", text, flags=re.S)
+
+
+@pytest.mark.parametrize("static", [False, True])
+def test_report_is_self_contained_and_has_every_section(outputs, static):
+    import re
+
+    from vehest_cli.report.html import render
+
+    d = outputs["ride/mixed_ride.blf"]
+    text = render(d, static=True) if static else (d / "report.html").read_text()
     for sec in SECTIONS:
         assert f'id="{sec}"' in text
-    assert not re.search(r'(?:src|href)\s*=\s*["\'](?!data:|#)', text)  # nothing fetched from anywhere
-    assert "http://" not in text and "https://" not in text
-    assert text.count("<img") >= 5
+    html = _outside_scripts(text)  # (BokehJS's own source names a CDN for MathJax it never loads here;
+    # the policy forbids any load, and the browser test sees no refused one)
+    assert not re.search(r'(?:src|href)\s*=\s*["\'](?!data:|#)', html)  # nothing fetched from anywhere
+    assert "http://" not in html and "https://" not in html
+    if static:
+        assert text.count("<img") >= 6  # speed, two mass plots, terrain, two selection plots, spectra
+    else:
+        assert "<img" not in text and text.count('class="plot"') == 3  # explore, terrain, spectra
     assert "truth" in text  # the simulator's truth.json is beside the sample log
 
 
@@ -143,6 +159,35 @@ def test_vehest_report_rebuilds_and_names_the_corrupt_line(outputs, tmp_path, ca
     assert (d / "report.html").read_bytes() == before  # the old report is not lost
 
 
+def test_the_interactive_page_is_the_same_file_whatever_the_process_did_before(outputs):
+    from bokeh.plotting import figure
+
+    from vehest_cli.report.html import render
+
+    d = outputs["ride/mixed_ride.blf"]
+    first = render(d)
+    figure().line([0, 1], [0, 1])  # Bokeh's per-process model counter moves on
+    assert render(d) == first == (d / "report.html").read_text()  # and as the estimate wrote it
+
+
+def test_a_foreign_signals_table_is_refused_naming_the_file(outputs, tmp_path, capsys):
+    from vehest_cli.cli import main
+
+    out = tmp_path / "o"
+    shutil.copytree(outputs["demo_drive.mcap"], out)
+    before = (out / "report.html").read_bytes()
+    with open(out / "signals.csv") as fh:
+        width = len(fh.readline().split(","))
+    with open(out / "signals.csv", "a") as fh:  # far more rows than vehest writes
+        fh.write((",".join(["1"] * width) + "\n") * 30_000)
+    with pytest.raises(SystemExit) as exc:
+        main(["report", str(out)])
+    assert exc.value.code == 3
+    err = capsys.readouterr().err
+    assert "signals.csv" in err and "more than" in err and "Traceback" not in err
+    assert (out / "report.html").read_bytes() == before
+
+
 def _chromium():
     for name in ("chromium", "chromium-browser", "google-chrome"):
         path = shutil.which(name)
@@ -151,24 +196,59 @@ def _chromium():
     return None
 
 
-@pytest.mark.skipif(_chromium() is None, reason="headless Chromium not installed (Debian package 'chromium'; "
-                                                 ".ci/run installs it when apt-get is available)")
-def test_report_renders_in_headless_chromium(outputs, tmp_path):
+CHROMIUM_ONLY = pytest.mark.skipif(_chromium() is None, reason="headless Chromium not installed (Debian package "
+                                   "'chromium'; .ci/run installs it when apt-get is available)")
+
+
+def _browse(page, tmp_path, height: int = 4000):
+    """The DOM Chromium built, the console lines it logged and a screenshot, with every host
+    unresolvable (a page that fetched anything would log a refused or failed load)."""
     import matplotlib.image as mpimg
 
-    page = (outputs["ride/mixed_ride.blf"] / "report.html").resolve()
-    # every host unresolvable: a page that fetched anything would show broken images
     base = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--host-resolver-rules=MAP * ~NOTFOUND",
-            "--virtual-time-budget=5000"]
-    dom = subprocess.run(base + ["--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120).stdout
-    assert 'data-images-ok="yes"' in dom, "an image failed to load"
+            "--virtual-time-budget=10000"]
+    run = subprocess.run(base + ["--enable-logging=stderr", "--v=0", "--dump-dom", page.as_uri()],
+                         capture_output=True, text=True, timeout=120)
+    console = [ln for ln in run.stderr.splitlines() if ":CONSOLE" in ln and "[bokeh " not in ln]
+    shot = tmp_path / "shot.png"
+    subprocess.run(base + [f"--window-size=1400,{height}", f"--screenshot={shot}", page.as_uri()],
+                   capture_output=True, timeout=120)
+    return run.stdout, console, mpimg.imread(shot)
+
+
+@CHROMIUM_ONLY
+def test_report_renders_in_headless_chromium(outputs, tmp_path):
+    import re
+
+    from vehest_cli.report.html import TERRAIN_COLOURS
+
+    page = (outputs["ride/mixed_ride.blf"] / "report.html").resolve()
+    dom, console, img = _browse(page, tmp_path)
+    assert console == []  # no error, no refused script, style or load
+    assert 'data-plots="rendered"' in dom
     for sec in SECTIONS:
         assert f'id="{sec}"' in dom
-    shot = tmp_path / "shot.png"
-    subprocess.run(base + ["--window-size=1100,4000", f"--screenshot={shot}", page.as_uri()],
-                   capture_output=True, timeout=120)
-    img = mpimg.imread(shot)
+    # each plot's root element holds BokehJS's view (its canvases are in a shadow root)
+    roots = re.findall(r'<div id="[^"]+" class="plot"><div class="bk-(\w+)"', dom)
+    assert roots == ["Column", "Figure", "Figure"]
     assert img.shape[0] >= 3000 and img[..., :3].std() > 0.05  # not a blank page
+    # the canvases drew: the terrain colours (plotted nowhere but by BokehJS) are on screen
+    rgb = (img[..., :3] * 255).round().astype(int)
+    for label in ("brick", "gravel"):
+        c = np.array([int(TERRAIN_COLOURS[label][i:i + 2], 16) for i in (1, 3, 5)])
+        assert (np.abs(rgb - c).max(axis=-1) <= 2).sum() > 2000, label
+
+
+@CHROMIUM_ONLY
+def test_the_static_report_renders_in_headless_chromium(outputs, tmp_path):
+    d = tmp_path / "o"
+    shutil.copytree(outputs["ride/mixed_ride.blf"], d)
+    from vehest_cli.report.html import write_report
+
+    dom, console, img = _browse(write_report(d, static=True).resolve(), tmp_path)
+    assert console == []
+    assert 'data-images-ok="yes"' in dom, "an image failed to load"
+    assert img.shape[0] >= 3000 and img[..., :3].std() > 0.05
 
 
 # -- injection (issue 14): every string escaped, scripts forbidden, nothing read from elsewhere --
@@ -182,7 +262,8 @@ class _Page:
     def __init__(self, text: str):
         from html.parser import HTMLParser
 
-        self.tags, self.attrs, self.scripts, self.styles, self.csp = [], [], [], [], None
+        self.tags, self.attrs, self.styles, self.csp = [], [], [], None
+        self.scripts, self.data_blocks = [], {}  # executable scripts' texts; JSON blocks by id
         page = self
 
         class P(HTMLParser):
@@ -194,15 +275,23 @@ class _Page:
                 d = dict(attrs)
                 if tag == "meta" and d.get("http-equiv") == "Content-Security-Policy":
                     page.csp = d["content"]
-                self.inside = tag if tag in ("script", "style") else None
+                self.inside = (tag, d) if tag in ("script", "style") else None
+                self.text = []
 
             def handle_data(self, data):
-                if self.inside == "script":
-                    page.scripts.append(data)
-                elif self.inside == "style":
-                    page.styles.append(data)
+                if self.inside:
+                    self.text.append(data)
 
             def handle_endtag(self, tag):
+                if self.inside:
+                    kind, d = self.inside
+                    text = "".join(self.text)
+                    if kind == "style":
+                        page.styles.append(text)
+                    elif d.get("type") == "application/json":
+                        page.data_blocks[d["id"]] = text
+                    else:
+                        page.scripts.append(text)
                 self.inside = None
 
         P().feed(text)
@@ -230,30 +319,71 @@ def _hostile_summary(d):
     chans[PAYLOAD] = chans.pop(next(iter(chans)))
     summ["data_quality"]["issues"].append(PAYLOAD)
     (d / "summary.json").write_text(json.dumps(summ))
+    for name, col, old in (("traces.csv", "estimator", key), ("terrain.csv", "label", "gravel")):
+        with open(d / name, newline="") as fh:  # the plots' legends: an estimator and a terrain label
+            rows = list(csv.DictReader(fh))
+        for r in rows:
+            r[col] = PAYLOAD if r[col] == old else r[col]
+        with open(d / name, "w", newline="") as fh:
+            w = csv.DictWriter(fh, list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
     return summ
 
 
-def test_no_string_from_a_summary_reaches_the_page_unescaped(outputs, tmp_path):
+def _legend_labels(doc) -> set[str]:
+    """Every legend label in a Bokeh document's JSON."""
+    out = set()
+    if isinstance(doc, dict):
+        if doc.get("name") == "LegendItem":
+            lab = doc["attributes"]["label"]
+            out.add(lab.get("value") if isinstance(lab, dict) else lab)
+        for v in doc.values():
+            out |= _legend_labels(v)
+    elif isinstance(doc, list):
+        for v in doc:
+            out |= _legend_labels(v)
+    return out
+
+
+@pytest.mark.parametrize("static", [True, False])
+def test_no_string_from_a_summary_reaches_the_page_unescaped(outputs, tmp_path, static):
     import jsonschema
 
-    from vehest_cli.report.html import render
+    from vehest_cli.report import interactive
+    from vehest_cli.report.html import SCRIPT, render
 
     d = tmp_path / "o"
     shutil.copytree(outputs["ride/mixed_ride.blf"], d)
     jsonschema.validate(_hostile_summary(d), SCHEMA)  # valid: the schema cannot stop these
-    text = render(d)
+    text = render(d, static=static)
     page = _Page(text)
-    assert page.tags.count("script") == 1 and not any(k.startswith("on") for _, k, _ in page.attrs)
+    assert not any(k.startswith("on") for _, k, _ in page.attrs)
     assert all(v.startswith("data:image/png;base64,") for t, k, v in page.attrs if t == "img" and k == "src")
-    assert "alert(2)" not in "".join(page.scripts) and "&lt;img src=x onerror=alert(1)&gt;" in text
+    assert "&lt;img src=x onerror=alert(1)&gt;" in text
+    if static:
+        assert page.scripts == [SCRIPT] and not page.data_blocks
+        return
+    # the executable scripts are fixed texts (no data in them); the data are JSON blocks that an
+    # HTML parser reads back whole, the payload intact as a legend label (drawn as text)
+    assert page.scripts == [SCRIPT, interactive.bokeh_js(), interactive.BOOT]
+    assert set(page.data_blocks) == {"vehest-docs", "vehest-render-items"}
+    assert "<" not in "".join(page.data_blocks.values())
+    docs = json.loads(page.data_blocks["vehest-docs"])
+    assert PAYLOAD in _legend_labels(docs)
 
 
-def test_the_page_forbids_scripts_and_loads_but_its_own(outputs):
-    page = _Page((outputs["ride/mixed_ride.blf"] / "report.html").read_text())
+@pytest.mark.parametrize("static", [True, False])
+def test_the_page_forbids_scripts_and_loads_but_its_own(outputs, static):
+    from vehest_cli.report.html import render
+
+    page = _Page(render(outputs["ride/mixed_ride.blf"], static=static))
     csp = dict(p.strip().split(" ", 1) for p in page.csp.split(";"))
     assert csp["default-src"] == "'none'" and csp["img-src"] == "data:" and csp["object-src"] == "'none'"
-    assert csp["script-src"] == _sha256_source(page.scripts[0])  # the one inline script, by its hash
-    assert csp["style-src"] == _sha256_source(page.styles[0])
+    # every executable inline script by its hash, nothing else (no 'unsafe-inline', no 'unsafe-eval')
+    assert csp["script-src"].split() == [_sha256_source(s) for s in page.scripts]
+    assert len(page.scripts) == (1 if static else 3)
+    assert csp["style-src"] == (_sha256_source(page.styles[0]) if static else "'unsafe-inline'")
 
 
 def test_a_truth_path_in_a_summary_is_never_read(outputs, tmp_path):

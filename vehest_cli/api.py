@@ -200,10 +200,11 @@ class Result:
                          "converged": e["converged"], "flags": list(e.get("flags", []))})
         return pd.DataFrame(rows).set_index("estimator") if rows else pd.DataFrame()
 
-    def write(self, out_dir: str | Path, decimation: int = 1) -> list[Path]:
-        """summary.json, traces.csv, terrain.csv, impulses.csv, overview.csv and report.html
-        in ``out_dir``, as the command writes them (summary.json last)."""
-        return self._run.write(Path(out_dir), decimation)
+    def write(self, out_dir: str | Path, decimation: int = 1, static: bool = False) -> list[Path]:
+        """summary.json, traces.csv, terrain.csv, impulses.csv, overview.csv, signals.csv,
+        spectra.csv and report.html in ``out_dir``, as the command writes them (summary.json
+        last); ``static``: the report's plots as PNG images, not interactive."""
+        return self._run.write(Path(out_dir), decimation, static)
 
     def _repr_html_(self) -> str:
         return result_html(self.summary)

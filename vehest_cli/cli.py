@@ -382,9 +382,11 @@ def _batch_progress():
 @click.argument("out_dir", metavar="OUTDIR", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--fleet", is_flag=True, help="OUTDIR is a `vehest batch` folder: rebuild its fleet.html from "
               "fleet.parquet and mass_history.parquet.")
-def report(out_dir: Path, fleet: bool) -> None:
+@click.option("--static", is_flag=True, help="Plots as PNG images (matplotlib) instead of zoomable ones.")
+def report(out_dir: Path, fleet: bool, static: bool) -> None:
     """Rebuild OUTDIR/report.html from the files `vehest estimate` wrote there (with --fleet,
-    OUTDIR/fleet.html from a batch's fleet tables)."""
+    OUTDIR/fleet.html from a batch's fleet tables).  The plots are interactive (zoom, pan,
+    linked time axes, hover; BokehJS inlined, so the page works offline) unless --static."""
     if fleet:
         from .report.fleet import write_fleet_page
 
@@ -392,7 +394,7 @@ def report(out_dir: Path, fleet: bool) -> None:
         return
     from .report.html import write_report
 
-    click.echo(f"wrote {write_report(out_dir)}")
+    click.echo(f"wrote {write_report(out_dir, static=static)}")
 
 
 @cli.command("init-config")

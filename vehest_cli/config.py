@@ -90,6 +90,9 @@ class Resample(_Strict):
 
 class Outputs(_Strict):
     trace_decimation: int = Field(1, ge=1)
+    report: Literal["interactive", "static"] = Field(
+        "interactive", description="report.html's plots: interactive (zoomable, linked; Bokeh, inlined) or "
+                                   "static (PNG images; smaller, and no script but the page's own)")
 
 
 class Config(_Strict):

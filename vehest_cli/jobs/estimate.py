@@ -15,6 +15,7 @@ from ..pipeline import run_config
 from ..report.html import ReportInputError, read_truth_file, truth_terrain_file
 from ..report.outputs import rounded, summary, write_outputs
 from ..report.quality import data_quality, overview
+from ..report.timeline import spectra, timeline
 
 NO_ESTIMATOR = ("no estimator could run on this trip (each step's reason is in the warnings before this one): a mass "
                 "needs the suspension accelerometers (accel_z_body, accel_z_fl ... accel_z_rr), or driving with the "
@@ -62,11 +63,14 @@ class EstimateRun:
     overview: dict | None = None
     truth: dict | None = None
     truth_terrain: list[dict] | None = None
+    signals: dict | None = None  # channel envelopes per time bin (report/timeline.py)
+    spectra: dict | None = None  # the accelerometers' PSDs
 
-    def write(self, out_dir: Path, decimation: int = 1) -> list[Path]:
-        """The command's output folder (summary.json last)."""
+    def write(self, out_dir: Path, decimation: int = 1, static: bool = False) -> list[Path]:
+        """The command's output folder (summary.json last); ``static``: the report's plots as
+        PNG images instead of interactive ones."""
         return write_outputs(out_dir, self.summary, self.results, decimation, self.terrain, self.overview, self.truth,
-                             self.truth_terrain)
+                             self.truth_terrain, self.signals, self.spectra, static)
 
 
 def run_estimate(trip, cfg: Config, reader, local: Path | None = None, status=None) -> EstimateRun:
@@ -93,8 +97,14 @@ def run_estimate(trip, cfg: Config, reader, local: Path | None = None, status=No
         if "selected" in r.series:
             ts, keep = r.series["selected"]
             over[f"{name}_selected"] = np.interp(over["t"], ts, keep)
+    extra = {}
+    for r in results.values():  # the longitudinal step's derived grade and drive torque
+        for key in ("grade_rad", "drive_torque_nm"):
+            if key in r.series and key not in extra:
+                extra[key] = r.series[key]
     tp = _truth_path(local) if truth is not None and terrain is not None else None
-    return EstimateRun(rounded(summ), results, terrain, over, truth, truth_terrain_file(tp) if tp else None)
+    return EstimateRun(rounded(summ), results, terrain, over, truth, truth_terrain_file(tp) if tp else None,
+                       timeline(cols, extra), spectra(cols, trip.rate_hz))
 
 
 def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Path, progress=None, status=None,
@@ -110,4 +120,4 @@ def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Pat
                        path.local, status)
     if status is not None:
         status("writing the report and traces")
-    return run.summary, run.write(out_dir, cfg.outputs.trace_decimation)
+    return run.summary, run.write(out_dir, cfg.outputs.trace_decimation, cfg.outputs.report == "static")

@@ -44,7 +44,7 @@ def _sha(text: str) -> str:
 
 
 CSP = (f"default-src 'none'; img-src data:; style-src {_sha(CSS)}; script-src {_sha(SCRIPT)}; "
-       "base-uri 'none'; form-action 'none'; frame-ancestors 'none'; object-src 'none'")
+       "base-uri 'none'; form-action 'none'; object-src 'none'")
 
 TERRAIN_PREFIX = "terrain_"
 

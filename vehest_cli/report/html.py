@@ -1,12 +1,15 @@
-"""``report.html``: one self-contained page per trip (plots embedded as PNG data, no network
-resources), written by ``vehest estimate`` and rebuilt from an output folder by
-``vehest report OUTDIR``.
+"""``report.html``: one self-contained page per trip (no network resources), written by
+``vehest estimate`` and rebuilt from an output folder by ``vehest report OUTDIR``.  Its plots
+are interactive by default (``report/interactive.py``: Bokeh, inlined, linked time axes), or
+matplotlib PNGs embedded as data (``outputs.report: static``, ``vehest report --static``).
 
 The page is rendered by jinja2 from ``templates/report.html.j2`` with autoescaping on, so
 every string from a log, a DBC, a config or summary.json (channel, message and topic names,
 estimator keys, methods, labels, warnings) is escaped by the engine; nothing is pasted in
-with f-strings.  A Content-Security-Policy meta tag forbids every script and style but the
-page's own inline ones (by their sha256), and every load but ``data:`` images.  summary.json
+with f-strings.  A Content-Security-Policy meta tag forbids every script but the page's own
+inline ones (by their sha256: on an interactive page BokehJS and a fixed boot script too; the
+data are JSON blocks, never executed), every style but the page's own (interactive: inline
+styles, which BokehJS sets from script), and every load but ``data:`` images.  summary.json
 is validated against its JSON Schema (``summary.schema.json``) before anything is read from
 it; the simulator's truth is read only from ``truth.json`` in the output folder (copied there
 by ``vehest estimate`` from beside the log), never from a path stored in the summary.
@@ -50,9 +53,10 @@ class ReportInputError(LogFormatError):
     """An output folder file the report cannot read (names the file and line)."""
 
 
-def read_csv(path: Path, numeric: tuple[str, ...], required: bool = True) -> list[dict] | None:
+def read_csv(path: Path, numeric: tuple[str, ...], required: bool = True, max_rows: int = 10_000_000
+             ) -> list[dict] | None:
     """Rows of a CSV with the ``numeric`` columns parsed (empty cells -> NaN); errors name the
-    file and line."""
+    file and line; more than ``max_rows`` rows is an error."""
     if not path.exists():
         if required:
             raise ReportInputError(f"{path}: not found (is this a vehest output folder?)")
@@ -64,6 +68,8 @@ def read_csv(path: Path, numeric: tuple[str, ...], required: bool = True) -> lis
         if missing:
             raise ReportInputError(f"{path} line 1: missing column(s) {', '.join(missing)}")
         for i, r in enumerate(reader, start=2):
+            if i - 1 > max_rows:
+                raise ReportInputError(f"{path} line {i}: more than {max_rows} rows (vehest writes fewer)")
             if None in r or any(v is None for v in r.values()):
                 raise ReportInputError(f"{path} line {i}: wrong number of fields")
             for c in numeric:
@@ -96,14 +102,14 @@ def _fig(h: float = 2.8):
     return fig, ax
 
 
-def _overview(summ: dict, over: list[dict] | None) -> dict:
+def _overview(summ: dict, over: list[dict] | None, static: bool = True) -> dict:
     tr = summ["trip"]
     dist = f"{tr['distance_m'] / 1000:.2f} km" if tr.get("distance_m") else "no speed channel"
     rows = [("source", tr.get("source")), ("start (UTC)", tr.get("start") or "not in the log (times are since its start)"),
             ("duration", f"{tr['duration_s']:.0f} s"),
             ("distance", dist), ("sha256", (tr.get("sha256") or "")[:16] + "...")]
     out = {"rows": [(k, "" if v is None else str(v)) for k, v in rows], "img": None}
-    if over and "speed_mps" in over[0]:
+    if static and over and "speed_mps" in over[0]:
         fig, ax = _fig(2.2)
         ax.plot([r["t"] for r in over], [3.6 * r["speed_mps"] for r in over], lw=1)
         ax.set_xlabel("time [s]")
@@ -139,7 +145,7 @@ def _mass(summ: dict) -> dict:
     return out
 
 
-def _estimators(summ: dict, traces: list[dict], truth: dict | None) -> dict:
+def _estimators(summ: dict, traces: list[dict], truth: dict | None, static: bool = True) -> dict:
     est = summ["estimates"]
     rows = [{"name": k, "quantity": e["quantity"], "value_kg": _kg(e["value_kg"]), "std_kg": _kg(e["std_kg"]),
              "converged": "yes" if e["converged"] else "no", "flags": "; ".join(e.get("flags", []))}
@@ -151,7 +157,7 @@ def _estimators(summ: dict, traces: list[dict], truth: dict | None) -> dict:
                      and est[x["estimator"]]["value_kg"] is not None and x["total_kg"] is not None), None)
     for quantity, title in (("sprung_mass", "sprung mass"), ("total_mass", "total mass")):
         names = [k for k, e in est.items() if e["quantity"] == quantity]
-        if not names:
+        if not names or not static:
             continue
         fig, ax = _fig(3.2)
         for k in names:
@@ -181,10 +187,23 @@ def _estimators(summ: dict, traces: list[dict], truth: dict | None) -> dict:
     return {"rows": rows, "imgs": imgs}
 
 
-def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None, truth_rows: list[dict] | None) -> dict | None:
+def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None, truth_rows: list[dict] | None,
+             static: bool = True) -> dict | None:
     ter = summ.get("terrain")
     if not ter or rows is None:
         return None
+    out = {"segments": ter["segments"], "impulses": ter["impulses"],
+           "fractions": ", ".join(f"{k} {100 * v:.0f} %" for k, v in ter["fractions"].items()), "img": None,
+           "agreement": _terrain_agreement(rows, truth_rows) if truth_rows else None,
+           "impulse_rows": [{"t": _f(i["t_start"], 1), "x": _f(i["x_start_m"], 1),
+                             "ptp_mm": _kg(1000 * i["peak_to_peak_m"]), "ratio": _f(i["ratio"], 1)}
+                            for i in impulses or []]}
+    if static:
+        out["img"] = _terrain_png(rows, impulses, truth_rows)
+    return out
+
+
+def _terrain_png(rows: list[dict], impulses: list[dict] | None, truth_rows: list[dict] | None) -> str:
     fig, ax = _fig(2.6 if truth_rows else 1.9)
     seen = set()
     y0, h = (0.5, 0.5) if truth_rows else (0.0, 1.0)
@@ -193,7 +212,6 @@ def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None, t
         ax.axvspan(r["x_start_m"], r["x_end_m"], ymin=y0, ymax=y0 + h, color=c, lw=0,
                    label=None if r["label"] in seen else r["label"])
         seen.add(r["label"])
-    agree = None
     if truth_rows:
         for r in truth_rows:
             c = TERRAIN_COLOURS.get(r["label"], "#444444")
@@ -201,19 +219,28 @@ def _terrain(summ: dict, rows: list[dict] | None, impulses: list[dict] | None, t
                        label=None if r["label"] in seen else r["label"])
             seen.add(r["label"])
         ax.set_yticks([0.22, 0.75], ["truth", "vehest"])
-        agree = _terrain_agreement(rows, truth_rows)
     else:
         ax.set_yticks([])
     for i in impulses or []:
         ax.axvline(i["x_start_m"], color="#d62728", lw=2.2, ymin=y0, ymax=1.0)
     ax.set_xlabel("distance [m]  (red lines: impulses: potholes, bumps, crossings)")
     ax.legend(fontsize=10, ncol=1, loc="upper left", bbox_to_anchor=(1.005, 1.0), framealpha=0.9)
-    return {"segments": ter["segments"], "impulses": ter["impulses"],
-            "fractions": ", ".join(f"{k} {100 * v:.0f} %" for k, v in ter["fractions"].items()), "img": _png(fig),
-            "agreement": agree,
-            "impulse_rows": [{"t": _f(i["t_start"], 1), "x": _f(i["x_start_m"], 1),
-                              "ptp_mm": _kg(1000 * i["peak_to_peak_m"]), "ratio": _f(i["ratio"], 1)}
-                             for i in impulses or []]}
+    return _png(fig)
+
+
+def _spectra_png(spectra: dict | None) -> str | None:
+    if not spectra or "f_hz" not in spectra:
+        return None
+    fig, ax = _fig(3.0)
+    f = spectra["f_hz"]
+    for k, p in spectra.items():
+        if k.endswith("_psd"):
+            ok = (f > 0) & np.isfinite(p) & (p > 0)
+            ax.loglog(f[ok], p[ok], lw=1, label=k.removesuffix("_psd"))
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("PSD [(m/s^2)^2/Hz]")
+    ax.legend(fontsize=10, loc="lower left")
+    return _png(fig)
 
 
 def _terrain_agreement(rows: list[dict], truth_rows: list[dict]) -> dict:
@@ -281,13 +308,19 @@ def _settings(summ: dict) -> dict:
             "pipeline": list(cfg.get("pipeline") or [])}
 
 
-def _longitudinal(summ: dict, over: list[dict] | None) -> dict | None:
+def _longitudinal(summ: dict, over: list[dict] | None, static: bool = True) -> dict | None:
     for k, e in summ["estimates"].items():
         sel = e.get("selection")
         if not sel:
             continue
-        fig, ax = _fig(2.2)
         names = list(sel["removed_fraction"])
+        rules = [{"rule": n, "words": RULE_WORDS.get(n, n), "pct": _f(100 * sel["removed_fraction"][n], 1)}
+                 for n in names]
+        out = {"name": k, "kept_s": _kg(sel["kept_s"]), "kept_pct": _kg(100 * sel["kept_fraction"]), "imgs": [],
+               "rules": rules}
+        if not static:
+            return out
+        fig, ax = _fig(2.2)
         ax.barh([RULE_WORDS.get(n, n) for n in names], [100 * sel["removed_fraction"][n] for n in names],
                 color="#c44e52")
         ax.set_xlabel("share of the trip the rule removes [%] (rules overlap)")
@@ -300,7 +333,8 @@ def _longitudinal(summ: dict, over: list[dict] | None) -> dict | None:
             ax.set_ylabel("selected")
             ax.set_xlabel("time [s]")
             imgs.append({"src": _png(fig), "alt": f"{k} selected samples over time"})
-        return {"name": k, "kept_s": _kg(sel["kept_s"]), "kept_pct": _kg(100 * sel["kept_fraction"]), "imgs": imgs}
+        out["imgs"] = imgs
+        return out
     return None  # one selection is shown (the models share it)
 
 
@@ -341,9 +375,10 @@ def _sha(text: str) -> str:
 # nothing but the page's own style and script (by hash) and inline images; no fetch, frame,
 # form, base or plugin
 CSP = (f"default-src 'none'; img-src data:; style-src {_sha(CSS)}; script-src {_sha(SCRIPT)}; "
-       "base-uri 'none'; form-action 'none'; frame-ancestors 'none'; object-src 'none'")
+       "base-uri 'none'; form-action 'none'; object-src 'none'")
 
 SUMMARY_LIMIT = 64 << 20
+SIGNAL_ROWS = 20_000  # signals.csv has at most timeline.MAX_BINS rows, spectra.csv 2049
 TRUTH_LIMIT = 1 << 20
 
 
@@ -444,36 +479,85 @@ def truth_masses(masses, where) -> dict:
     return out
 
 
-def render(out_dir: Path, summ: dict | None = None) -> str:
+def read_columns(path: Path, max_rows: int = 100_000, max_cols: int = 400) -> dict[str, np.ndarray] | None:
+    """A numeric CSV vehest wrote (``overview.csv``, ``signals.csv``, ``spectra.csv``) as
+    columns; ``None`` when absent.  Bounded: more columns or rows than vehest writes is an
+    error naming the file (a hostile or foreign file is not plotted)."""
+    if not path.exists():
+        return None
+    with open(path, newline="") as fh:
+        cols = next(csv.reader(fh), [])
+    if len(cols) > max_cols:
+        raise ReportInputError(f"{path} line 1: {len(cols)} columns, more than the {max_cols} vehest writes")
+    rows = read_csv(path, tuple(cols), max_rows=max_rows)
+    return {c: np.array([r[c] for r in rows], float) for c in cols}
+
+
+def _rows(cols: dict | None) -> list[dict] | None:
+    if cols is None:
+        return None
+    names = list(cols)
+    return [dict(zip(names, vals)) for vals in zip(*(cols[n].tolist() for n in names))]
+
+
+def render(out_dir: Path, summ: dict | None = None, static: bool = False) -> str:
     """The page for ``out_dir``; ``summ``: the summary (``vehest estimate``, before writing
-    it), else ``out_dir/summary.json`` read and validated (``vehest report``)."""
+    it), else ``out_dir/summary.json`` read and validated (``vehest report``).  ``static``:
+    matplotlib PNGs instead of the interactive Bokeh plots (``report/interactive.py``)."""
     out_dir = Path(out_dir)
     if summ is None:
         summ = read_summary(out_dir / "summary.json")
     traces = read_csv(out_dir / "traces.csv", ("t", "value", "std"))
     terrain = read_csv(out_dir / "terrain.csv", ("t_start", "t_end", "x_start_m", "x_end_m"), required=False)
-    impulses = read_csv(out_dir / "impulses.csv", ("t_start", "x_start_m", "peak_to_peak_m", "ratio"), required=False)
-    over = None
-    op = out_dir / "overview.csv"
-    if op.exists():
-        with open(op, newline="") as fh:
-            cols = next(csv.reader(fh), [])
-        over = read_csv(op, tuple(cols))
+    impulses = read_csv(out_dir / "impulses.csv", ("t_start", "t_end", "x_start_m", "x_end_m", "peak_to_peak_m", "ratio"),
+                        required=False)
+    over_cols = read_columns(out_dir / "overview.csv")
+    over = _rows(over_cols)
     truth = read_truth(out_dir)
     truth_terrain = read_truth_terrain(out_dir)
     page = _environment().get_template("report.html.j2")
     from markupsafe import Markup
 
+    plots = None
+    csp, scripts = CSP, [SCRIPT]
+    if not static:
+        from . import interactive
+
+        signals = read_columns(out_dir / "signals.csv", max_rows=SIGNAL_ROWS)
+        spectra = read_columns(out_dir / "spectra.csv", max_rows=SIGNAL_ROWS)
+        plots = interactive.build(summ, traces, terrain, impulses, over_cols, signals, spectra, truth, truth_terrain,
+                                  TERRAIN_COLOURS)
+        if plots["roots"]:
+            scripts = [SCRIPT, interactive.bokeh_js(), interactive.BOOT]
+            csp = interactive_csp(scripts)
+            plots["bokeh"] = Markup(scripts[1])
+            plots["boot"] = Markup(interactive.BOOT)
+            plots["docs"] = Markup(plots["docs"])
+            plots["render_items"] = Markup(plots["render_items"])
+        else:
+            plots = None
     return page.render(
-        title=Path(summ["trip"].get("source") or "trip").name, csp=CSP, css=Markup(CSS), script=Markup(SCRIPT),
-        overview=_overview(summ, over), mass=_mass(summ), truth=truth, estimators=_estimators(summ, traces, truth),
-        terrain=_terrain(summ, terrain, impulses, truth_terrain), longitudinal=_longitudinal(summ, over),
-        quality=_quality(summ), why=_why(summ), settings=_settings(summ), rule_words=RULE_WORDS,
+        title=Path(summ["trip"].get("source") or "trip").name, csp=csp, css=Markup(CSS), script=Markup(SCRIPT),
+        overview=_overview(summ, over, static), mass=_mass(summ), truth=truth,
+        estimators=_estimators(summ, traces, truth, static),
+        terrain=_terrain(summ, terrain, impulses, truth_terrain, static), longitudinal=_longitudinal(summ, over, static),
+        quality=_quality(summ), why=_why(summ), settings=_settings(summ), rule_words=RULE_WORDS, plots=plots,
+        spectra_img=_spectra_png(read_columns(out_dir / "spectra.csv", max_rows=SIGNAL_ROWS)) if static else None,
         warnings=list(summ.get("warnings", [])), schema=summ["schema"])
 
 
-def write_report(out_dir: Path, summ: dict | None = None) -> Path:
-    text = render(out_dir, summ)
+def interactive_csp(scripts: list[str]) -> str:
+    """The interactive page's policy: scripts only the page's own, by hash (BokehJS and its
+    boot script among them; no eval); styles inline, because BokehJS styles its elements from
+    script (a stylesheet cannot run code, and with every load but ``data:`` images refused it
+    cannot send anything anywhere)."""
+    return (f"default-src 'none'; img-src data:; style-src 'unsafe-inline'; "
+            f"script-src {' '.join(_sha(s) for s in scripts)}; "
+            "base-uri 'none'; form-action 'none'; object-src 'none'")
+
+
+def write_report(out_dir: Path, summ: dict | None = None, static: bool = False) -> Path:
+    text = render(out_dir, summ, static)
     path = Path(out_dir) / "report.html"
     atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
     return path

@@ -24,7 +24,10 @@
 ``traces.csv``: long format, one row per (time, estimator): ``t, estimator, quantity, value,
 std, damping``.  ``terrain.csv``: ``t_start, t_end, x_start_m, x_end_m, label, probability,
 reason`` (reason: why a segment is ``unknown``: low_probability, speed, gap); ``impulses.csv``:
-``t_start, t_end, x_start_m, x_end_m, peak_to_peak_m, ratio``.
+``t_start, t_end, x_start_m, x_end_m, peak_to_peak_m, ratio``.  ``overview.csv``: 1 Hz
+``t, speed_mps, distance_m, <estimator>_selected``; ``signals.csv``: ``t_s`` and
+``<channel>_mean / _min / _max`` per time bin (at most 4000 bins); ``spectra.csv``: ``f_hz,
+<channel>_psd`` (report/timeline.py).
 """
 
 from __future__ import annotations
@@ -136,15 +139,17 @@ def _cell(v):
     return v
 
 
-def write_overview(out_dir: Path, over: dict) -> Path:
-    """``overview.csv``: the 1 Hz trip overview the report plots (t, speed, distance, selections)."""
+def write_columns(out_dir: Path, name: str, cols: dict) -> Path:
+    """A CSV of equal-length columns (``overview.csv``: the 1 Hz trip overview, t, speed,
+    distance, selections; ``signals.csv`` and ``spectra.csv``: the interactive report's channel
+    envelopes and spectra, ``report/timeline.py``), written atomically."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    names = list(over)
+    names = list(cols)
     w.writerow(names)
-    for row in zip(*(over[n] for n in names)):
+    for row in zip(*(cols[n] for n in names)):
         w.writerow([_num(v) for v in row])
-    path = Path(out_dir) / "overview.csv"
+    path = Path(out_dir) / name
     atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(buf.getvalue()))
     return path
 
@@ -164,7 +169,8 @@ def rounded(x, digits: int = 9):
 
 def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1,
                   terrain=None, over: dict | None = None, truth: dict | None = None,
-                  truth_terrain: list[dict] | None = None) -> list[Path]:
+                  truth_terrain: list[dict] | None = None, signals: dict | None = None,
+                  spectra: dict | None = None, static: bool = False) -> list[Path]:
     """Write the files atomically; ``decimation``: keep every n-th trace row (the last always).
     summary.json is written last, so its presence marks a complete output folder: a failure
     writing any file before it (report.html included) raises, and the folder has no new
@@ -184,8 +190,9 @@ def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult],
     traces = out_dir / "traces.csv"
     atomic_write_bytes(traces, lambda tmp: Path(tmp).write_text(buf.getvalue()))
     extra = write_terrain(out_dir, terrain) if terrain is not None else []
-    if over is not None:
-        extra.append(write_overview(out_dir, over))
+    for name, cols in (("overview.csv", over), ("signals.csv", signals), ("spectra.csv", spectra)):
+        if cols:
+            extra.append(write_columns(out_dir, name, cols))
     if truth is not None:  # the simulator's masses, for the report (which reads only this folder)
         tp = out_dir / "truth.json"
         doc = {"masses": truth, **({"terrain_segments": truth_terrain} if truth_terrain else {})}
@@ -193,7 +200,7 @@ def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult],
         extra.append(tp)
     from .html import write_report
 
-    report = write_report(out_dir, summ)  # from the summary in memory: it is not on disk yet
+    report = write_report(out_dir, summ, static=static)  # from the summary in memory: it is not on disk yet
     path = out_dir / "summary.json"  # last: its presence marks a complete folder
     atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
     return [path, traces, *extra, report]

@@ -190,6 +190,8 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
             res.details["grade"] = {"source": g.source, "error_sd_rad": g.sd_rad, "correlation_m": g.corr_m,
                                     "mass_rel_sd": grade_rel}
         res.series["selected"] = (sig.t, sel.keep.astype(float))
+        res.series["grade_rad"] = (sig.t, sig.grade)  # for the report's plots
+        res.series["drive_torque_nm"] = (sig.t, sig.wheel_torque)
         res.notes[1:1] = sig.notes
         if sel.not_applied:
             res.notes.append("rules not applied: " + "; ".join(sel.not_applied))
