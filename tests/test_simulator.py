@@ -201,7 +201,10 @@ def test_same_seed_gives_identical_files(simulated, tmp_path):
     from vehest_cli.sim.scenario import run_scenario
 
     sc, d, files = simulated
-    again = run_scenario(sc, tmp_path / "b")
+    said = []
+    again = run_scenario(sc, tmp_path / "b", status=said.append)  # the CLI's spinner line
+    assert [s.split(":")[0] for s in said] == ["simulating trip check"] + ["trip check"] * (len(again) - 1)
+    assert [s.split("writing ")[1] for s in said[1:]] == [p.name for p in again if p.name != "truth.json"]
     for f1, f2 in zip(files, again):
         assert hashlib.sha256(f1.read_bytes()).hexdigest() == hashlib.sha256(f2.read_bytes()).hexdigest(), f1.name
     other = run_scenario(sc, tmp_path / "c", seed=99, formats=["blf"])

@@ -593,9 +593,7 @@ def simulate(scenario: Path, out_dir: Path, seed: int | None, formats: str | Non
         if bad:
             raise click.UsageError(f"--format: unknown {', '.join(bad)} (use blf, asc, mcap)")
     with _status() as status:
-        if status is not None:
-            status(f"simulating {scenario.name} (the full-car model at its physics rate)")
-        written = run_scenario(scenario, out_dir, seed=seed, formats=fmts)
+        written = run_scenario(scenario, out_dir, seed=seed, formats=fmts, status=status)
     if as_json:
         click.echo(json.dumps([str(p) for p in written], indent=2))
     else:

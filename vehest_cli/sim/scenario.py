@@ -318,8 +318,10 @@ def simulate_trip(trip: Trip, seed: int):
 
 
 def run_scenario(path: str | Path, out_dir: str | Path, seed: int | None = None,
-                 formats: list[str] | None = None) -> list[Path]:
-    """Simulate every trip of a scenario into ``out_dir``; returns the files written."""
+                 formats: list[str] | None = None, status=None) -> list[Path]:
+    """Simulate every trip of a scenario into ``out_dir``; returns the files written.
+    ``status(text)``: called as each trip is simulated and each file written (the CLI's
+    spinner line)."""
     from ..io.tripfile import atomic_write_bytes
     from .writers import write_asc, write_blf, write_mcap
 
@@ -328,11 +330,15 @@ def run_scenario(path: str | Path, out_dir: str | Path, seed: int | None = None,
     out_dir.mkdir(parents=True, exist_ok=True)
     writers = {"blf": write_blf, "asc": write_asc, "mcap": write_mcap}
     written, labels = [], []
+    say = status or (lambda text: None)
     for i, trip in enumerate(trips):
         trip_seed = (trip.seed if seed is None else seed) * 1000 + i
+        of = f" {i + 1}/{len(trips)}" if len(trips) > 1 else ""
+        say(f"simulating trip{of} {trip.name}: the full-car model at {trip.physics_hz:g} Hz")
         frames, truth, _ = simulate_trip(trip, trip_seed)
         for fmt in formats or trip.formats:
             target = out_dir / f"{trip.name}.{fmt}"
+            say(f"trip{of} {trip.name}: writing {target.name}")
             atomic_write_bytes(target, lambda tmp, fmt=fmt: writers[fmt](frames, Path(tmp)))
             written.append(target)
         truth_path = out_dir / (f"{trip.name}.truth.json" if len(trips) > 1 else "truth.json")
