@@ -74,11 +74,12 @@ def main() -> None:
         text = (out / "report.html").read_text()
         rows.append((label, statistics.median(times), len(text.encode())))
         if not extra:
-            scripts = re.findall(r"<script\b[^>]*>(.*?)</script>", text, flags=re.S)
-            bokeh = max(len(s) for s in scripts)
-            data = sum(len(m) for m in re.findall(r'<script type="application/json"[^>]*>(.*?)</script>', text,
-                                                  flags=re.S))
-            parts = (bokeh, data, len(text) - bokeh - data)
+            from vehest_cli.report.interactive import bokeh_js
+
+            bokeh = len(bokeh_js().encode())
+            data = sum(len(m.encode()) for m in re.findall(r'<script type="application/json"[^>]*>(.*?)</script>',
+                                                           text, flags=re.S))
+            parts = (bokeh, data, len(text.encode()) - bokeh - data)
     print(f"trip: {summ['trip']['duration_s']:.0f} s, {summ['trip']['distance_m'] / 1000:.1f} km, "
           f"{(summ.get('terrain') or {}).get('segments', 0)} terrain segments, "
           f"{sum(1 for _ in open(out / 'traces.csv')) - 1} trace rows, "

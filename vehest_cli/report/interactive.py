@@ -240,7 +240,7 @@ def _terrain_strip(stack: _Stack, rows: list[dict] | None, impulses: list[dict] 
 
     if not rows:
         return
-    f = stack.figure("terrain along time (red: impulses)", "", 150)
+    f = stack.figure("terrain along time (red: impulses)", "", 200)
     f.yaxis.visible = False
     qs = _terrain_quads(f, rows, "t_start", "t_end", 0.0, 1.0, colours, set())
     if impulses:
