@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import pytest
+
+# the DBC plan cache (io/dbc_cache.py) of this test run, not the user's ~/.cache/vehest;
+# subprocesses the tests start inherit it
+os.environ.setdefault("VEHEST_CACHE_DIR", tempfile.mkdtemp(prefix="vehest-test-cache-"))
 
 REPO = Path(__file__).resolve().parents[1]
 REALDATA = Path(os.environ.get("VEHEST_REALDATA", REPO.parent / "shared" / "realdata"))

@@ -27,7 +27,7 @@ from __future__ import annotations
 import difflib
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,31 +39,34 @@ log = logging.getLogger(__name__)
 
 
 def load_databases(paths: list[Path]):
-    """Load DBC/KCD/ARXML files with cantools into one list of databases.
-
-    A database cantools refuses in strict mode (overlapping signals, signals outside the
-    frame) is retried non-strict with a warning; a file it cannot parse at all is a
-    ``ConfigError`` naming the file and cantools' reason.
-    """
-    import cantools
-
+    """Load DBC/KCD/ARXML files with cantools into one list of databases (``load_one`` each,
+    its warning logged).  The readers take the cached plans instead (``dbc_cache.load_plans``)."""
     dbs = []
     for p in paths:
-        p = Path(p)
-        if not p.is_file():
-            raise ConfigError(f"DBC file not found: {p}")
-        try:
-            dbs.append(cantools.database.load_file(str(p), strict=True))
-            continue
-        except Exception as strict_exc:  # cantools raises several unrelated types
-            try:
-                db = cantools.database.load_file(str(p), strict=False)
-            except Exception as exc:
-                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                raise ConfigError(f"{p}: cantools cannot load this database: {reason}") from None
-            log.warning("%s: loaded non-strict (%s)", p, str(strict_exc).splitlines()[0][:200])
-            dbs.append(db)
+        db, warning = load_one(Path(p))
+        if warning:
+            log.warning("%s: %s", p, warning)
+        dbs.append(db)
     return dbs
+
+
+def load_one(p: Path):
+    """``(cantools database, warning or None)``: strict, else (overlapping signals, signals
+    outside the frame) non-strict with a warning; a file cantools cannot parse at all is a
+    ``ConfigError`` naming the file and cantools' reason."""
+    import cantools
+
+    if not p.is_file():
+        raise ConfigError(f"DBC file not found: {p}")
+    try:
+        return cantools.database.load_file(str(p), strict=True), None
+    except Exception as strict_exc:  # cantools raises several unrelated types
+        try:
+            db = cantools.database.load_file(str(p), strict=False)
+        except Exception as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ConfigError(f"{p}: cantools cannot load this database: {reason}") from None
+        return db, f"loaded non-strict ({str(strict_exc).splitlines()[0][:200]})"
 
 
 def says_j1939(databases) -> bool:
@@ -77,6 +80,17 @@ def says_j1939(databases) -> bool:
         if any(getattr(m, "protocol", None) == "j1939" for m in db.messages):
             return True
     return False
+
+
+def _says_j1939(db) -> bool:
+    return db.j1939 if hasattr(db, "j1939") and isinstance(db.j1939, bool) else says_j1939([db])
+
+
+def _plan_logged(msg) -> "MessagePlan":
+    plan = MessagePlan.from_cantools(msg)
+    for d in plan.dropped:
+        log.warning("%s", d)
+    return plan
 
 
 def sa_of(frame_id: np.ndarray | int):
@@ -101,6 +115,9 @@ def j1939_valid_limit(length_bits: int) -> int:
     if length_bits >= 8:
         return 0xFB << (length_bits - 8)
     return (1 << length_bits) - 2 if length_bits >= 2 else 2
+
+
+MAX_FRAME_BYTES = 64  # CAN FD: a signal beyond this byte is in no frame
 
 
 @dataclass
@@ -196,6 +213,7 @@ class MessagePlan:
     signals: list[SignalPlan]
     senders: list[str] = field(default_factory=list)
     j1939: bool = False  # J1939 parameter ranges: "error" and "not available" raw values are NaN
+    dropped: list[str] = field(default_factory=list)  # why a DBC signal has no plan (from_cantools)
 
     @property
     def need_bytes(self) -> int:
@@ -204,8 +222,19 @@ class MessagePlan:
 
     @classmethod
     def from_cantools(cls, msg) -> "MessagePlan":
-        return cls(msg.name, int(msg.frame_id), bool(msg.is_extended_frame), int(msg.length),
-                   [SignalPlan.from_cantools(s) for s in msg.signals], list(msg.senders or []))
+        """The message's plan; a signal the DBC places beyond a 64-byte frame (or longer than
+        64 bits) is in no frame and gets no plan, named in ``dropped`` (a hostile start bit
+        would otherwise size the decoder's padded payload array)."""
+        plans, dropped = [], []
+        for s in msg.signals:
+            p = SignalPlan.from_cantools(s)
+            if p.need_bytes > MAX_FRAME_BYTES or not 0 < p.length <= 64 or p.byte0 < 0:
+                dropped.append(f"{msg.name}.{s.name}: bits {s.start}+{s.length} lie outside any CAN frame "
+                               f"({MAX_FRAME_BYTES} bytes); not decoded")
+                continue
+            plans.append(p)
+        return cls(msg.name, int(msg.frame_id), bool(msg.is_extended_frame), int(msg.length), plans,
+                   list(msg.senders or []), dropped=dropped)
 
     def decode(self, data: np.ndarray, lengths: np.ndarray,
                names: set[str] | None = None) -> tuple[dict[str, np.ndarray], int]:
@@ -289,9 +318,10 @@ class DbcDecoder:
 
     def __init__(self, databases, j1939: bool | None = None, buses: list[int] | None = None,
                  only: set[str] | None = None, sink: Sink | None = None, keep: bool = False):
+        """``databases``: cantools databases, or their plans (``dbc_cache.DatabasePlans``)."""
         databases = list(databases)
         self.j1939_auto = j1939 is None
-        self.j1939 = says_j1939(databases) if j1939 is None else bool(j1939)
+        self.j1939 = any(_says_j1939(db) for db in databases) if j1939 is None else bool(j1939)
         self.tp_counts: dict | None = None  # J1939 transport-protocol sessions (io/j1939_tp.py), set by read_log
         self.buses = None if buses is None else np.asarray(sorted(buses), np.uint16)
         self.plans: dict[tuple[int, bool], MessagePlan] = {}
@@ -300,7 +330,7 @@ class DbcDecoder:
             for msg in db.messages:
                 if only is not None and msg.name not in only:
                     continue
-                plan = MessagePlan.from_cantools(msg)
+                plan = replace(msg) if isinstance(msg, MessagePlan) else _plan_logged(msg)  # a copy: j1939 is set below
                 fid = plan.frame_id
                 if self.j1939 and plan.extended:
                     fid = int(pgn_of(fid))

@@ -9,7 +9,8 @@ import numpy as np
 
 from ..config import Config
 from ..errors import MissingChannelError
-from .dbc import DbcDecoder, load_databases
+from .dbc import DbcDecoder
+from .dbc_cache import load_plans
 from .formats import open_reader
 from .frames import FrameBatch
 from .j1939_tp import TpReassembler
@@ -59,7 +60,7 @@ def read_log(path: Source, config: Config, extra_dbc: list[Path] = (), progress:
     dbc_paths = list(config.sources.dbc) + [Path(p) for p in extra_dbc]
     decoder = None
     if dbc_paths:
-        decoder = DbcDecoder(load_databases(dbc_paths), j1939=config.sources.j1939, buses=config.sources.buses,
+        decoder = DbcDecoder(load_plans(dbc_paths), j1939=config.sources.j1939, buses=config.sources.buses,
                              sink=sink, keep=keep)
         check_mapping_against_dbc(config, decoder)
     fields: dict[str, set[str]] = {}
