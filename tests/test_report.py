@@ -170,6 +170,25 @@ def test_the_interactive_page_is_the_same_file_whatever_the_process_did_before(o
     assert render(d) == first == (d / "report.html").read_text()  # and as the estimate wrote it
 
 
+def test_a_terrain_table_with_many_labels_gets_a_bounded_legend(outputs, tmp_path):
+    from vehest_cli.report.html import render
+    from vehest_cli.report.interactive import MAX_LABELS
+
+    d = tmp_path / "o"
+    shutil.copytree(outputs["ride/mixed_ride.blf"], d)
+    with open(d / "terrain.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for i, r in enumerate(rows):
+        r["label"] = f"class_{i}"  # one label a segment: a foreign or hostile file
+    with open(d / "terrain.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    labels = _legend_labels(json.loads(_Page(render(d)).data_blocks["vehest-docs"]))
+    terrain = {x for x in labels if x.startswith("class_") or x == "other"}
+    assert len(terrain) == MAX_LABELS + 1 and "other" in terrain
+
+
 def test_a_foreign_signals_table_is_refused_naming_the_file(outputs, tmp_path, capsys):
     from vehest_cli.cli import main
 

@@ -379,6 +379,7 @@ CSP = (f"default-src 'none'; img-src data:; style-src {_sha(CSS)}; script-src {_
 
 SUMMARY_LIMIT = 64 << 20
 SIGNAL_ROWS = 20_000  # signals.csv has at most timeline.MAX_BINS rows, spectra.csv 2049
+OVERVIEW_ROWS = 2_000_000  # 1 Hz: 23 days of log
 TRUTH_LIMIT = 1 << 20
 
 
@@ -511,7 +512,7 @@ def render(out_dir: Path, summ: dict | None = None, static: bool = False) -> str
     terrain = read_csv(out_dir / "terrain.csv", ("t_start", "t_end", "x_start_m", "x_end_m"), required=False)
     impulses = read_csv(out_dir / "impulses.csv", ("t_start", "t_end", "x_start_m", "x_end_m", "peak_to_peak_m", "ratio"),
                         required=False)
-    over_cols = read_columns(out_dir / "overview.csv")
+    over_cols = read_columns(out_dir / "overview.csv", max_rows=OVERVIEW_ROWS)
     over = _rows(over_cols)
     truth = read_truth(out_dir)
     truth_terrain = read_truth_terrain(out_dir)

@@ -217,12 +217,18 @@ def _channels(stack: _Stack, signals: dict):
         _legend(f)
 
 
+MAX_LABELS = 12  # a terrain model has a handful of classes; more in a terrain.csv are drawn as one "other"
+
+
 def _terrain_quads(f, rows: list[dict], x0: str, x1: str, y0: float, y1: float, colours: dict, seen: set):
+    from collections import Counter
+
     from bokeh.models import ColumnDataSource
 
+    common = {k for k, _ in Counter(r["label"] for r in rows).most_common(MAX_LABELS)}
     by_label: dict[str, list[dict]] = {}
     for r in rows:
-        by_label.setdefault(r["label"], []).append(r)
+        by_label.setdefault(r["label"] if r["label"] in common else "other", []).append(r)
     out = []
     for label, rs in by_label.items():
         src = ColumnDataSource({"a": _f32([r[x0] for r in rs]), "b": _f32([r[x1] for r in rs]),
