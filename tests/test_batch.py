@@ -35,15 +35,17 @@ def _fleet(tmp_path, n_good: int = 2):
     return d
 
 
-def _strict_config(tmp_path):
+def _strict_config(tmp_path, report: str = "none"):
     """The default config with the suspension accelerometers required, and three quick steps:
-    these tests are of the batch's bookkeeping, the estimators have their own."""
+    these tests are of the batch's bookkeeping, the estimators have their own; no report.html
+    unless ``report`` (the pages have their own tests, test_report.py)."""
     import yaml
 
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
     cfg["sources"]["dbc"] = [str(REPO / "configs" / "vehest_demo.dbc")]
     cfg["channels"]["accel_z_body"]["required"] = True
     cfg["pipeline"] = [p for p in cfg["pipeline"] if next(iter(p)) in ("prefilter", "rls", "ekf", "fusion")]
+    cfg["outputs"] = {"report": report}
     p = tmp_path / "strict.yaml"
     p.write_text(yaml.safe_dump(cfg))
     return p
@@ -60,7 +62,7 @@ def _run(*args, check=None):
 def test_faults_beside_good_trips_are_listed_and_never_stop_the_others(tmp_path):
     import pandas as pd
 
-    fleet, cfg, out = _fleet(tmp_path), _strict_config(tmp_path), tmp_path / "out"
+    fleet, cfg, out = _fleet(tmp_path), _strict_config(tmp_path, "interactive"), tmp_path / "out"
     r = _run("batch", fleet, tmp_path / "missing.blf", "-c", cfg, "-o", out, "-j", "2", check=1)
     df = pd.read_parquet(out / "fleet.parquet")
     status = dict(zip(df["trip"], df["status"]))
@@ -85,6 +87,8 @@ def test_rerun_skips_unchanged_trips_and_redoes_changed_ones(tmp_path):
     shutil.rmtree(fleet / "VAN99")
     _run("batch", fleet, "-c", cfg, "-o", out, check=0)
     first = (out / "VAN00" / "morning" / "summary.json").read_bytes()
+    trip = out / "VAN00" / "morning"
+    assert not (trip / "report.html").exists() and (trip / "signals.csv").exists()  # outputs.report: none
     r = _run("batch", fleet, "-c", cfg, "-o", out, "--json", check=0)
     assert json.loads(r.stdout)["skipped"] == 2 and json.loads(r.stdout)["done"] == 0
     shutil.copy(SAMPLES / "ride" / "mixed_ride.blf", fleet / "VAN00" / "morning.blf")  # the log changed
@@ -113,7 +117,7 @@ def test_a_killed_run_leaves_only_complete_results_and_the_next_one_finishes(tmp
     done = [k for k, v in manifest["trips"].items() if v["status"] == "ok"]
     assert 1 <= len(done) < 4
     for k in done:  # what the manifest says is done is complete
-        assert {"summary.json", "traces.csv", "report.html"} <= {p.name for p in (out / k).iterdir()}
+        assert {"summary.json", "traces.csv", "signals.csv"} <= {p.name for p in (out / k).iterdir()}
     for trip_dir in out.glob("VAN*/*"):  # no half-written trip folder outside .tmp
         assert (trip_dir / "summary.json").exists()
     r = _run("batch", fleet, "-c", cfg, "-o", out, "--json", check=0)
@@ -135,7 +139,7 @@ def test_dask_gives_the_same_results_as_the_local_pool(tmp_path):
     pytest.importorskip("distributed")
     import pandas as pd
 
-    fleet, cfg = _fleet(tmp_path), _strict_config(tmp_path)
+    fleet, cfg = _fleet(tmp_path), _strict_config(tmp_path, "interactive")
     shutil.rmtree(fleet / "VAN99")
     _run("batch", fleet, "-c", cfg, "-o", tmp_path / "pool", "-j", "2", check=0)
     _run("batch", fleet, "-c", cfg, "-o", tmp_path / "dask", "-j", "2", "--dask", "local", check=0)

@@ -21,13 +21,15 @@ from .conftest import DEFAULT_CONFIG, REPO
 DEMO = REPO / "sample_logs" / "demo_drive.blf"
 
 
-def _config(tmp_path):
-    """The default config with one quick estimator (these tests are about files, not numbers)."""
+def _config(tmp_path, report: str = "none"):
+    """The default config with one quick estimator (these tests are about files, not numbers);
+    no report.html unless ``report`` (the pages have their own tests, test_report.py)."""
     import yaml
 
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
     cfg["sources"]["dbc"] = [str(REPO / "configs" / "vehest_demo.dbc")]
     cfg["pipeline"] = [{"rls": {}}]
+    cfg["outputs"] = {"report": report}
     p = tmp_path / "quick.yaml"
     p.write_text(yaml.safe_dump(cfg))
     return p
@@ -131,7 +133,7 @@ def test_a_report_that_cannot_be_written_fails_the_trip_and_the_rerun_redoes_it(
     import vehest_cli.report.html  # noqa: F401
     import vehest_cli.report.outputs  # noqa: F401
 
-    fleet, cfg, out = _fleet(tmp_path, 1), _config(tmp_path), tmp_path / "out"
+    fleet, cfg, out = _fleet(tmp_path, 1), _config(tmp_path, "interactive"), tmp_path / "out"
     with monkeypatch.context() as m:
         _enospc_for(m, "report.html")
         assert _batch(fleet, "-c", cfg, "-o", out) == 1

@@ -42,7 +42,7 @@ def batch_out(tmp_path_factory):
     odd = d / HOSTILE
     odd.mkdir()
     shutil.copy(REPO / "sample_logs" / "demo_drive.blf", odd / "evening.blf")
-    cfg = yaml.safe_load(_strict_config(tmp).read_text())
+    cfg = yaml.safe_load(_strict_config(tmp, "interactive").read_text())
     cfg["vehicle"]["max_gross_kg"] = 1200.0  # below the demo car: every estimate whose interval clears it is an overload
     (tmp / "c.yaml").write_text(yaml.safe_dump(cfg))
     _run("batch", d, "-c", tmp / "c.yaml", "-o", tmp / "out")

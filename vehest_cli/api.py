@@ -200,11 +200,13 @@ class Result:
                          "converged": e["converged"], "flags": list(e.get("flags", []))})
         return pd.DataFrame(rows).set_index("estimator") if rows else pd.DataFrame()
 
-    def write(self, out_dir: str | Path, decimation: int = 1, static: bool = False) -> list[Path]:
+    def write(self, out_dir: str | Path, decimation: int = 1, report: str = "interactive") -> list[Path]:
         """summary.json, traces.csv, terrain.csv, impulses.csv, overview.csv, signals.csv,
         spectra.csv and report.html in ``out_dir``, as the command writes them (summary.json
-        last); ``static``: the report's plots as PNG images, not interactive."""
-        return self._run.write(Path(out_dir), decimation, static)
+        last); ``report``: "interactive", "static" (PNG plots) or "none" (no report.html)."""
+        if report not in ("interactive", "static", "none"):
+            raise ValueError(f"report: {report!r} is not interactive, static or none")
+        return self._run.write(Path(out_dir), decimation, report)
 
     def _repr_html_(self) -> str:
         return result_html(self.summary)

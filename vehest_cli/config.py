@@ -90,9 +90,11 @@ class Resample(_Strict):
 
 class Outputs(_Strict):
     trace_decimation: int = Field(1, ge=1)
-    report: Literal["interactive", "static"] = Field(
+    report: Literal["interactive", "static", "none"] = Field(
         "interactive", description="report.html's plots: interactive (zoomable, linked; Bokeh, inlined) or "
-                                   "static (PNG images; smaller, and no script but the page's own)")
+                                   "static (PNG images; smaller, and no script but the page's own); none: no "
+                                   "report.html (a fleet nobody reads trip by trip; `vehest report OUTDIR` "
+                                   "builds one later from the folder)")
 
 
 class Config(_Strict):

@@ -66,11 +66,11 @@ class EstimateRun:
     signals: dict | None = None  # channel envelopes per time bin (report/timeline.py)
     spectra: dict | None = None  # the accelerometers' PSDs
 
-    def write(self, out_dir: Path, decimation: int = 1, static: bool = False) -> list[Path]:
-        """The command's output folder (summary.json last); ``static``: the report's plots as
-        PNG images instead of interactive ones."""
+    def write(self, out_dir: Path, decimation: int = 1, report: str = "interactive") -> list[Path]:
+        """The command's output folder (summary.json last); ``report``: ``outputs.report``
+        (interactive, static: PNG plots, none: no report.html)."""
         return write_outputs(out_dir, self.summary, self.results, decimation, self.terrain, self.overview, self.truth,
-                             self.truth_terrain, self.signals, self.spectra, static)
+                             self.truth_terrain, self.signals, self.spectra, report)
 
 
 def run_estimate(trip, cfg: Config, reader, local: Path | None = None, status=None) -> EstimateRun:
@@ -120,4 +120,4 @@ def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Pat
                        path.local, status)
     if status is not None:
         status("writing the report and traces")
-    return run.summary, run.write(out_dir, cfg.outputs.trace_decimation, cfg.outputs.report == "static")
+    return run.summary, run.write(out_dir, cfg.outputs.trace_decimation, cfg.outputs.report)

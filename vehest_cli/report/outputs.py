@@ -170,7 +170,7 @@ def rounded(x, digits: int = 9):
 def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult], decimation: int = 1,
                   terrain=None, over: dict | None = None, truth: dict | None = None,
                   truth_terrain: list[dict] | None = None, signals: dict | None = None,
-                  spectra: dict | None = None, static: bool = False) -> list[Path]:
+                  spectra: dict | None = None, report: str = "interactive") -> list[Path]:
     """Write the files atomically; ``decimation``: keep every n-th trace row (the last always).
     summary.json is written last, so its presence marks a complete output folder: a failure
     writing any file before it (report.html included) raises, and the folder has no new
@@ -198,12 +198,15 @@ def write_outputs(out_dir: Path, summ: dict, results: dict[str, EstimateResult],
         doc = {"masses": truth, **({"terrain_segments": truth_terrain} if truth_terrain else {})}
         atomic_write_bytes(tp, lambda tmp: Path(tmp).write_text(json.dumps(doc, indent=1)))
         extra.append(tp)
-    from .html import write_report
+    pages = []
+    if report != "none":
+        from .html import write_report
 
-    report = write_report(out_dir, summ, static=static)  # from the summary in memory: it is not on disk yet
+        # from the summary in memory: it is not on disk yet
+        pages.append(write_report(out_dir, summ, static=report == "static"))
     path = out_dir / "summary.json"  # last: its presence marks a complete folder
     atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(json.dumps(summ, indent=2)))
-    return [path, traces, *extra, report]
+    return [path, traces, *extra, *pages]
 
 
 def _num(x) -> str:
