@@ -490,8 +490,32 @@ def read_columns(path: Path, max_rows: int = 100_000, max_cols: int = 400) -> di
         cols = next(csv.reader(fh), [])
     if len(cols) > max_cols:
         raise ReportInputError(f"{path} line 1: {len(cols)} columns, more than the {max_cols} vehest writes")
-    rows = read_csv(path, tuple(cols), max_rows=max_rows)
+    if path.stat().st_size > 32 * max_rows * max(len(cols), 1):  # 32 bytes a cell is more than vehest writes
+        raise ReportInputError(f"{path}: {path.stat().st_size / 1e6:.0f} MB, more than the {max_rows} rows "
+                               "vehest writes")
+    fast = _arrow_columns(path, cols)  # pyarrow's C reader, 10x the csv module's speed
+    if fast is not None and len(next(iter(fast.values()), ())) <= max_rows:
+        return fast
+    rows = read_csv(path, tuple(cols), max_rows=max_rows)  # the slow path names the bad line
     return {c: np.array([r[c] for r in rows], float) for c in cols}
+
+
+def _arrow_columns(path: Path, cols: list[str]) -> dict[str, np.ndarray] | None:
+    """The columns as float64 (empty cells NaN), or ``None`` if pyarrow finds anything but
+    numbers in the header's columns (``read_columns`` then reads it again to say where)."""
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    if len(set(cols)) != len(cols):
+        return None
+    try:
+        table = pcsv.read_csv(path, convert_options=pcsv.ConvertOptions(
+            column_types={c: pa.float64() for c in cols}, strings_can_be_null=True))
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
+        return None
+    if table.column_names != cols:
+        return None
+    return {c: table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in cols}
 
 
 def _rows(cols: dict | None) -> list[dict] | None:

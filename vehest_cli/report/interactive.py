@@ -100,13 +100,50 @@ def _hover(f, renderers, fields: list[tuple[str, str]]):
     f.add_tools(HoverTool(renderers=renderers, tooltips=fields, mode="vline"))
 
 
-def _legend(f):
-    """The legend beside the plot (clicking an entry hides its lines)."""
-    if f.legend:
-        f.legend.click_policy = "hide"
-        f.legend.label_text_font_size = "10pt"
-        f.legend.location = "top_left"
-        f.add_layout(f.legend[0], "right")
+_ITEMS: dict[str, dict[str, list]] = {}  # figure id -> legend label -> its renderers, until _legend
+
+
+def _add(f, source, glyph, label: str | None):
+    """``glyph`` on ``source`` as a renderer of ``f``, listed under ``label`` in its legend.  Not
+    through the figure's glyph methods: they add a copy of every glyph for selections and one
+    for a muted legend entry (a third of the page's models and of its build time); BokehJS
+    derives those itself ("auto")."""
+    r = f.add_glyph(source, glyph)
+    if label is not None:
+        _ITEMS.setdefault(f.id, {}).setdefault(label, []).append(r)
+    return r
+
+
+def _line(f, source, x: str, y: str, color: str, width: float, label=None, dash: str = "solid"):
+    from bokeh.models import Line
+
+    return _add(f, source, Line(x=x, y=y, line_color=color, line_width=width, line_dash=dash), label)
+
+
+def _band(f, source, x: str, y1, y2: str, color: str, alpha: float, label=None):
+    from bokeh.models import VArea
+
+    return _add(f, source, VArea(x=x, y1=y1, y2=y2, fill_color=color, fill_alpha=alpha), label)
+
+
+def _quad(f, source, color: str, bottom: float, top: float, label=None, line_width: float = 0):
+    from bokeh.models import Quad
+
+    return _add(f, source, Quad(left="a", right="b", bottom=bottom, top=top, fill_color=color,
+                                line_color=color, line_width=line_width), label)
+
+
+def _legend(f, where: str = "right"):
+    """The figure's legend beside it (``above``: in one row); clicking an entry hides its lines."""
+    from bokeh.core.properties import value
+    from bokeh.models import Legend, LegendItem
+
+    items = _ITEMS.pop(f.id, {})
+    if not items:
+        return
+    f.add_layout(Legend(items=[LegendItem(label=value(k), renderers=v) for k, v in items.items()],
+                        click_policy="hide", label_text_font_size="10pt", location="top_left",
+                        orientation="horizontal" if where == "above" else "vertical"), where)
 
 
 def _speed(stack: _Stack, signals: dict, over: dict):
@@ -122,9 +159,9 @@ def _speed(stack: _Stack, signals: dict, over: dict):
         t = np.asarray(over["t"], float)
         v = np.interp(t, np.asarray(signals["t_s"], float), np.nan_to_num(np.asarray(signals["speed_mean"], float)))
         keep = np.asarray(over[sel], float) > 0.5
-        f.varea(x=_f32(t), y1=np.float32(0), y2=_f32(np.where(keep, v, 0.0)), color="#55a868", alpha=0.35,
-                legend_label="selected for the total mass")
-    r = f.line("t", "v", source=src, line_width=1.3, color="#333333", legend_label="speed")
+        band = ColumnDataSource({"t": _f32(t), "y2": _f32(np.where(keep, v, 0.0))})
+        _band(f, band, "t", 0.0, "y2", "#55a868", 0.35, "selected for the total mass")
+    r = _line(f, src, "t", "v", "#333333", 1.3, "speed")
     _hover(f, [r], [("t", "@t{0.0} s"), ("speed", "@v{0.00} m/s (@kmh{0.0} km/h)")])
     _legend(f)
 
@@ -146,17 +183,17 @@ def _masses(stack: _Stack, summ: dict, traces: dict[str, dict], truth: dict | No
             s = np.nan_to_num(tr["std"])
             src = ColumnDataSource({"t": _f32(tr["t"]), "v": _f32(tr["value"]), "lo": _f32(tr["value"] - 1.96 * s),
                                     "hi": _f32(tr["value"] + 1.96 * s), "sd": _f32(tr["std"])})
-            f.varea("t", "lo", "hi", source=src, color=c, alpha=0.15, legend_label=k)
-            lines.append(f.line("t", "v", source=src, color=c, line_width=1.4, legend_label=k))
+            _band(f, src, "t", "lo", "hi", c, 0.15, k)
+            lines.append(_line(f, src, "t", "v", c, 1.4, k))
         _hover(f, lines, [("t", "@t{0.0} s"), ("mass", "@v{0} kg (1 sigma @sd{0} kg)")])
         tv = (truth or {}).get("sprung_kg" if quantity == "sprung_mass" else "total_kg")
         f.y_range = _mass_range(names, est, traces, [fused if quantity == "total_mass" else None, tv])
         if quantity == "total_mass" and fused is not None:
             f.add_layout(Span(location=fused, dimension="width", line_color="#000000", line_width=1.5))
-            f.line([], [], color="#000000", line_width=1.5, legend_label=f"fused total {fused:.0f} kg")
+            _line(f, ColumnDataSource({"t": [], "v": []}), "t", "v", "#000000", 1.5, f"fused total {fused:.0f} kg")
         if tv is not None:
             f.add_layout(Span(location=tv, dimension="width", line_color="#000000", line_dash="dashed"))
-            f.line([], [], color="#000000", line_dash="dashed", legend_label=f"truth {tv:.0f} kg")
+            _line(f, ColumnDataSource({"t": [], "v": []}), "t", "v", "#000000", 1.0, f"truth {tv:.0f} kg", "dashed")
         _legend(f)
 
 
@@ -210,8 +247,8 @@ def _channels(stack: _Stack, signals: dict):
             src = ColumnDataSource({"t": t, "m": _f32(scale * np.asarray(signals[f"{name}_mean"])),
                                     "lo": _f32(scale * np.asarray(signals[f"{name}_min"])),
                                     "hi": _f32(scale * np.asarray(signals[f"{name}_max"]))})
-            f.varea("t", "lo", "hi", source=src, color=c, alpha=0.25, legend_label=label)
-            lines.append(f.line("t", "m", source=src, color=c, line_width=1.1, legend_label=label))
+            _band(f, src, "t", "lo", "hi", c, 0.25, label)
+            lines.append(_line(f, src, "t", "m", c, 1.1, label))
         _hover(f, lines, [("t", "@t{0.0} s"), ("mean", "@m{0.000}"), ("min-max", "@lo{0.000} to @hi{0.000}")]
                + ([("unit", _unit(present[0][0]))] if _unit(present[0][0]) else []))
         _legend(f)
@@ -234,10 +271,8 @@ def _terrain_quads(f, rows: list[dict], x0: str, x1: str, y0: float, y1: float, 
         src = ColumnDataSource({"a": _f32([r[x0] for r in rs]), "b": _f32([r[x1] for r in rs]),
                                 "p": _f32([_number(r.get("probability")) for r in rs]),
                                 "x": _f32([r["x_start_m"] for r in rs]), "t": _f32([_number(r.get("t_start")) for r in rs])})
-        kw = {} if label in seen else {"legend_label": label}
+        out.append(_quad(f, src, colours.get(label, "#444444"), y0, y1, None if label in seen else label))
         seen.add(label)
-        out.append(f.quad(left="a", right="b", bottom=y0, top=y1, source=src, color=colours.get(label, "#444444"),
-                          line_width=0, **kw))
     return out
 
 
@@ -252,14 +287,9 @@ def _terrain_strip(stack: _Stack, rows: list[dict] | None, impulses: list[dict] 
     if impulses:
         src = ColumnDataSource({"a": _f32([i["t_start"] for i in impulses]),
                                 "b": _f32([max(i["t_end"], i["t_start"] + 0.2) for i in impulses])})
-        f.quad(left="a", right="b", bottom=0.0, top=1.0, source=src, color="#d62728", line_width=2,
-               legend_label="impulse")
+        _quad(f, src, "#d62728", 0.0, 1.0, "impulse", line_width=2)
     _hover(f, qs, [("from", "@a{0.0} s"), ("distance", "@x{0} m"), ("probability", "@p{0.00}")])
-    if f.legend:  # a row above the strip: six labels do not fit beside a strip this low
-        f.legend.click_policy = "hide"
-        f.legend.orientation = "horizontal"
-        f.legend.label_text_font_size = "10pt"
-        f.add_layout(f.legend[0], "above")
+    _legend(f, "above")  # a row above the strip: six labels do not fit beside a strip this low
 
 
 def _terrain_distance(rows: list[dict] | None, impulses: list[dict] | None, truth_rows: list[dict] | None,
@@ -282,8 +312,7 @@ def _terrain_distance(rows: list[dict] | None, impulses: list[dict] | None, trut
         src = ColumnDataSource({"a": _f32([i["x_start_m"] for i in impulses]),
                                 "b": _f32([max(i["x_end_m"], i["x_start_m"] + 0.5) for i in impulses]),
                                 "mm": _f32([1000 * i["peak_to_peak_m"] for i in impulses])})
-        imp = f.quad(left="a", right="b", bottom=y0, top=1.0, source=src, color="#d62728", line_width=2,
-                     legend_label="impulse")
+        imp = _quad(f, src, "#d62728", y0, 1.0, "impulse", line_width=2)
         f.add_tools(HoverTool(renderers=[imp], tooltips=[("impulse at", "@a{0.0} m"), ("peak to peak", "@mm{0} mm")]))
     f.add_tools(HoverTool(renderers=qs, tooltips=[("from", "@a{0} m"), ("at", "@t{0.0} s"),
                                                   ("probability", "@p{0.00}")]))
@@ -308,8 +337,7 @@ def _spectra(spectra: dict | None):
         p = np.asarray(p, float)
         ok = keep & np.isfinite(p) & (p > 0)
         src = ColumnDataSource({"f": _f32(fz[ok]), "p": _f32(p[ok])})
-        lines.append(f.line("f", "p", source=src, color=PALETTE[i % len(PALETTE)], line_width=1.3,
-                            legend_label=k.removesuffix("_psd")))
+        lines.append(_line(f, src, "f", "p", PALETTE[i % len(PALETTE)], 1.3, k.removesuffix("_psd")))
     f.add_tools(HoverTool(renderers=lines, tooltips=[("f", "@f{0.00} Hz"), ("PSD", "@p{0.000e}")], mode="vline"))
     _legend(f)
     return f
@@ -352,8 +380,21 @@ def build(summ: dict, traces: list[dict], terrain: list[dict] | None, impulses: 
     if not models:
         return {"roots": {}, "docs": "{}", "render_items": "[]"}
     order = list(models)
-    with OutputDocumentFor(list(models.values())):
-        docs, [item] = standalone_docs_json_and_render_items(list(models.values()))
+    from bokeh.settings import settings
+
+    # Bokeh's document validation looks for layout and renderer mistakes, logs them, changes
+    # nothing: a tenth of the build; the browser test is what checks these plots
+    setting = settings.perform_document_validation
+    was_set, was = setting.is_set, setting()
+    setting.set_value(False)
+    try:
+        with OutputDocumentFor(list(models.values())):
+            docs, [item] = standalone_docs_json_and_render_items(list(models.values()))
+    finally:  # as it was (a notebook user's own setting included)
+        if was_set:
+            setting.set_value(was)
+        else:
+            setting.unset_value()
     return stable_ids(docs, item.to_json(), order)
 
 
