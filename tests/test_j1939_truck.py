@@ -167,6 +167,7 @@ def _bam_payloads(path, pgn: int) -> list[bytes]:
     return out
 
 
+@pytest.mark.skipif(not TRUCKS, reason=f"{CSS} is not on this machine")
 def test_the_engine_reference_torque_comes_from_ec1_reassembled_from_the_transport_protocol(tmp_path):
     """EC1 is 40 bytes: only the J1939 transport protocol carries it.  The reference torque decoded
     by vehest equals cantools' decoding of the same bytes reassembled by hand from asammdf's frames."""

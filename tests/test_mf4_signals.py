@@ -103,10 +103,17 @@ def test_a_missing_channel_names_the_closest(tmp_path):
     assert "brake" not in trip.channels and any("nope" in w for w in trip.meta["warnings"])
 
 
+def _bus_mf4(demo_logs):
+    if "mf4" not in demo_logs:
+        pytest.skip("no real CANedge MF4 here (../shared/realdata, or VEHEST_REALDATA)")
+    return demo_logs["mf4"]
+
+
 def test_mdf_channel_on_a_bus_log_says_what_to_map_instead(demo_logs):
+    mf4 = _bus_mf4(demo_logs)
     cfg = Config.model_validate({"channels": {"speed": {"mdf_channel": "VehSpeed"}}})
     with pytest.raises(MissingChannelError, match="decoded signals"):
-        ingest_log(demo_logs["mf4"], cfg)
+        ingest_log(mf4, cfg)
 
 
 def test_a_mapping_gives_exactly_one_source():
@@ -129,9 +136,10 @@ def test_cli_ingest_and_info_need_no_dbc_for_decoded_signals(signal_mf4, tmp_pat
 
 
 def test_a_bus_mf4_without_a_dbc_is_exit_2(demo_logs, tmp_path, capsys):
+    mf4 = _bus_mf4(demo_logs)
     with pytest.raises(ConfigError, match="no DBC"):
-        ingest_log(demo_logs["mf4"], Config())
-    code, _, err = run_cli(capsys, "ingest", demo_logs["mf4"], "-o", tmp_path / "t.parquet")
+        ingest_log(mf4, Config())
+    code, _, err = run_cli(capsys, "ingest", mf4, "-o", tmp_path / "t.parquet")
     assert code == 2 and "--dbc" in err and "Traceback" not in err
     assert not (tmp_path / "t.parquet").exists()
 
