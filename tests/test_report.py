@@ -170,6 +170,22 @@ def test_the_interactive_page_is_the_same_file_whatever_the_process_did_before(o
     assert render(d) == first == (d / "report.html").read_text()  # and as the estimate wrote it
 
 
+def test_building_a_page_leaves_bokehs_validation_setting_as_it_was(outputs):
+    from bokeh.settings import settings
+
+    from vehest_cli.report.html import render
+
+    setting = settings.perform_document_validation
+    render(outputs["demo_drive.mcap"])
+    assert not setting.is_set and setting() is True  # the default, untouched
+    setting.set_value(False)  # a notebook user's own choice survives too
+    try:
+        render(outputs["demo_drive.mcap"])
+        assert setting.is_set and setting() is False
+    finally:
+        setting.unset_value()
+
+
 def test_a_terrain_table_with_many_labels_gets_a_bounded_legend(outputs, tmp_path):
     from vehest_cli.report.html import render
     from vehest_cli.report.interactive import MAX_LABELS
