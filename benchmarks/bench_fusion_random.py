@@ -1,20 +1,31 @@
 """Fused total mass on randomised vehicles, against each of its inputs, on trips nothing was
 tuned on (issue 17: "the fused error must never be worse than the best single input's").
 
-    python benchmarks/bench_fusion_random.py [--trips 24] [--jobs 2]
+    python benchmarks/bench_fusion_random.py [--trips 30] [--jobs 2]
 
 Each trip draws its vehicle as ``sprung_random_trips.draw`` does (the Altima or the light truck,
 springs, dampers, tyres and unsprung masses +-20 %, the springs' stiffening 0.5-1.5x, sprung
 mass 0.85-1.30x nominal on load-progressive springs; the config gets the datasheet: rates with
 a 3 % tolerance error, rated loads, exponent), with seeds 200.. that no benchmark ever tuned
 on, and drives an 8-minute route for both methods: five terrains at 30-70 km/h, grades to
-+-5 %, two stops, turns, a torque gain error of +-4 % (uniform).  Cached in
++-5 %, two stops, turns.  The powertrain side is drawn too, as a datasheet would be wrong about
+it: a torque gain error of +-4 %, drag area +-15 %, rolling resistance +-30 %, driveline
+efficiency +-3 %, wheel and engine inertias +-20 % (uniform) and an IMU offset of +-0.05 m/s^2
+(bias and mounting pitch), none of them told to the config.  Cached in
 benchmarks/.cache/fusion_random.  Through the bus, a BLF and ``vehest estimate`` with
-``configs/default.yaml``'s channels and pipeline and the drawn vehicle.
+``configs/default.yaml``'s channels and pipeline and the drawn vehicle; each trip twice: the
+longitudinal step with its constant force estimated (the default) and with the paper's fixed
+force model (``estimate_offset: false``), the baseline.
 
-Per method: mean, rms and worst error in percent of the true total mass, the 95 % interval's
-coverage; then trip by trip whether the fused value is further from the truth than the better
-of its two inputs.
+Seeds 200-223 were the first run, with the powertrain exact; what it showed shaped the constant
+force, so the scored run uses seeds 300-329, drawn after the change.
+
+Four variants from the same estimates (the longitudinal step with its constant force estimated
+or the paper's fixed force model; the fusion selecting the better-supported input or averaging
+by inverse variance), fused by the fusion step's own code.  Per variant and method: mean, rms
+and worst error in percent of the true total mass, the 95 % interval's coverage, on all trips
+and on each half (the first half is where the fusion rule was chosen, the second held out);
+then trip by trip whether the fused value is further from the truth than the better input.
 """
 
 from __future__ import annotations
@@ -28,7 +39,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 CACHE = REPO / "benchmarks" / ".cache" / "fusion_random"
-FIRST_SEED = 200
+FIRST_SEED = 300
 TERRAINS = ("smooth_asphalt", "rough_asphalt", "dirt_road", "gravel", "brick")
 
 
@@ -47,6 +58,16 @@ def scenario(seed: int) -> tuple[dict, dict]:
     sc = drawn["scenario"]
     sc.update(name="fusion", route=route, grade=grade, stops=stops, turns=turns, formats=["blf"])
     sc["sensors"]["torque_gain_error"] = float(rng.uniform(-0.04, 0.04))
+    sc["sensors"]["imu_bias_mps2"] = float(rng.uniform(-0.05, 0.05))
+    from vehest_cli.sim.vehicle import preset
+
+    base = preset(drawn["preset"])
+    sc["vehicle"]["overrides"].update({
+        "cda_m2": base.cda_m2 * float(rng.uniform(0.85, 1.15)),
+        "rolling_resistance": base.rolling_resistance * float(rng.uniform(0.7, 1.3)),
+        "driveline_efficiency": base.driveline_efficiency * float(rng.uniform(0.97, 1.03)),
+        "wheel_inertia_kgm2": base.wheel_inertia_kgm2 * float(rng.uniform(0.8, 1.2)),
+        "engine_inertia_kgm2": base.engine_inertia_kgm2 * float(rng.uniform(0.8, 1.2))})
     return sc, drawn
 
 
@@ -66,53 +87,57 @@ def build(seed: int) -> Path:
     return d
 
 
-def estimate(d: Path) -> dict:
+def estimate(d: Path, offset: bool = True) -> dict:
+    """summary.json of ``vehest estimate`` on the trip; ``offset=False``: the longitudinal step
+    alone with the paper's fixed force model (the baseline's powertrain input)."""
     from vehest_cli import yamlsafe
     from vehest_cli.config import config_from_dict
     from vehest_cli.jobs.estimate import estimate_trip
 
-    if (d / "out" / "summary.json").exists():
-        return json.loads((d / "out" / "summary.json").read_text())
+    out = d / ("out" if offset else "out_fixed")
+    if (out / "summary.json").exists():
+        return json.loads((out / "summary.json").read_text())
     raw = yamlsafe.load((REPO / "configs" / "default.yaml").read_text(), "default.yaml")
     raw["vehicle"] = json.loads((d / "spec.json").read_text())["spec"]
     raw["sources"]["dbc"] = [str(REPO / "configs" / p) for p in raw["sources"]["dbc"]]
+    if not offset:
+        raw["pipeline"] = [{"longitudinal": {"estimate_offset": False}}]
+    raw.setdefault("outputs", {})["report"] = "none"
     cfg = config_from_dict(raw, source="bench_fusion_random")
-    summ, _ = estimate_trip(d / "fusion.blf", cfg, [], d / "out")
+    summ, _ = estimate_trip(d / "fusion.blf", cfg, [], out)
     return summ
 
 
-def _one(seed: int) -> tuple[int, dict, float, str]:
+def refuse(summ: dict, longitudinal: dict | None, combine: str) -> dict:
+    """The fusion step's mass section from the trip's sprung estimates (as the pipeline left
+    them, flags included) and the given longitudinal estimate, with ``combine``: the step's own
+    code (``estimators/fusion.py``), so the variants share everything else."""
+    from vehest_cli.estimators.fusion import FusionSettings, fuse
+
+    susp = next((x for x in summ["mass"]["methods"] if x["method"] == "suspension"), None)
+    est = {k: v for k, v in summ["estimates"].items() if k != "longitudinal"}
+    est["longitudinal"] = longitudinal
+    unsprung = susp["total_kg"] - summ["estimates"][susp["estimator"]]["value_kg"] if susp else 0.0
+    return fuse(est, unsprung, FusionSettings(unsprung_sd_kg=10.0, z=2.58, combine=combine))
+
+
+VARIANTS = {  # name -> (longitudinal estimate: "offset" or "fixed", combine)
+    "vehest defaults (constant force estimated, select)": ("offset", "select"),
+    "constant force estimated, inverse-variance average": ("offset", "inverse_variance"),
+    "paper's fixed force model, select": ("fixed", "select"),
+    "paper's fixed force model, inverse-variance average (the previous release)": ("fixed", "inverse_variance"),
+}
+
+
+def _one(seed: int) -> tuple[int, dict, dict, float, str]:
     d = build(seed)
-    summ = estimate(d)
+    summ, fixed = estimate(d), estimate(d, offset=False)
     truth = json.loads((d / "truth.json").read_text())["masses"]["total_kg"]
-    return seed, summ, truth, json.loads((d / "spec.json").read_text())["preset"]
+    return seed, summ, fixed, truth, json.loads((d / "spec.json").read_text())["preset"]
 
 
-def main() -> None:
-    from concurrent.futures import ProcessPoolExecutor
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trips", type=int, default=24)
-    ap.add_argument("--jobs", type=int, default=2)
-    a = ap.parse_args()
-    seeds = range(FIRST_SEED, FIRST_SEED + a.trips)
-    with ProcessPoolExecutor(a.jobs) as ex:
-        done = list(ex.map(_one, seeds))
-    rows = {"suspension": [], "longitudinal": [], "fused": []}
-    per_trip = []
-    flagged = 0
-    for seed, summ, truth, preset in done:
-        m = summ["mass"]
-        got = {x["method"]: (x["total_kg"], x["std_kg"]) for x in m["methods"] if x["total_kg"] is not None}
-        if m["total_kg"] is not None:
-            got["fused"] = (m["total_kg"], m["std_kg"])
-        for k, (v, s) in got.items():
-            rows[k].append((100 * (v - truth) / truth, 100 * s / truth))
-        flagged += "methods_disagree" in m["flags"]
-        per_trip.append((seed, preset, truth, got, m["method"]))
-    print(f"{len(done)} trips (seeds {seeds.start}-{seeds.stop - 1}), randomised Altima / light truck, "
-          f"total {min(t for _, _, t, _, _ in per_trip):.0f}-{max(t for _, _, t, _, _ in per_trip):.0f} kg; "
-          f"the consistency test flagged {flagged}\n")
+def _table(title: str, rows: dict) -> dict:
+    print(f"\n{title}\n")
     print("| method | trips | mean error % | rms error % | worst % | mean 95 % half-width % | coverage |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for k, v in rows.items():
@@ -121,11 +146,62 @@ def main() -> None:
         e, s = np.array(v).T
         print(f"| {k} | {len(v)} | {e.mean():+.2f} | {np.sqrt(np.mean(e ** 2)):.2f} | {np.abs(e).max():.2f} | "
               f"{np.mean(1.96 * s):.2f} | {100 * np.mean(np.abs(e) <= 1.96 * s):.0f} % |")
+    return {k: np.sqrt(np.mean(np.array(v)[:, 0] ** 2)) for k, v in rows.items() if v}
+
+
+def _errors(m: dict, truth: float) -> dict:
+    got = {x["method"]: (x["total_kg"], x["std_kg"]) for x in m["methods"] if x["total_kg"] is not None}
+    if m["total_kg"] is not None:
+        got["fused"] = (m["total_kg"], m["std_kg"])
+    return {k: (100 * (v - truth) / truth, 100 * s / truth) for k, (v, s) in got.items()}
+
+
+def main() -> None:
+    from concurrent.futures import ProcessPoolExecutor
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trips", type=int, default=30)
+    ap.add_argument("--jobs", type=int, default=2)
+    a = ap.parse_args()
+    seeds = range(FIRST_SEED, FIRST_SEED + a.trips)
+    with ProcessPoolExecutor(a.jobs) as ex:
+        done = list(ex.map(_one, seeds))
+    half = FIRST_SEED + a.trips // 2
+    per_trip, flagged = [], 0
+    rows = {name: {"suspension": [], "longitudinal": [], "fused": []} for name in VARIANTS}
+    for seed, summ, fixed, truth, preset in done:
+        own = {"offset": summ["estimates"].get("longitudinal"), "fixed": fixed["estimates"].get("longitudinal")}
+        for name, (lon, combine) in VARIANTS.items():
+            m = refuse(summ, own[lon], combine)
+            err = _errors(m, truth)
+            for k, v in err.items():
+                rows[name][k].append((seed, *v))
+            if name.startswith("vehest"):
+                flagged += "methods_disagree" in m["flags"]
+                per_trip.append((seed, preset, truth, err))
+    print(f"{len(done)} trips (seeds {seeds.start}-{seeds.stop - 1}), randomised Altima / light truck, "
+          f"total {min(t for _, _, t, _ in per_trip):.0f}-{max(t for _, _, t, _ in per_trip):.0f} kg; "
+          f"the consistency test flagged {flagged} (vehest defaults)")
+    for part, keep in (("all trips", lambda s: True), (f"first half (seeds {seeds.start}-{half - 1}, where the "
+                                                      "fusion rule was chosen)", lambda s: s < half),
+                       (f"second half (seeds {half}-{seeds.stop - 1}, held out)", lambda s: s >= half)):
+        print(f"\n{part}:\n")
+        print("| variant | method | trips | mean error % | rms error % | worst % | mean 95 % half-width % | coverage |")
+        print("|---|---|---:|---:|---:|---:|---:|---:|")
+        for name, by in rows.items():
+            for k, v in by.items():
+                v = [r[1:] for r in v if keep(r[0])]
+                if not v or (k == "suspension" and not name.startswith("vehest")):
+                    continue
+                e, sd = np.array(v).T
+                print(f"| {name} | {k} | {len(v)} | {e.mean():+.2f} | {np.sqrt(np.mean(e ** 2)):.2f} | "
+                      f"{np.abs(e).max():.2f} | {np.mean(1.96 * sd):.2f} | {100 * np.mean(np.abs(e) <= 1.96 * sd):.0f} % |")
     worse = []
-    print("\n| seed | vehicle | truth kg | suspension % | longitudinal % | fused % | fused worse than the better input |")
+    print("\nvehest defaults, trip by trip:\n")
+    print("| seed | vehicle | truth kg | suspension % | longitudinal % | fused % | fused worse than the better input |")
     print("|---:|---|---:|---:|---:|---:|---|")
-    for seed, preset, truth, got, how in per_trip:
-        err = {k: 100 * (v - truth) / truth for k, (v, _) in got.items()}
+    for seed, preset, truth, err in per_trip:
+        err = {k: v[0] for k, v in err.items()}
         inputs = [abs(err[k]) for k in ("suspension", "longitudinal") if k in err]
         bad = "fused" in err and inputs and abs(err["fused"]) > min(inputs) + 1e-9
         if bad:
@@ -133,10 +209,22 @@ def main() -> None:
         cell = lambda k: f"{err[k]:+.2f}" if k in err else "-"  # noqa: E731
         print(f"| {seed} | {preset} | {truth:.0f} | {cell('suspension')} | {cell('longitudinal')} | {cell('fused')} | "
               f"{'yes, by %.2f points' % worse[-1] if bad else 'no'} |")
-    rms = {k: np.sqrt(np.mean(np.array(v)[:, 0] ** 2)) for k, v in rows.items() if v}
-    best = min((k for k in ("suspension", "longitudinal") if k in rms), key=rms.get)
-    print(f"\nfused rms {rms.get('fused', float('nan')):.2f} % against the best single input's ({best}) "
-          f"{rms[best]:.2f} %; fused further from the truth than the better input on {len(worse)} of "
+    both = [(seed, err) for seed, _, _, err in per_trip if "suspension" in err and "longitudinal" in err]
+    print("\nOn the trips where both inputs gave a number (the fused value is the suspension's alone on the others):\n")
+    print("| trips | n | suspension rms % | longitudinal rms % | " + " | ".join(f"fused rms %, {n}" for n in VARIANTS) + " |")
+    print("|---|---:|---:|---:|" + "---:|" * len(VARIANTS))
+    for part, keep in (("all", lambda s: True), ("first half", lambda s: s < half), ("second half (held out)",
+                                                                                      lambda s: s >= half)):
+        sel = {seed for seed, _ in both if keep(seed)}
+
+        def rms_of(name, k):
+            e = [r[1] for r in rows[name][k] if r[0] in sel]
+            return np.sqrt(np.mean(np.square(e)))
+
+        first = next(iter(VARIANTS))
+        print(f"| {part} | {len(sel)} | {rms_of(first, 'suspension'):.2f} | {rms_of(first, 'longitudinal'):.2f} | "
+              + " | ".join(f"{rms_of(n, 'fused'):.2f}" for n in VARIANTS) + " |")
+    print(f"\nvehest defaults: the fused value is further from the truth than the better input on {len(worse)} of "
           f"{len(per_trip)} trips (by at most {max(worse, default=0):.2f} points)")
 
 

@@ -91,6 +91,8 @@ def test_kalman_jacobians_match_finite_differences():
     Hn = np.column_stack([(hx(x + h * e) - hx(x - h * e)) / (2 * h) for e in np.eye(4)])
     np.testing.assert_allclose(F_jacobian(x, dt, u), Fn, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(H_jacobian(x), Hn, rtol=1e-6, atol=1e-9)
+    F, stepped = F_jacobian(x, dt, u, with_step=True)  # the EKF's predict: one pass for both
+    np.testing.assert_allclose(stepped, fx(x, dt, u), rtol=1e-12, atol=1e-15)
 
 
 def _frozen_filter_and_reference(kind: str, u, seed: int):
@@ -390,6 +392,28 @@ def test_pc_auto_order_keeps_the_answer_the_exact_likelihood_prefers(excitation)
     J, _, _, _, _ = ex._costs(np.array([1200.0, 1296.0, 1400.0]), np.array([4000.0]), t, excitation[:, None], y, FS,
                               report=False)
     assert exact_cost(x, PRIOR, 2, 1296.0, 4000.0) == pytest.approx(J[1], rel=1e-9)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_exact_cost_at_one_point_equals_the_grid_recursion_across_gaps_and_exclusions(excitation, order):
+    """``cost_at`` (transfer functions through lfilter, run by run) against ``_costs`` (the
+    grid's state recursion, sample by sample): NaN gaps restart the state, excluded samples
+    propagate uncounted, each run's settling time is left out."""
+    n = excitation.size
+    u = excitation[:, None] if order == 2 else np.column_stack([excitation, 0.3 * np.roll(excitation, 11)])
+    model = second_order if order == 2 else fourth_order
+    y = _direct(model, 1250.0, 4500.0, u) + np.random.default_rng(2).normal(0, 0.02, n)
+    y[1500:1530] = np.nan
+    u = u.copy()
+    u[4000:4003, -1] = np.nan
+    exclude = np.zeros(n, bool)
+    exclude[2500:2900] = True
+    t = np.arange(n) / FS
+    ex = ExactMlEstimator(GEO, PRIOR, order=order)
+    J, _, _, _, _ = ex._costs(np.array([1180.0, 1320.0]), np.array([3900.0]), t, u, y, FS, report=False,
+                              exclude=exclude)
+    for k, m in enumerate((1180.0, 1320.0)):
+        assert ex.cost_at(m, 3900.0, t, u, y, FS, exclude=exclude) == pytest.approx(J[k], rel=1e-8)
 
 
 def test_pc_auto_order_never_reports_an_order_that_fits_worse(monkeypatch):

@@ -110,14 +110,14 @@ def test_selection_leaves_out_braking_turns_and_shifts(long_trip):
 
 # -- the estimator ---------------------------------------------------------------------------
 
-def _synthetic(rng, n=6000, m=1500.0, rho=0.97, noise=150.0, fs=10.0):
+def _synthetic(rng, n=6000, m=1500.0, rho=0.97, noise=150.0, fs=10.0, grade_mean=0.0):
     """Components for which m a = f + AR(1) noise holds exactly (physical model's theta)."""
     fm = physical_model(PT, Uncertainty(), has_gear=False)
     fm.theta_cov = None
     t = np.arange(n) / fs
     v = 15 + 5 * np.sin(2 * np.pi * t / 300)
     acc = 0.5 * np.sin(2 * np.pi * t / 23) + 0.3 * np.sin(2 * np.pi * t / 61)
-    grade = 0.03 * np.sin(2 * np.pi * t / 170)
+    grade = grade_mean + 0.03 * np.sin(2 * np.pi * t / 170)
     e = np.zeros(n)
     w = rng.normal(0, noise * np.sqrt(1 - rho ** 2), n)
     for k in range(1, n):
@@ -185,6 +185,52 @@ def test_physical_parameter_uncertainty_propagates_as_torque_gain():
     res = LongitudinalEstimator(fm).run(t, z, 10.0)
     # m = (th1 T + rest)/a: dm/dth1 = m_torque_part/th1; the torque carries most of f here
     assert res.details["uncertainty_kg"]["force_model"] == pytest.approx(0.05 * 1500, rel=0.35)
+
+
+def test_estimated_constant_force_equals_least_squares_with_an_intercept():
+    """With ``offset_ridge = 0`` and no forgetting, the mass is the slope of an ordinary least
+    squares fit of f on (a, 1) (numpy's lstsq, the reference)."""
+    t, z, fm = _synthetic(np.random.default_rng(6))
+    z[:, 3] += 80.0 / fm.theta[2]  # a constant force the model does not know (80 N)
+    res = LongitudinalEstimator(fm, memory_s=None, min_selected_s=0, offset_ridge=0.0).run(t, z, 10.0)
+    p_a, p_f = fm.coefficients()
+    X = np.column_stack([z @ p_a, np.ones(t.size)])
+    slope = np.linalg.lstsq(X, z @ p_f, rcond=None)[0][0]
+    assert res.value == pytest.approx(slope, rel=1e-9)
+    plain = LongitudinalEstimator(fm, memory_s=None, min_selected_s=0).run(t, z, 10.0)
+    assert abs(res.value - 1500.0) < 0.5 * abs(plain.value - 1500.0)  # the plain fit takes the force as mass
+
+
+def test_a_constant_force_error_is_absorbed_and_its_sensitivity_leaves_the_interval():
+    """A rolling resistance 30 % off and an accelerometer offset: the fixed model's mass moves
+    by several sigma of its noise, the estimated constant's stays within its interval, and its
+    force-model term (the rolling resistance's and constant drag's spreads) shrinks."""
+    rng = np.random.default_rng(7)
+    t, z, fm = _synthetic(rng, noise=60.0, grade_mean=0.03)  # uphill on average, as selected driving is
+    fm.theta_cov = np.diag([(0.2 * fm.theta[0]) ** 2, 30.0 ** 2, 0, 0, 0, 0, 0])
+    wrong = fm.theta.copy()
+    wrong[0] *= 0.7  # the datasheet's C_rr is 30 % low
+    from dataclasses import replace
+
+    bad = replace(fm, theta=wrong)
+    z = z.copy()
+    z[:, 0] -= 0.03  # an IMU offset of -0.03 m/s^2 reaches a = accel + g sin(grade)
+    keep = np.ones(t.size, bool)
+    fixed = LongitudinalEstimator(bad, memory_s=None, min_selected_s=0).run(t, z, 10.0)
+    est = LongitudinalEstimator(bad, memory_s=None, min_selected_s=0)
+    est.offset_ridge = est.ridge_for(z, keep, 10.0, 9.80665 * 0.2 * fm.theta[0], 30.0)
+    assert est.offset_ridge is not None and est.offset_ridge < 0.1 * t.size  # the data dominate the prior
+    res = est.run(t, z, 10.0)
+    assert abs(fixed.value - 1500.0) > 3 * fixed.details["uncertainty_kg"]["noise"]
+    assert abs(res.value - 1500.0) < 1.96 * res.std
+    assert res.details["uncertainty_kg"]["force_model"] < 0.2 * fixed.details["uncertainty_kg"]["force_model"]
+
+
+def test_a_strong_prior_on_the_constant_gives_the_fixed_model_back():
+    t, z, fm = _synthetic(np.random.default_rng(8))
+    fixed = LongitudinalEstimator(fm, memory_s=120.0, min_selected_s=0).run(t, z, 10.0)
+    stiff = LongitudinalEstimator(fm, memory_s=120.0, min_selected_s=0, offset_ridge=1e12).run(t, z, 10.0)
+    assert stiff.value == pytest.approx(fixed.value, rel=1e-6)
 
 
 # -- calibration -------------------------------------------------------------------------------

@@ -25,8 +25,19 @@ def _est(v, s, q="sprung_mass"):
     return {"quantity": q, "value_kg": v, "std_kg": s}
 
 
-def test_fusion_weights_by_inverse_variance_when_the_methods_agree():
+def test_fusion_selects_the_better_supported_method_and_checks_the_other_by_default():
     fs = FusionSettings(sprung_model_rel_sd=0.0, unsprung_sd_kg=0.0)
+    m = fuse({"pc_ml": _est(1300.0, 30.0), "longitudinal": _est(1500.0, 40.0, "total_mass")}, 164.0, fs)
+    assert m["total_kg"] == 1464.0 and m["std_kg"] == 30.0  # the suspension's 1300 + 164, its std
+    assert m["interval_95_kg"] == pytest.approx([1464 - 1.96 * 30, 1464 + 1.96 * 30])
+    assert m["consistency"]["z"] == pytest.approx(36 / 50) and m["flags"] == []
+    assert "better-supported" in m["method"] and "longitudinal (1500 kg) agrees within 0.7 sigma" in m["method"]
+    m = fuse({"pc_ml": _est(1300.0, 50.0), "longitudinal": _est(1500.0, 40.0, "total_mass")}, 164.0, fs)
+    assert m["total_kg"] == 1500.0 and m["std_kg"] == 40.0
+
+
+def test_fusion_weights_by_inverse_variance_when_asked_and_the_methods_agree():
+    fs = FusionSettings(sprung_model_rel_sd=0.0, unsprung_sd_kg=0.0, combine="inverse_variance")
     m = fuse({"pc_ml": _est(1300.0, 30.0), "longitudinal": _est(1500.0, 40.0, "total_mass")}, 164.0, fs)
     a, b, wa, wb = 1464.0, 1500.0, 1 / 30 ** 2, 1 / 40 ** 2
     assert m["total_kg"] == pytest.approx((wa * a + wb * b) / (wa + wb))

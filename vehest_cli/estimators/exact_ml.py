@@ -87,6 +87,31 @@ class ExactMlEstimator:
             block_costs.extend(Jb)
         return J, n_used, out_t, out_J, out_n
 
+    def cost_at(self, mass_kg: float, damping_nspm: float, t, u, y, fs_hz: float, exclude=None) -> float:
+        """``_costs`` at one point: the same recursion (a zero state at the start of each run of
+        valid samples, ``settle_s`` left out of each run, excluded samples propagated but not
+        counted) as each input's transfer function ``C (zI - Ad)^-1 Bd + D`` through
+        scipy.signal.lfilter, run by run: 100-fold faster than stepping one point in Python."""
+        from scipy.signal import lfilter, ss2tf
+
+        Ad, Bd, C, D = (a[0] for a in _discretize_many([MODELS[self.order](self.geometry, mass_kg, damping_nspm)],
+                                                        1.0 / fs_hz))
+        u = np.asarray(u, float).reshape(len(t), -1)
+        y = np.asarray(y, float)
+        tfs = [ss2tf(Ad, Bd, C[None, :], D[None, :], input=j) for j in range(Bd.shape[1])]
+        valid = ~np.isnan(y) & ~np.isnan(u).any(axis=1)
+        counted = valid if exclude is None else valid & ~np.asarray(exclude, bool)
+        settle = int(self.settle_s * fs_hz)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], valid.astype(np.int8), [0]])))
+        J = 0.0
+        for a, b in zip(edges[::2], edges[1::2]):
+            yhat = sum(lfilter(num[0], den, u[a:b, j]) for j, (num, den) in enumerate(tfs))
+            use = counted[a:b].copy()
+            use[:settle] = False
+            e = y[a:b][use] - yhat[use]
+            J += float(e @ e)
+        return J
+
     def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float,
             exclude: np.ndarray | None = None) -> EstimateResult:
         name = "exact_ml" if self.order == 2 else "exact_ml_pitch"

@@ -12,15 +12,22 @@ Each method's variance is its own estimate's (a sprung estimate's already holds 
 rate's uncertainty and the estimator's model floor measured on randomised vehicles,
 ``steps/sprung.py``), plus the unsprung mass's configured uncertainty (``unsprung_sd_kg``,
 default 10 kg) and any extra relative floor ``sprung_model_rel_sd`` (default 0; it was 3 %
-before the estimates carried their own).  Then
+before the estimates carried their own).  The two are tested for consistency,
+``|m_1 - m_2| <= z sqrt(s_1^2 + s_2^2)`` with ``z`` = 2.58 (99 %); beyond it
+``methods_disagree`` is flagged with both candidates.  Then, by ``combine``:
 
-    m = sum(m_i / s_i^2) / sum(1 / s_i^2),   s^2 = 1 / sum(1 / s_i^2)
-
-if the methods agree: ``|m_1 - m_2| <= z sqrt(s_1^2 + s_2^2)`` with ``z`` = 2.58 (99 %).  If
-they disagree, ``methods_disagree`` is flagged with both candidates and the total is the
-better-supported method's alone (the smaller std): averaging two numbers of which one is
-wrong gives a third wrong number with a small interval, and the wider one is the likelier
-to be wrong.
+* ``select`` (the default): the better-supported method alone (the smaller std), the other a
+  check.  On 30 randomised trips nothing was tuned on (``benchmarks/bench_fusion_random.py``,
+  seeds 300-329) the suspension side reads low on most (mean -6 %, rms 8.5 %) while the
+  powertrain's error is 4 % rms, and the inverse-variance average was further from the truth
+  than the powertrain alone (5.3 % rms against 4.0 %): averaging a biased input in moves the
+  answer, whatever its weight, while the interval shrinks.  On the first half of those trips
+  (the tuning half), selection was 4.03 % rms against 4.32 % for the powertrain alone and
+  4.67 % for the average; on the second it equals the better input's.
+* ``inverse_variance``: ``m = sum(m_i / s_i^2) / sum(1 / s_i^2)``, ``s^2 = 1 / sum(1 / s_i^2)``
+  when the methods agree, the better-supported one alone when they disagree (the earlier
+  default; better than either input on our own simulator's fixed vehicles,
+  ``bench_fusion.py``, where both inputs are unbiased).
 
 Within the suspension group, a sprung estimate that disagrees with the median of the
 others beyond ``z`` sigma (:func:`inconsistent_sprung`, with at least two others) is flagged
@@ -41,11 +48,15 @@ SPRUNG_ORDER = ("pc_ml_pitch", "pc_ml", "exact_ml_pitch", "exact_ml", "ekf", "uk
 LONG_ORDER = ("longitudinal_hybrid", "longitudinal")
 
 
+COMBINE = ("select", "inverse_variance")
+
+
 @dataclass(frozen=True)
 class FusionSettings:
     sprung_model_rel_sd: float = 0.0  # each sprung estimate carries its own measured floor (steps/sprung.py)
     unsprung_sd_kg: float = 10.0
     z: float = 2.58
+    combine: str = "select"  # or "inverse_variance" (the module's docstring)
 
 
 def _pick(estimates: dict, order) -> tuple[str, dict] | tuple[None, None]:
@@ -106,18 +117,21 @@ def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSetting
         diff = a["total_kg"] - b["total_kg"]
         z = abs(diff) / np.sqrt(a["std_kg"] ** 2 + b["std_kg"] ** 2)
         out["consistency"] = {"difference_kg": float(diff), "z": float(z), "limit_z": fs.z}
+        best, other = sorted((a, b), key=lambda m: m["std_kg"])
         if z > fs.z:
             out["flags"].append(Flag.METHODS_DISAGREE.value)
-            best = min((a, b), key=lambda m: m["std_kg"])
             out.update(total_kg=best["total_kg"], std_kg=best["std_kg"],
                        method=f"{best['note']} alone: {a['estimator']} ({a['total_kg']:.0f} kg) and {b['estimator']} "
                               f"({b['total_kg']:.0f} kg) disagree by {z:.1f} sigma, so not averaged; "
                               f"{best['estimator']} has the smaller std")
-            out["interval_95_kg"] = [out["total_kg"] - 1.96 * out["std_kg"], out["total_kg"] + 1.96 * out["std_kg"]]
-            return out
-        w = np.array([1 / a["std_kg"] ** 2, 1 / b["std_kg"] ** 2])
-        vals = np.array([a["total_kg"], b["total_kg"]])
-        out.update(total_kg=float(w @ vals / w.sum()), std_kg=float(np.sqrt(1 / w.sum())),
-                   method=f"fusion of {a['estimator']} and {b['estimator']} (inverse-variance weights)")
+        elif fs.combine == "select":
+            out.update(total_kg=best["total_kg"], std_kg=best["std_kg"],
+                       method=f"{best['note']}, the better-supported method (the smaller std); {other['estimator']} "
+                              f"({other['total_kg']:.0f} kg) agrees within {z:.1f} sigma")
+        else:
+            w = np.array([1 / a["std_kg"] ** 2, 1 / b["std_kg"] ** 2])
+            vals = np.array([a["total_kg"], b["total_kg"]])
+            out.update(total_kg=float(w @ vals / w.sum()), std_kg=float(np.sqrt(1 / w.sum())),
+                       method=f"fusion of {a['estimator']} and {b['estimator']} (inverse-variance weights)")
     out["interval_95_kg"] = [out["total_kg"] - 1.96 * out["std_kg"], out["total_kg"] + 1.96 * out["std_kg"]]
     return out

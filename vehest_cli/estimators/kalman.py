@@ -11,8 +11,8 @@ is stepped from sample k-1 to k by one classical Runge-Kutta (RK4) step with the
 between the two samples (first-order hold, as in ``models/discretize.py``).  Forward Euler at
 100 Hz, the textbook choice, biased the mass 5 % high on the estimator's own model
 (``tests/test_estimators.py``); RK4 at ``w dt ~ 0.08`` is exact to ~1e-7.  The EKF's state
-Jacobian of the RK4 map is exact for the states (the map is linear in them) and by central
-differences for the two parameters.
+Jacobian of the RK4 map is exact: for the states the map is linear in them, for the two
+parameters by forward-mode derivatives through the RK4 stages (``F_jacobian``).
 
 so ``m = K / p1`` and ``C = p2 m``.  Tuning: process noise on the states and parameters,
 measurement noise ``r``, initial covariance and state (the paper counts at least 25 scalars;
@@ -53,21 +53,32 @@ def hx(x):
     return np.array([-x[2] * x[0] - x[3] * x[1]])
 
 
-def F_jacobian(x, dt, u=(0.0, 0.0)):
-    """d fx / d x: the state columns from unit states with zero input (fx is linear in them),
-    the parameter columns by central differences."""
-    x = np.asarray(x, float)
-    F = np.eye(4)
-    for j in (0, 1):
-        e = np.zeros(4)
-        e[j], e[2], e[3] = 1.0, x[2], x[3]
-        F[:2, j] = fx(e, dt)[:2]
-    for j in (2, 3):
-        h = 1e-6 * max(abs(x[j]), 1e-3)
-        xp, xm = x.copy(), x.copy()
-        xp[j] += h
-        xm[j] -= h
-        F[:2, j] = (fx(xp, dt, u)[:2] - fx(xm, dt, u)[:2]) / (2 * h)
+def F_jacobian(x, dt, u=(0.0, 0.0), with_step: bool = False):
+    """d fx / d x, exactly: the RK4 stages carried forward for the state, its derivatives
+    with respect to ``p1`` and ``p2`` (forward mode: ``d f = (db, -a dp1 - p1 da - p2 db - b dp2)``)
+    and the unit states ``e_0``, ``e_1`` at zero input (fx is linear in the states), in plain
+    floats (numpy's per-call cost on 2-vectors was most of the EKF's time).  ``with_step``: also
+    return ``fx(x)`` from the same stages."""
+    x1, x2, p1, p2 = (float(v) for v in x)
+    u0, u1 = float(u[0]), float(u[1])
+    um = 0.5 * (u0 + u1)
+    h = 0.5 * dt
+    # lanes: state (a, b), d/dp1 (a1, b1), d/dp2 (a2, b2), e_0 (c, d), e_1 (e, g)
+    lanes = (x1, x2, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
+    acc = [0.0] * 10
+    stage = lanes
+    for w, c, wt in ((u0, h, 1.0), (um, h, 2.0), (um, dt, 2.0), (u1, 0.0, 1.0)):
+        a, b, a1, b1, a2, b2, cc, d, e, g = stage
+        k = (b, -p1 * a - p2 * b - w, b1, -a - p1 * a1 - p2 * b1, b2, -b - p1 * a2 - p2 * b2,
+             d, -p1 * cc - p2 * d, g, -p1 * e - p2 * g)
+        for i in range(10):
+            acc[i] += wt * k[i]
+        stage = tuple(lanes[i] + c * k[i] for i in range(10))
+    out = [lanes[i] + dt / 6.0 * acc[i] for i in range(10)]
+    F = np.array([[out[6], out[8], out[2], out[4]], [out[7], out[9], out[3], out[5]],
+                  [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    if with_step:
+        return F, np.array([out[0], out[1], p1, p2])
     return F
 
 
@@ -81,8 +92,7 @@ def step(f, kind: str, dt: float, u_prev: float | None, u_k: float, y_k: float |
     if u_prev is not None:
         uu = (u_prev, u_k)
         if kind == "ekf":
-            F = F_jacobian(f.x, dt, uu)
-            f.x = fx(f.x, dt, uu)
+            F, f.x = F_jacobian(f.x, dt, uu, with_step=True)
             f.P = F @ f.P @ F.T + f.Q
         else:
             f.predict(u=uu)

@@ -19,6 +19,17 @@ Variance of ``m_k``, three parts:
   gain, rotating mass, CdA, C_rr);
 * model error measured in calibration (leave-one-trip-out), ``(model_rel_sd m)^2``.
 
+A constant force error (the rolling resistance's, a constant drag's, an accelerometer offset's
+``m g delta_alpha``: together most of the physical model's error) can be estimated with the mass
+instead of assumed away (``offset_ridge``, vehest's, not the paper's): the model becomes
+``m a = f + c`` with ``c`` a constant of the trip under a Gaussian prior, a ridge of ``lambda``
+samples, ``lambda = sigma_e^2 inflation / sigma_c^2``.  Eliminating ``c`` replaces each
+coefficient vector ``p`` by ``p - (p^T M q / (q^T M q + lambda)) q`` (``q`` picks the constant
+component), so every formula above holds with the centred vectors: the mass comes from how force
+and acceleration vary together, and the sensitivities to the rolling resistance and the
+constant drag (their variance terms) shrink by ``lambda / (sum w + lambda)``.  ``lambda = 0``:
+an unknown intercept; ``None``: the paper's fixed force model.
+
 Flags: too little selected driving (no number), interval too wide (no number), drift (the
 first and second half of the selected data disagree beyond 3 sigma of their noise), model
 mismatch (residual rms beyond ``max_residual_ratio`` of ``m rms(a)``).
@@ -32,7 +43,9 @@ import numpy as np
 
 from ..estimators.base import EstimateResult, TraceRecorder, converged_flag, time_to_stay_within
 from ..flags import Flag
-from .force_model import ForceModel, mass_from_sums
+from .force_model import COMPONENTS, ForceModel, mass_from_sums
+
+ONE = COMPONENTS.index("one")
 
 
 @dataclass
@@ -46,6 +59,22 @@ class LongitudinalEstimator:
     max_residual_ratio: float = 0.6
     drift_sigma: float = 3.0
     name: str = "longitudinal"
+    offset_ridge: float | None = None  # samples; None: no constant force estimated (the paper's model)
+
+    def centred(self, M: np.ndarray, p_a: np.ndarray, p_f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(p_a, p_f)`` with the constant force eliminated (the module's docstring); unchanged
+        without ``offset_ridge`` or without the constant component in ``M``."""
+        if self.offset_ridge is None:
+            return p_a, p_f
+        s11 = M[ONE, ONE] + self.offset_ridge
+        if not s11 > 0:
+            return p_a, p_f
+        q = np.zeros_like(p_a)
+        q[ONE] = 1.0
+        return p_a - (p_a @ M[:, ONE]) / s11 * q, p_f - (p_f @ M[:, ONE]) / s11 * q
+
+    def mass(self, M: np.ndarray, p_a: np.ndarray, p_f: np.ndarray) -> float:
+        return mass_from_sums(M, *self.centred(M, p_a, p_f))
 
     def run(self, t: np.ndarray, z: np.ndarray, fs_hz: float, exclude: np.ndarray | None = None) -> EstimateResult:
         """``z``: force-model components (n, k) on the selected samples' grid; ``exclude``:
@@ -78,10 +107,11 @@ class LongitudinalEstimator:
                 start = end
             if start == 0 or start / fs_hz < min(self.min_selected_s, 30.0):
                 continue
-            m = mass_from_sums(M, p_a, p_f)
+            ca, cf = self.centred(M, p_a, p_f)
+            m = mass_from_sums(M, ca, cf)
             if len(trace) % 6 == 0:  # the autocorrelation inflation every 6th report (30 s)
-                infl = self._inflation(zs[:start], idx[:start], m, p_a, p_f, fs_hz, lam)
-            sd = np.sqrt(self._noise_var(M, M2, W1, m, p_a, p_f) * infl + self._model_var(M, m))
+                infl = self._inflation(zs[:start], idx[:start], m, ca, cf, fs_hz, lam)
+            sd = np.sqrt(self._noise_var(M, M2, W1, m, ca, cf) * infl + self._model_var(M, m))
             trace.add(t[k_end - 1], m, sd)
         tr_t, tr_m, tr_sd, _ = trace.arrays()
         sel_s = idx.size / fs_hz
@@ -93,15 +123,16 @@ class LongitudinalEstimator:
             res.flag(Flag.TOO_LITTLE_DATA, f"too little valid driving: {sel_s:.0f} s selected, needs "
                      f"{self.min_selected_s:g} s (min_selected_s); no estimate")
             return res
-        m = mass_from_sums(M, p_a, p_f)
-        infl = self._inflation(zs, idx, m, p_a, p_f, fs_hz, lam)
-        noise_var = self._noise_var(M, M2, W1, m, p_a, p_f) * infl
+        ca, cf = self.centred(M, p_a, p_f)
+        m = mass_from_sums(M, ca, cf)
+        infl = self._inflation(zs, idx, m, ca, cf, fs_hz, lam)
+        noise_var = self._noise_var(M, M2, W1, m, ca, cf) * infl
         theta_var, model_var = self._model_var(M, m, split=True)
         std = float(np.sqrt(noise_var + theta_var + model_var))
         tr_m[-1], tr_sd[-1] = m, std
         a = zs @ p_a
         excitation = float(np.sqrt(np.mean(a ** 2)))
-        resid = zs @ p_f - m * a
+        resid = zs @ cf - m * (zs @ ca)
         ratio = float(np.sqrt(np.mean(resid ** 2)) / (abs(m) * excitation)) if excitation > 0 else float("inf")
         details.update({
             "interval_95_kg": [m - 1.96 * std, m + 1.96 * std],
@@ -134,6 +165,27 @@ class LongitudinalEstimator:
         res.final_extras = {"interval_low_kg": m - 1.96 * std, "interval_high_kg": m + 1.96 * std, "selected_s": sel_s}
         return res
 
+    def ridge_for(self, z: np.ndarray, keep: np.ndarray, fs_hz: float, sd_n_per_kg: float, sd_n: float
+                  ) -> float | None:
+        """``lambda = sigma_e^2 inflation / sigma_c^2`` for a constant force of prior std
+        ``sigma_c = hypot(m sd_n_per_kg, sd_n)`` [N] (a rolling resistance's or an offset's part
+        grows with the mass), with ``m``, ``sigma_e`` and the autocorrelation inflation (of
+        ``a e``, an approximation for the mean of ``e``) of the fixed model's fit on the selected
+        samples ``keep``; ``None`` when nothing is to be estimated."""
+        idx = np.flatnonzero(keep & np.isfinite(z).all(axis=1))
+        if idx.size < 3 or not (sd_n_per_kg > 0 or sd_n > 0):
+            return None
+        zs = z[idx]
+        p_a, p_f = self.model.coefficients()
+        M = zs.T @ zs
+        m = mass_from_sums(M, p_a, p_f)
+        if not np.isfinite(m):
+            return None
+        resid = zs @ p_f - m * (zs @ p_a)
+        sigma2 = float(np.mean(resid ** 2))
+        sd_c2 = (m * sd_n_per_kg) ** 2 + sd_n ** 2
+        return sigma2 * self._inflation(zs, idx, m, p_a, p_f, fs_hz, 1.0) / sd_c2
+
     # -- variance parts --------------------------------------------------------------------
     @staticmethod
     def _noise_var(M, M2, W1, m, p_a, p_f) -> float:
@@ -155,8 +207,7 @@ class LongitudinalEstimator:
                 tp, tm = th.copy(), th.copy()
                 tp[j] += h
                 tm[j] -= h
-                g[j] = (mass_from_sums(M, *self.model.coefficients(tp))
-                        - mass_from_sums(M, *self.model.coefficients(tm))) / (2 * h)
+                g[j] = (self.mass(M, *self.model.coefficients(tp)) - self.mass(M, *self.model.coefficients(tm))) / (2 * h)
             theta_var = float(g @ cov @ g)
         model_var = float((self.model.model_rel_sd * m) ** 2)
         return (theta_var, model_var) if split else theta_var + model_var
@@ -191,6 +242,7 @@ class LongitudinalEstimator:
     def _batch(self, zs, idx, p_a, p_f, fs_hz) -> tuple[float, float]:
         """Mass and noise variance (with inflation) of one stretch, no forgetting."""
         M = zs.T @ zs
+        p_a, p_f = self.centred(M, p_a, p_f)
         m = mass_from_sums(M, p_a, p_f)
         var = self._noise_var(M, M, float(zs.shape[0]), m, p_a, p_f)
         return m, var * self._inflation(zs, idx, m, p_a, p_f, fs_hz, 1.0)

@@ -270,7 +270,7 @@ def _why(summ: dict) -> list[str]:
     if m.get("total_kg") is None:
         out.append(f"No total mass: {m.get('method', '').removeprefix('none: ')}.")
     elif used:
-        out.append("The total rests on " + " and ".join(
+        out.append(("The candidates: " if len(used) > 1 else "The total rests on ") + " and ".join(
             f"{x['method']} ({x['estimator']}: {x['total_kg']:.0f} +- {1.96 * x['std_kg']:.0f} kg)" for x in used)
             + f"; {m.get('method')}.")
     sprung = {k: e for k, e in est.items() if e["quantity"] == "sprung_mass" and e["value_kg"] is not None}

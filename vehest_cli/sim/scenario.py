@@ -94,6 +94,7 @@ class Sensors(_Strict):
     body_accel_x_m: float = Field(0.0, ge=-3, le=3)  # the body accelerometer this far ahead of the c.g.
     mount_resonance_hz: float = Field(0.0, ge=0, le=2000)  # wheel accelerometers' bracket resonance (0: rigid)
     mount_q: float = Field(8.0, gt=0.5, le=50)
+    imu_bias_mps2: float = Field(0.0, ge=-1, le=1)  # the IMU's longitudinal offset (bias, mounting pitch)
 
 
 class Trip(_Strict):
@@ -122,7 +123,7 @@ class Scenario(_Strict):
 
 # fields added after the sample logs were made: left out of the truth at their defaults, so a
 # scenario that does not use them gives the same truth.json as before
-LATER_SENSOR_FIELDS = {"body_accel_x_m": 0.0, "mount_resonance_hz": 0.0, "mount_q": 8.0}
+LATER_SENSOR_FIELDS = {"body_accel_x_m": 0.0, "mount_resonance_hz": 0.0, "mount_q": 8.0, "imu_bias_mps2": 0.0}
 LATER_TRIP_FIELDS = {"terrain_families": False}
 
 
@@ -244,7 +245,7 @@ def simulate_trip(trip: Trip, seed: int):
                                           s.accel_noise, biases[0]),
                        **{f"AccZ_{c}": noisy(_mounted(ride.accel_wheel[:, i], s, fs), s.accel_noise, biases[i + 1])
                           for i, c in enumerate(("FL", "FR", "RL", "RR"))}},
-        "IMU_DATA": {"AccX": noisy(acc + G * np.sin(grade) + G * ride.pitch, s.imu_noise),
+        "IMU_DATA": {"AccX": noisy(acc + G * np.sin(grade) + G * ride.pitch, s.imu_noise, s.imu_bias_mps2),
                      "AccY": noisy(vel ** 2 * kappa - G * ride.roll, s.imu_noise),
                      "YawRate": np.degrees(noisy(vel * kappa, 0.002)), "ImuTemp": 25.0 + 0 * t},
         "IMU_RATES": {"PitchRate": np.degrees(noisy(ride.pitch_rate, 0.002)),

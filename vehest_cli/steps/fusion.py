@@ -2,10 +2,12 @@
 test (``estimators/fusion.py``).  The pipeline appends it last when the config does not place
 it; placed explicitly, it fuses what ran before it.
 
-    - fusion: {unsprung_sd_kg: 10, z: 2.58, sprung_model_rel_sd: 0}
+    - fusion: {unsprung_sd_kg: 10, z: 2.58, sprung_model_rel_sd: 0, combine: select}
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 from pydantic import Field
 
@@ -18,6 +20,10 @@ class FusionOptions(StepOptions):
     sprung_model_rel_sd: float = Field(FusionSettings.sprung_model_rel_sd, ge=0, description="extra relative model floor of a sprung estimate (each carries its own already)")
     unsprung_sd_kg: float = Field(FusionSettings.unsprung_sd_kg, ge=0, description="uncertainty of the configured unsprung mass")
     z: float = Field(FusionSettings.z, gt=0, description="consistency limit in sigma (2.58: 99 %)")
+    combine: Literal["select", "inverse_variance"] = Field(
+        FusionSettings.combine, description="select: the better-supported method alone, the other a check (the "
+        "default: averaging in a biased input moved the answer on randomised vehicles); inverse_variance: their "
+        "weighted mean when they agree")
 
 
 class FusionStep(Step):
@@ -36,6 +42,6 @@ class FusionStep(Step):
         for k, note in inconsistent_sprung(sprung, st.z).items():
             context.estimates[k].result.flag(Flag.INCONSISTENT_WITH_OTHERS, note)
         summaries = {k: e.result.summary() for k, e in context.estimates.items()}
-        settings = FusionSettings(st.sprung_model_rel_sd, st.unsprung_sd_kg, st.z)
+        settings = FusionSettings(st.sprung_model_rel_sd, st.unsprung_sd_kg, st.z, st.combine)
         mass = fuse(summaries, context.vehicle.unsprung_mass_kg, settings, order("suspension"), order("powertrain"))
         return StepResult(mass=mass)

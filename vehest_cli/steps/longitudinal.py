@@ -30,6 +30,7 @@ from ..flags import Flag
 from ..longitudinal.artifact import load_model
 from ..longitudinal.estimator import LongitudinalEstimator
 from ..longitudinal.force_model import Uncertainty, components, physical_model
+from ..channels import G0
 from ..longitudinal.grade import TRIP_M, grade_mass_rel_sd, within_stretches
 from ..longitudinal.segments import compare, long_stops, segment_bounds
 from ..longitudinal.selection import SelectionRules, select
@@ -92,6 +93,9 @@ class LongitudinalOptions(StepOptions):
                                          "long (loading, coupling a trailer); null: one mass per trip")
     z_change: float = Field(3.0, gt=0, description="a segment's change against the previous one is a payload "
                             "change above this z")
+    estimate_offset: bool = Field(True, description="estimate a constant force with the mass (the rolling "
+                                  "resistance's, a constant drag's and an accelerometer offset's error, under their "
+                                  "configured spreads); false: the paper's fixed force model")
     selection: SelectionOptions = SelectionOptions()
     uncertainty: UncertaintyOptions = UncertaintyOptions()
     min_selected_s: float = Field(LongitudinalEstimator.min_selected_s, ge=0)
@@ -176,14 +180,23 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
         grade_rel = 0.0
         offset_only = sig.grade_source is not None and sig.grade_source.corr_m >= TRIP_M
         learnt = fm.kind != "physical" and offset_only  # a calibration on this vehicle absorbs a constant offset
-        if sig.grade_source is not None and sig.grade_source.sd_rad > 0 and not learnt:  # the grade's error
-            a = _components(sig, fm, sel.keep) @ fm.coefficients()[0]
-            grade_rel = grade_mass_rel_sd(a[sel.keep], sig.distance[sel.keep], sig.grade_source.sd_rad,
-                                          sig.grade_source.corr_m)
-            fm = replace(fm, model_rel_sd=float(np.hypot(fm.model_rel_sd, grade_rel)))
+        z = _components(sig, fm, sel.keep)
         est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
                                     st.max_relative_std, st.max_residual_ratio, name=key)
-        res = est.run(sig.t, _components(sig, fm, sel.keep), sig.fs_hz, exclude=~sel.keep)
+        if st.estimate_offset and (sig.grade_source is None or sig.grade_source.source != "joint"):
+            est.offset_ridge = est.ridge_for(z, sel.keep, sig.fs_hz, *_offset_prior(fm, sig.grade_source,
+                                                                                     offset_only and not learnt))
+        if sig.grade_source is not None and sig.grade_source.sd_rad > 0 and not learnt:  # the grade's error
+            a = z[sel.keep] @ fm.coefficients()[0]
+            if est.offset_ridge is not None:  # what the estimated constant leaves of a constant error
+                a = a - a.sum() / (a.size + est.offset_ridge)
+            grade_rel = grade_mass_rel_sd(a, sig.distance[sel.keep], sig.grade_source.sd_rad,
+                                          sig.grade_source.corr_m)
+            est.model = replace(fm, model_rel_sd=float(np.hypot(fm.model_rel_sd, grade_rel)))
+        res = est.run(sig.t, z, sig.fs_hz, exclude=~sel.keep)
+        if est.offset_ridge is not None:
+            res.notes.append("a constant force (rolling resistance, constant drag, accelerometer offset) estimated "
+                             "with the mass")
         res.details["selection"] = sel.report()
         if sig.grade_source is not None:
             g = sig.grade_source
@@ -214,6 +227,17 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
                     res.details["interval_95_kg"] = last["interval_95_kg"]
         out[key] = res
     return out
+
+
+def _offset_prior(fm, grade_source, offset_grade: bool) -> tuple[float, float]:
+    """The constant force's prior std as ``(N per kg, N)``: the rolling resistance's spread
+    (``g sd(C_rr)`` per kg), an accelerometer offset's (``g sd_rad`` per kg, when the grade's
+    error is one offset for the trip) and the constant drag's."""
+    cov = fm.theta_cov
+    sd_crr = float(np.sqrt(cov[0, 0])) if cov is not None else 0.0
+    sd_const = float(np.sqrt(cov[1, 1])) if cov is not None else 0.0
+    sd_grade = grade_source.sd_rad if offset_grade and grade_source is not None else 0.0
+    return G0 * float(np.hypot(sd_crr, sd_grade)), sd_const
 
 
 def _components(sig, fm, keep: np.ndarray) -> np.ndarray:

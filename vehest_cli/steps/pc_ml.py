@@ -70,10 +70,8 @@ def exact_cost(x, prior, order: int, mass_kg: float, damping_nspm: float) -> flo
     """The exact model's output-error cost ``J = sum (y - yhat(m, C))^2`` at one point (no
     polynomial truncation; ``estimators/exact_ml.py``): the likelihood each order's answer is
     judged by."""
-    est = ExactMlEstimator(x.geometry, prior, order=order)
-    J, _, _, _, _ = est._costs(np.array([mass_kg]), np.array([damping_nspm]), x.t, x.u(order), x.y, x.fs_hz,
-                               report=False, exclude=x.exclude)
-    return float(J[0])
+    return ExactMlEstimator(x.geometry, prior, order=order).cost_at(mass_kg, damping_nspm, x.t, x.u(order), x.y,
+                                                                    x.fs_hz, exclude=x.exclude)
 
 
 def auto_order(x, prior, st, run):
