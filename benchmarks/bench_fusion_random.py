@@ -156,6 +156,21 @@ def _errors(m: dict, truth: float) -> dict:
     return {k: (100 * (v - truth) / truth, 100 * s / truth) for k, (v, s) in got.items()}
 
 
+def per_estimator(done) -> dict:
+    """``name -> [(error %, std %)]`` of every estimate with a value (vehest's defaults; the
+    fixed-model longitudinal as ``longitudinal (fixed force model)``)."""
+    out: dict = {}
+    for seed, summ, fixed, truth, _ in done:
+        masses = json.loads((CACHE / f"s{seed}" / "truth.json").read_text())["masses"]
+        for src, suffix in ((summ, ""), (fixed, " (fixed force model)")):
+            for name, e in src["estimates"].items():
+                if e.get("value_kg") is None or e.get("std_kg") is None or (suffix and name != "longitudinal"):
+                    continue
+                ref = masses["sprung_kg"] if e["quantity"] == "sprung_mass" else truth
+                out.setdefault(name + suffix, []).append((100 * (e["value_kg"] - ref) / ref, 100 * e["std_kg"] / ref))
+    return out
+
+
 def main() -> None:
     from concurrent.futures import ProcessPoolExecutor
 
@@ -209,6 +224,14 @@ def main() -> None:
         cell = lambda k: f"{err[k]:+.2f}" if k in err else "-"  # noqa: E731
         print(f"| {seed} | {preset} | {truth:.0f} | {cell('suspension')} | {cell('longitudinal')} | {cell('fused')} | "
               f"{'yes, by %.2f points' % worse[-1] if bad else 'no'} |")
+    print("\nEvery estimator's own 95 % interval against the truth (sprung estimators against the true sprung "
+          "mass):\n")
+    print("| estimator | trips with a number | mean error % | rms error % | mean 95 % half-width % | coverage |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for name, recs in per_estimator(done).items():
+        e, sd = np.array(recs).T
+        print(f"| {name} | {len(recs)} | {e.mean():+.2f} | {np.sqrt(np.mean(e ** 2)):.2f} | {np.mean(1.96 * sd):.2f} | "
+              f"{100 * np.mean(np.abs(e) <= 1.96 * sd):.0f} % |")
     both = [(seed, err) for seed, _, _, err in per_trip if "suspension" in err and "longitudinal" in err]
     print("\nOn the trips where both inputs gave a number (the fused value is the suspension's alone on the others):\n")
     print("| trips | n | suspension rms % | longitudinal rms % | " + " | ".join(f"fused rms %, {n}" for n in VARIANTS) + " |")

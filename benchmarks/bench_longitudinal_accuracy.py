@@ -30,9 +30,10 @@ def main() -> None:
     from vehest_cli.longitudinal.estimator import LongitudinalEstimator
     from vehest_cli.longitudinal.calibrate import calibrate, trip_for_calibration
     from vehest_cli.longitudinal.force_model import ForceModel, Uncertainty, components, physical_model
+    from vehest_cli.longitudinal.grade import TRIP_M
     from vehest_cli.longitudinal.selection import select
     from vehest_cli.longitudinal.signals import derive, powertrain
-    from vehest_cli.steps.longitudinal import LongitudinalOptions
+    from vehest_cli.steps.longitudinal import LongitudinalOptions, offset_prior
 
     t0 = time.perf_counter()
     names = build_all()
@@ -56,6 +57,7 @@ def main() -> None:
     fit.pop("probe_X")
     models = {
         "physical (config)": physical_model(pt, Uncertainty(), True),
+        "physical, constant force estimated (vehest's default)": physical_model(pt, Uncertainty(), True),
         "calibrated": ForceModel("calibrated", np.array(list(fit["calibrated"]["theta"].values())), None,
                                  fit["calibrated"]["model_rel_sd"], None, "bench",
                                  fit["calibrated"]["residual_ratio"]),
@@ -74,9 +76,13 @@ def main() -> None:
         err10, half10, inside10 = [], [], []
         for n in test:
             sig, sel, mass, _ = prepared[n]
-            res = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
-                                        st.max_relative_std, st.max_residual_ratio).run(
-                sig.t, components(sig, fm), sig.fs_hz, exclude=~sel.keep)
+            est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
+                                        st.max_relative_std, st.max_residual_ratio)
+            z = components(sig, fm)
+            if "constant force" in label:  # as the step does (steps/longitudinal.py)
+                est.offset_ridge = est.ridge_for(z, sel.keep, sig.fs_hz, *offset_prior(
+                    fm, sig.grade_source, sig.grade_source is not None and sig.grade_source.corr_m >= TRIP_M))
+            res = est.run(sig.t, z, sig.fs_hz, exclude=~sel.keep)
             m, sd = res.trace_value[-1], res.trace_std[-1]
             err.append(m - mass)
             half.append(1.96 * sd)

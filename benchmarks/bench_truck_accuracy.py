@@ -77,7 +77,8 @@ def run_variant(trip, truth, variant: str, vehicle, options, model=None) -> dict
     from vehest_cli.steps.longitudinal import run_longitudinal
 
     cols = dict(trip.columns)
-    st = options.model_copy(update={"grade": SOURCES[variant.split(" ")[0]]})
+    st = options.model_copy(update={"grade": SOURCES[variant.split(" ")[0]],
+                                    "estimate_offset": "fixed force model" not in variant})
     models = {"longitudinal": model} if model is not None else None
     res = run_longitudinal(cols, trip.rate_hz, vehicle, st, models)["longitudinal"]
     mass_grid = np.asarray(truth["mass_grid_kg"])
@@ -127,7 +128,9 @@ def main() -> None:
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "j1939-truck.yaml")
     options = LongitudinalOptions()
     results: dict[str, list[dict]] = {"imu+gnss": [], "imu": [], "gnss": [], "joint": [], "joint_rls": [], "flat": [],
-                                      "imu+gnss calibrated": [], "gnss calibrated": []}
+                                      "imu+gnss calibrated": [], "gnss calibrated": [],
+                                      "imu+gnss, fixed force model": [], "imu, fixed force model": [],
+                                      "gnss, fixed force model": []}
     t_cal = time.perf_counter()
     models = {}
     for variant in ("imu+gnss calibrated", "gnss calibrated"):

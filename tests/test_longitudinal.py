@@ -346,6 +346,25 @@ def test_a_model_written_by_another_library_version_loads_and_predicts_the_same(
 
 # -- the commands --------------------------------------------------------------------------------
 
+def test_the_step_estimates_the_constant_force_a_wrong_datasheet_leaves(long_trip):
+    """The simulated Altima against a config whose rolling resistance is 40 % low (a datasheet
+    for other tyres): the paper's fixed model reads the missing force as mass, the step's default
+    estimates it with the mass and lands within its interval of the simulator's true mass."""
+    from vehest_cli.config import config_from_dict
+    from vehest_cli.steps.longitudinal import LongitudinalOptions, run_longitudinal
+
+    _, trip, truth, _ = long_trip
+    true = truth["masses"]["total_kg"]
+    cfg = config_from_dict({"vehicle": {"preset": "altima", "rolling_resistance": 0.6 * 0.011}})
+    got = {off: run_longitudinal(trip.columns, trip.rate_hz, cfg.vehicle, LongitudinalOptions(estimate_offset=off))
+           ["longitudinal"] for off in (False, True)}
+    fixed, ours = got[False], got[True]
+    assert abs(ours.value - true) <= 1.96 * ours.std
+    assert abs(ours.value - true) < 0.5 * abs(fixed.value - true)
+    assert ours.std < fixed.std
+    assert any("constant force" in n for n in ours.notes) and not any("constant force" in n for n in fixed.notes)
+
+
 def test_estimate_without_torque_names_the_missing_channel(long_trip, tmp_path, capsys):
     import yaml
 

@@ -184,7 +184,7 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
         est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
                                     st.max_relative_std, st.max_residual_ratio, name=key)
         if st.estimate_offset and (sig.grade_source is None or sig.grade_source.source != "joint"):
-            est.offset_ridge = est.ridge_for(z, sel.keep, sig.fs_hz, *_offset_prior(fm, sig.grade_source,
+            est.offset_ridge = est.ridge_for(z, sel.keep, sig.fs_hz, *offset_prior(fm, sig.grade_source,
                                                                                      offset_only and not learnt))
         if sig.grade_source is not None and sig.grade_source.sd_rad > 0 and not learnt:  # the grade's error
             a = z[sel.keep] @ fm.coefficients()[0]
@@ -229,7 +229,7 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
     return out
 
 
-def _offset_prior(fm, grade_source, offset_grade: bool) -> tuple[float, float]:
+def offset_prior(fm, grade_source, offset_grade: bool) -> tuple[float, float]:
     """The constant force's prior std as ``(N per kg, N)``: the rolling resistance's spread
     (``g sd(C_rr)`` per kg), an accelerometer offset's (``g sd_rad`` per kg, when the grade's
     error is one offset for the trip) and the constant drag's."""

@@ -169,13 +169,15 @@ def scaled_fixed_point(vehicle, geo: RideGeometry, m_kg: float) -> float:
     return 0.5 * (lo + hi)
 
 
-# The relative error each estimator's own interval does not explain, ``sqrt(mean(e^2 - s^2))``
-# over the 12 tuning trips of benchmarks/bench_sprung_random.py (randomised vehicles, loads and
-# springs, the springs' law in the config; run of 2026-12-17), then scored on its 24 other
-# trips: 95 % intervals held the truth on 92-96 % of them, RTLS 100 % (docs/benchmarks.md).
+# The relative error each estimator's own interval does not explain, ``sqrt(mean(e^2 - s^2))``,
+# the larger of two tuning sets' (randomised vehicles, loads and springs, the springs' law in the
+# config): the 12 tuning trips of benchmarks/bench_sprung_random.py (2-minute single-terrain
+# runs) and the first 15 of benchmarks/bench_fusion_random.py (8-minute mixed routes with
+# grades, stops and turns, where PC-ML and the EKF missed more: floors 5.2 % and 6.9 % against
+# 3.9 % and 0).  Each is scored on the other trips of its benchmark (docs/benchmarks.md).
 # 2nd-order exact ML shares PC-ML's model, the UKF the EKF's.
-MODEL_FLOOR = {"pc_ml": 0.039, "exact_ml": 0.039, "pc_ml_pitch": 0.049, "exact_ml_pitch": 0.0, "rls": 0.152,
-               "rtls": 0.112, "ekf": 0.0, "ukf": 0.0}
+MODEL_FLOOR = {"pc_ml": 0.052, "exact_ml": 0.052, "pc_ml_pitch": 0.049, "exact_ml_pitch": 0.0, "rls": 0.152,
+               "rtls": 0.112, "ekf": 0.069, "ukf": 0.069}
 
 
 RATE_TOLERANCE = 0.002  # the iteration stops when the wheel rates move less than this (relative)
