@@ -136,19 +136,6 @@ def _one(seed: int) -> tuple[int, dict, dict, float, str]:
     return seed, summ, fixed, truth, json.loads((d / "spec.json").read_text())["preset"]
 
 
-def _table(title: str, rows: dict) -> dict:
-    print(f"\n{title}\n")
-    print("| method | trips | mean error % | rms error % | worst % | mean 95 % half-width % | coverage |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
-    for k, v in rows.items():
-        if not v:
-            continue
-        e, s = np.array(v).T
-        print(f"| {k} | {len(v)} | {e.mean():+.2f} | {np.sqrt(np.mean(e ** 2)):.2f} | {np.abs(e).max():.2f} | "
-              f"{np.mean(1.96 * s):.2f} | {100 * np.mean(np.abs(e) <= 1.96 * s):.0f} % |")
-    return {k: np.sqrt(np.mean(np.array(v)[:, 0] ** 2)) for k, v in rows.items() if v}
-
-
 def _errors(m: dict, truth: float) -> dict:
     got = {x["method"]: (x["total_kg"], x["std_kg"]) for x in m["methods"] if x["total_kg"] is not None}
     if m["total_kg"] is not None:
