@@ -125,25 +125,27 @@ def test_a_body_accelerometer_ahead_of_the_cg_is_allowed_for_by_the_4th_order_mo
     """The body accelerometer 0.5 m ahead of the c.g. reads its pitch acceleration as heave (the
     suspects benchmark: -20 to -40 %); with ``body_accel_x_m: 0.5`` in the config the 4th-order
     exact ML is within 3 % of what it gives on the same road with the accelerometer at the c.g.
-    (the two runs differ in their noise draws)."""
+    (the two simulations differ in their noise draws; the told and untold runs share a log)."""
     import yaml
 
     results = {}
     for name, x_m, told in (("cg", 0.0, 0.0), ("ahead", 0.5, 0.0), ("ahead_told", 0.5, 0.5)):
         d = tmp_path / name
         d.mkdir()
-        scen = {"name": "a", "vehicle": {"preset": "altima"}, "physics_hz": 1000, "seed": 31,
-                "route": [{"terrain": "rough_asphalt", "length_m": 900, "speed_kmh": 50}],
-                "sensors": {"accel_noise": 0.03, "body_accel_x_m": x_m}}
-        (d / "s.yaml").write_text(yaml.safe_dump(scen))
-        code, _, err = run_cli(capsys, "simulate", d / "s.yaml", "-o", d / "sim")
-        assert code == 0, err
+        if name != "ahead_told":  # the same log as "ahead", the config told where the sensor is
+            scen = {"name": "a", "vehicle": {"preset": "altima"}, "physics_hz": 1000, "seed": 31,
+                    "route": [{"terrain": "rough_asphalt", "length_m": 900, "speed_kmh": 50}],
+                    "sensors": {"accel_noise": 0.03, "body_accel_x_m": x_m}}
+            (d / "s.yaml").write_text(yaml.safe_dump(scen))
+            code, _, err = run_cli(capsys, "simulate", d / "s.yaml", "-o", d / "sim")
+            assert code == 0, err
+            log = next((d / "sim").glob("*.blf"))
         base = (REPO / "configs" / "default.yaml").read_text().replace(
             "vehest_demo.dbc", str(REPO / "configs" / "vehest_demo.dbc"))
         base = base[:base.index("pipeline:")] + "pipeline:\n  - prefilter: {}\n  - exact_ml: {order: 4}\n"
         cfg = d / "c.yaml"
         cfg.write_text(base.replace("  preset: altima", f"  preset: altima\n  body_accel_x_m: {told}", 1))
-        code, _, err = run_cli(capsys, "estimate", next((d / "sim").glob("*.blf")), "-c", cfg, "-o", d / "out")
+        code, _, err = run_cli(capsys, "estimate", log, "-c", cfg, "-o", d / "out")
         assert code == 0, err
         results[name] = json.loads((d / "out" / "summary.json").read_text())["estimates"]["exact_ml_pitch"]["value_kg"]
     assert abs(results["ahead"] / results["cg"] - 1) > 0.2  # pitch read as heave: far off
