@@ -363,6 +363,10 @@ def test_the_step_estimates_the_constant_force_a_wrong_datasheet_leaves(long_tri
     assert abs(ours.value - true) < 0.5 * abs(fixed.value - true)
     assert ours.std < fixed.std
     assert any("constant force" in n for n in ours.notes) and not any("constant force" in n for n in fixed.notes)
+    # the force it found: the missing 40 % of the rolling resistance, 0.4 C_rr m g, a resistance
+    missing = 0.4 * 0.011 * true * 9.80665
+    assert ours.details["constant_force"]["extra_resistance_n"] == pytest.approx(missing, rel=0.5)
+    assert "constant_force" not in fixed.details
 
 
 def test_estimate_without_torque_names_the_missing_channel(long_trip, tmp_path, capsys):

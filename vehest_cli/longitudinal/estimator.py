@@ -139,6 +139,10 @@ class LongitudinalEstimator:
             "uncertainty_kg": {"noise": float(np.sqrt(noise_var)), "force_model": float(np.sqrt(theta_var)),
                                "calibration": float(np.sqrt(model_var)), "autocorrelation_inflation": float(infl)},
             "residual_ratio": ratio})
+        if self.offset_ridge is not None and M[ONE, ONE] + self.offset_ridge > 0:
+            # -c = sum(f - m a) / (sum w + lambda): a resistance the model did not know (+) or too much of (-)
+            extra = (p_f @ M[:, ONE] - m * (p_a @ M[:, ONE])) / (M[ONE, ONE] + self.offset_ridge)
+            details["constant_force"] = {"extra_resistance_n": float(extra), "ridge_samples": float(self.offset_ridge)}
         limit = self.max_residual_ratio
         if self.model.expected_residual_ratio is not None:
             limit = max(limit, 2.0 * self.model.expected_residual_ratio)
