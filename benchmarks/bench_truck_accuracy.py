@@ -77,7 +77,7 @@ def run_variant(trip, truth, variant: str, vehicle, options, model=None) -> dict
     from vehest_cli.steps.longitudinal import run_longitudinal
 
     cols = dict(trip.columns)
-    st = options.model_copy(update={"grade": SOURCES[variant.split(" ")[0]],
+    st = options.model_copy(update={"grade": SOURCES[variant.split(",")[0].split(" ")[0]],
                                     "estimate_offset": "fixed force model" not in variant})
     models = {"longitudinal": model} if model is not None else None
     res = run_longitudinal(cols, trip.rate_hz, vehicle, st, models)["longitudinal"]
