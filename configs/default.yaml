@@ -46,4 +46,4 @@ pipeline:                   # in order; without this section every step the chan
   #   vehest train-terrain sample_logs/terrain -c configs/default.yaml -o configs/terrain-model --exclude grass
   - terrain: {model: terrain-model, optional: true}
   # one total mass from the suspension and the powertrain (appended last when not given)
-  - fusion: {unsprung_sd_kg: 10, z: 2.58}   # each sprung estimate carries its own model floor
+  - fusion: {unsprung_sd_kg: 10, z: 2.58, combine: select}   # the better-supported method, the other a check
