@@ -31,7 +31,7 @@ def test_fusion_selects_the_better_supported_method_and_checks_the_other_by_defa
     assert m["total_kg"] == 1464.0 and m["std_kg"] == 30.0  # the suspension's 1300 + 164, its std
     assert m["interval_95_kg"] == pytest.approx([1464 - 1.96 * 30, 1464 + 1.96 * 30])
     assert m["consistency"]["z"] == pytest.approx(36 / 50) and m["flags"] == []
-    assert "better-supported" in m["method"] and "longitudinal (1500 kg) agrees within 0.7 sigma" in m["method"]
+    assert "better-supported" in m["method"] and "the longitudinal's 1500 kg (longitudinal) agrees within 0.7 sigma" in m["method"]
     m = fuse({"pc_ml": _est(1300.0, 50.0), "longitudinal": _est(1500.0, 40.0, "total_mass")}, 164.0, fs)
     assert m["total_kg"] == 1500.0 and m["std_kg"] == 40.0
 

@@ -126,8 +126,8 @@ def fuse(estimates: dict, unsprung_kg: float, fs: FusionSettings = FusionSetting
                               f"{best['estimator']} has the smaller std")
         elif fs.combine == "select":
             out.update(total_kg=best["total_kg"], std_kg=best["std_kg"],
-                       method=f"{best['note']}, the better-supported method (the smaller std); {other['estimator']} "
-                              f"({other['total_kg']:.0f} kg) agrees within {z:.1f} sigma")
+                       method=f"{best['note']}, the better-supported method (the smaller std); the {other['method']}'s "
+                              f"{other['total_kg']:.0f} kg ({other['estimator']}) agrees within {z:.1f} sigma")
         else:
             w = np.array([1 / a["std_kg"] ** 2, 1 / b["std_kg"] ** 2])
             vals = np.array([a["total_kg"], b["total_kg"]])
