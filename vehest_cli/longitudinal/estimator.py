@@ -188,6 +188,8 @@ class LongitudinalEstimator:
         resid = zs @ p_f - m * (zs @ p_a)
         sigma2 = float(np.mean(resid ** 2))
         sd_c2 = (m * sd_n_per_kg) ** 2 + sd_n ** 2
+        if not sd_c2 > 0:
+            return None
         return sigma2 * self._inflation(zs, idx, m, p_a, p_f, fs_hz, 1.0) / sd_c2
 
     # -- variance parts --------------------------------------------------------------------

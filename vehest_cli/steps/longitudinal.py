@@ -25,12 +25,12 @@ import numpy as np
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field
 
 from ..artifacts import ArtifactError
+from ..channels import G0
 from ..errors import MissingChannelError
 from ..flags import Flag
 from ..longitudinal.artifact import load_model
 from ..longitudinal.estimator import LongitudinalEstimator
 from ..longitudinal.force_model import Uncertainty, components, physical_model
-from ..channels import G0
 from ..longitudinal.grade import TRIP_M, grade_mass_rel_sd, within_stretches
 from ..longitudinal.segments import compare, long_stops, segment_bounds
 from ..longitudinal.selection import SelectionRules, select
