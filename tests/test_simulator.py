@@ -314,3 +314,22 @@ def test_a_bracket_resonance_passes_low_frequencies_and_rings_at_its_own():
         y = _mounted(x, s, fs)
         amp = np.sqrt(2 * np.mean(y[len(t) // 2:] ** 2))
         assert amp == pytest.approx(gain, rel=0.05)
+
+
+def test_an_imu_offset_shifts_the_longitudinal_reading_by_exactly_itself():
+    """``sensors.imu_bias_mps2``: the same seed with and without the offset gives the IMU's
+    ``AccX`` apart by the offset on every sample (the noise draws are the same), its truth
+    recording the offset, and nothing else of the IMU changed."""
+    from vehest_cli.sim.scenario import Trip, simulate_trip
+
+    def imu(bias):
+        trip = Trip.model_validate({"route": [{"terrain": "smooth_asphalt", "length_m": 200, "speed_kmh": 40}],
+                                    "physics_hz": 200, "seed": 3, "sensors": {"imu_bias_mps2": bias}})
+        frames, truth, _ = simulate_trip(trip, 3)
+        return frames.truth["imu"], truth
+
+    a, truth_a = imu(0.0)
+    b, truth_b = imu(0.04)
+    np.testing.assert_allclose(b["ax"] - a["ax"], 0.04, atol=1e-12)
+    np.testing.assert_array_equal(a["ay"], b["ay"])
+    assert truth_b["sensors"]["imu_bias_mps2"] == 0.04 and "imu_bias_mps2" not in truth_a["sensors"]
