@@ -30,10 +30,9 @@ def main() -> None:
     from vehest_cli.longitudinal.estimator import LongitudinalEstimator
     from vehest_cli.longitudinal.calibrate import calibrate, trip_for_calibration
     from vehest_cli.longitudinal.force_model import ForceModel, Uncertainty, components, physical_model
-    from vehest_cli.longitudinal.grade import TRIP_M
     from vehest_cli.longitudinal.selection import select
     from vehest_cli.longitudinal.signals import derive, powertrain
-    from vehest_cli.steps.longitudinal import LongitudinalOptions, offset_prior
+    from vehest_cli.steps.longitudinal import LongitudinalOptions, constant_force_ridge
 
     t0 = time.perf_counter()
     names = build_all()
@@ -79,9 +78,8 @@ def main() -> None:
             est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
                                         st.max_relative_std, st.max_residual_ratio)
             z = components(sig, fm)
-            if "constant force" in label:  # as the step does (steps/longitudinal.py)
-                est.offset_ridge = est.ridge_for(z, sel.keep, sig.fs_hz, *offset_prior(
-                    fm, sig.grade_source, sig.grade_source is not None and sig.grade_source.corr_m >= TRIP_M))
+            if "constant force" in label:  # as the step does
+                est.offset_ridge = constant_force_ridge(est, z, sel.keep, sig, learnt=False)
             res = est.run(sig.t, z, sig.fs_hz, exclude=~sel.keep)
             m, sd = res.trace_value[-1], res.trace_std[-1]
             err.append(m - mass)

@@ -183,9 +183,8 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
         z = _components(sig, fm, sel.keep)
         est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
                                     st.max_relative_std, st.max_residual_ratio, name=key)
-        if st.estimate_offset and (sig.grade_source is None or sig.grade_source.source != "joint"):
-            est.offset_ridge = est.ridge_for(z, sel.keep, sig.fs_hz, *offset_prior(fm, sig.grade_source,
-                                                                                     offset_only and not learnt))
+        if st.estimate_offset:
+            est.offset_ridge = constant_force_ridge(est, z, sel.keep, sig, learnt)
         if sig.grade_source is not None and sig.grade_source.sd_rad > 0 and not learnt:  # the grade's error
             a = z[sel.keep] @ fm.coefficients()[0]
             if est.offset_ridge is not None:  # what the estimated constant leaves of a constant error
@@ -227,6 +226,18 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
                     res.details["interval_95_kg"] = last["interval_95_kg"]
         out[key] = res
     return out
+
+
+def constant_force_ridge(est: LongitudinalEstimator, z: np.ndarray, keep: np.ndarray, sig, learnt: bool
+                         ) -> float | None:
+    """The ridge (``estimator.ridge_for``) of the constant force estimated with the mass, or
+    ``None``: not with the ``joint`` grade, whose stretches drop their constants already.  A
+    trip-long grade offset (an IMU's) joins the prior unless a calibration learnt it."""
+    g = sig.grade_source
+    if g is not None and g.source == "joint":
+        return None
+    return est.ridge_for(z, keep, sig.fs_hz, *offset_prior(est.model, g, g is not None and g.corr_m >= TRIP_M
+                                                            and not learnt))
 
 
 def offset_prior(fm, grade_source, offset_grade: bool) -> tuple[float, float]:
