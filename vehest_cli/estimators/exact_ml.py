@@ -91,7 +91,9 @@ class ExactMlEstimator:
         """``_costs`` at one point: the same recursion (a zero state at the start of each run of
         valid samples, ``settle_s`` left out of each run, excluded samples propagated but not
         counted) as each input's transfer function ``C (zI - Ad)^-1 Bd + D`` through
-        scipy.signal.lfilter, run by run: 100-fold faster than stepping one point in Python."""
+        scipy.signal.lfilter, run by run: 150-200x faster than ``_costs`` stepping one point in
+        Python (20 000 samples: 6-8 ms against 1.2 s, measured once the first call has imported
+        scipy.signal)."""
         from scipy.signal import lfilter, ss2tf
 
         Ad, Bd, C, D = (a[0] for a in _discretize_many([MODELS[self.order](self.geometry, mass_kg, damping_nspm)],

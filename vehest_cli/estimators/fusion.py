@@ -20,7 +20,7 @@ before the estimates carried their own).  The two are tested for consistency,
   check.  On 30 randomised trips nothing was tuned on (``benchmarks/bench_fusion_random.py``,
   seeds 300-329) the suspension side reads low on most (mean -6 %, rms 8.5 %) while the
   powertrain's error is 4 % rms, and the inverse-variance average was further from the truth
-  than the powertrain alone (5.3 % rms against 4.0 %): averaging a biased input in moves the
+  than the powertrain alone (4.8 % rms against 4.0 % on the 27 trips with both): averaging a biased input in moves the
   answer, whatever its weight, while the interval shrinks.  On the first half of those trips
   (the tuning half), selection was 4.03 % rms against 4.32 % for the powertrain alone and
   4.67 % for the average; on the second it equals the better input's.
@@ -46,9 +46,6 @@ from ..flags import Flag
 # the default candidates in rank order, for callers without a pipeline (the steps' ranks give the same)
 SPRUNG_ORDER = ("pc_ml_pitch", "pc_ml", "exact_ml_pitch", "exact_ml", "ekf", "ukf", "rtls", "rls")
 LONG_ORDER = ("longitudinal_hybrid", "longitudinal")
-
-
-COMBINE = ("select", "inverse_variance")
 
 
 @dataclass(frozen=True)
