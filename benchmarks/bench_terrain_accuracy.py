@@ -1,13 +1,15 @@
 """Terrain classification accuracy, speed independence and speed.
 
-    python benchmarks/bench_terrain_accuracy.py [--segment-m 4]
+    python benchmarks/bench_terrain_accuracy.py [--segment-m 4] [--speed-only]
 
 Train (``vehest train-terrain``'s code) on ``benchmarks/terrain_trips.py``'s training set
 (speeds 3, 8, 16, 25 m/s, 1296 kg, grass left out), test on the other trips (speeds 5, 12,
 20, 30 m/s, 1150 and 1600 kg, other roads): the paper's table (correct / unknown / wrong,
 correct among labelled), per terrain and per speed, the untrained terrain's share called
 ``unknown``; with and without impulse removal.  Speed: classification (reading the log at
-500 Hz included) against the trip's duration, and training on ``sample_logs/terrain``.
+500 Hz included) against the trip's duration, with the same run's floor for the read (walking
+the BLF and inflating it with zlib, nothing else), and training on ``sample_logs/terrain``.
+``--speed-only``: the speed alone (the 19-minute trip, a model trained on the sample set).
 """
 
 from __future__ import annotations
@@ -79,6 +81,54 @@ def table(results, title: str) -> None:
               f"{100 * q['wrong']:.1f} % | {100 * q['correct_of_labelled']:.1f} % |")
 
 
+def inflate_floor_s(log: Path) -> float:
+    """The read's floor on the same machine in the same run: the BLF walked and inflated with
+    zlib, nothing decoded (``inflate_floor.py``), best of three."""
+    from benchmarks.inflate_floor import main as floor
+
+    import contextlib
+    import io
+
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            floor(str(log))
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def speed_table(cfg, model_dir: Path) -> None:
+    """Classification speed on the 19-minute trip: the read at 500 Hz and the chain (profile,
+    impulses, features, classifier), best of three each, against the trip's duration."""
+    from vehest_cli.jobs.classify import classify_log
+
+    long_log = next((CACHE / "speed").glob("*.blf"))
+    from vehest_cli.terrain.model import classify, load_terrain_model, trip_settings
+    from vehest_cli.io.ingest import read_channels
+    from vehest_cli.terrain.trip import analyse
+
+    model = load_terrain_model(model_dir)
+    classify_log(long_log, model_dir, cfg)  # warm caches
+    best_read, best_cls = np.inf, np.inf
+    for _ in range(3):  # the best of three: this machine is noisy
+        t0 = time.perf_counter()
+        cols, rate, source = read_channels(long_log, cfg, model.channels, model.rate_hz)
+        t1 = time.perf_counter()
+        tt = analyse(cols, rate, model.quarter_car, trip_settings(model, rate, source)[0], model.impulses,
+                     model.channels)
+        rows = classify(model, tt)
+        t2 = time.perf_counter()
+        best_read, best_cls = min(best_read, t1 - t0), min(best_cls, t2 - t1)
+    dur = max(r["t_end"] for r in rows)
+    print(f"\nClassification speed on a {dur / 60:.0f}-minute trip ({tt.profile.x[-1] / 1000:.1f} km, {len(rows)} "
+          f"segments, four wheels; best of 3): profile, impulses, features and classifier {best_cls:.2f} s = "
+          f"{dur / best_cls:.0f}x real time; with reading the accelerometers again at 500 Hz "
+          f"({best_read:.2f} s) {dur / (best_cls + best_read):.0f}x")
+    floor = inflate_floor_s(long_log)
+    print(f"Read floor in the same run (walk + zlib inflate only): {floor:.2f} s; the read is {best_read / floor:.2f}x it")
+
+
 def main() -> None:
     from vehest_cli.config import load_config
     from vehest_cli.terrain.training import TrainSettings, train_terrain
@@ -88,10 +138,18 @@ def main() -> None:
     ap.add_argument("--channels", default="accel_z_fl,accel_z_fr,accel_z_rl,accel_z_rr",
                     help="comma-separated wheel channels")
     ap.add_argument("--max-speed", type=float, default=33.0)
+    ap.add_argument("--speed-only", action="store_true", help="only the classification speed")
     a = ap.parse_args()
-    build_all()
     cfg = load_config(REPO / "configs" / "default.yaml")
     out = REPO / "benchmarks" / ".cache" / "terrain_models"
+    if a.speed_only:
+        from benchmarks.terrain_trips import SPEED_TRIP, _build
+
+        _build(("speed", SPEED_TRIP))
+        train_terrain(REPO / "sample_logs" / "terrain", cfg, out / "speed_only", TrainSettings(exclude=[UNTRAINED]))
+        speed_table(cfg, out / "speed_only")
+        return
+    build_all()
     for impulses in (True, False):
         ts = TrainSettings(a.channels.split(","), segment_m=a.segment_m, impulses=impulses, exclude=[UNTRAINED],
                            max_speed_mps=a.max_speed)
@@ -108,30 +166,7 @@ def main() -> None:
         if impulses:
             print(f"\nImpulses (a pothole and a rail crossing per trip): {imp['found']} of {imp['true']} found, "
                   f"{imp['false']} other events over {imp['km']:.1f} km ({imp['false'] / imp['km']:.1f} per km)")
-    from vehest_cli.jobs.classify import classify_log
-
-    long_log = next((CACHE / "speed").glob("*.blf"))
-    from vehest_cli.terrain.model import classify, load_terrain_model, trip_settings
-    from vehest_cli.io.ingest import read_channels
-    from vehest_cli.terrain.trip import analyse
-
-    model = load_terrain_model(out / "imp1")
-    classify_log(long_log, out / "imp1", cfg)  # warm caches
-    best_read, best_cls = np.inf, np.inf
-    for _ in range(3):  # the best of three: this machine is noisy
-        t0 = time.perf_counter()
-        cols, rate, source = read_channels(long_log, cfg, model.channels, model.rate_hz)
-        t1 = time.perf_counter()
-        tt = analyse(cols, rate, model.quarter_car, trip_settings(model, rate, source)[0], model.impulses,
-                     model.channels)
-        rows = classify(model, tt)
-        t2 = time.perf_counter()
-        best_read, best_cls = min(best_read, t1 - t0), min(best_cls, t2 - t1)
-    dur = max(r["t_end"] for r in rows)
-    print(f"\nClassification speed on a {dur / 60:.0f}-minute trip ({tt.profile.x[-1] / 1000:.1f} km, {len(rows)} "
-          f"segments, four wheels; best of 3): profile, impulses, features and classifier {best_cls:.2f} s = "
-          f"{dur / best_cls:.0f}x real time; with reading the accelerometers again at 500 Hz "
-          f"({best_read:.2f} s) {dur / (best_cls + best_read):.0f}x")
+    speed_table(cfg, out / "imp1")
     t0 = time.perf_counter()
     train_terrain(REPO / "sample_logs" / "terrain", cfg, out / "sample", TrainSettings(exclude=[UNTRAINED]))
     print(f"Training on sample_logs/terrain (default settings): {time.perf_counter() - t0:.1f} s")

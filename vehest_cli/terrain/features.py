@@ -36,6 +36,7 @@ expect a band only slow driving resolves.  On the randomised benchmark
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -115,6 +116,7 @@ def segment_bounds(n: int, settings: FeatureSettings) -> list[tuple[int, int]]:
     return [(a, a + length) for a in range(0, n - length + 1, stepn)]
 
 
+@lru_cache(maxsize=16)
 def _bin_matrices(n: int, s: FeatureSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(line frequencies, averaging matrix lines -> bins, log-interpolation matrix over the
     bins that hold no periodogram line)."""
@@ -133,52 +135,84 @@ def _bin_matrices(n: int, s: FeatureSettings) -> tuple[np.ndarray, np.ndarray, n
     eye = np.eye(int(full.sum()))
     # row k: weights on the filled bins; log-log interpolation for an empty bin
     W = np.array([[np.interp(centres[k], centres[full], eye[j]) for j in range(eye.shape[0])] for k in range(nb)])
+    for arr in (nu, A, W):  # cached: shared by every call
+        arr.setflags(write=False)
     return nu, A, W
 
 
-def features_batch(Z: np.ndarray, speeds: np.ndarray, s: FeatureSettings) -> np.ndarray:
-    """Feature vectors of gap-free segments ``Z`` (n_segments, samples) driven at ``speeds``."""
-    Z = np.atleast_2d(np.asarray(Z, float))
-    n = Z.shape[1]
-    nu, A, W = _bin_matrices(n, s)
-    w = np.hanning(n)
-    zc = Z - Z.mean(axis=1, keepdims=True)
-    f = np.maximum(nu[None, :] * np.asarray(speeds, float)[:, None], 1e-9)
-    gain = f ** 4 / (f ** 4 + s.highpass_hz ** 4)  # the profile's high-pass, undone
+def _spectra(Z: np.ndarray, dx: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(line frequencies, mean-removed segments, their Hann-windowed rfft): what the features
+    and the coherence of one wheel share (computed once per wheel)."""
     from scipy import fft as sfft
 
-    psd = np.abs(sfft.rfft(zc * w, axis=1)) ** 2 * 2 * s.dx / np.sum(w ** 2) / np.maximum(gain ** 2, 1e-6)
+    Z = np.atleast_2d(np.asarray(Z, float))
+    n = Z.shape[1]
+    zc = Z - Z.mean(axis=1, keepdims=True)
+    return np.fft.rfftfreq(n, dx), zc, sfft.rfft(zc * np.hanning(n), axis=1)
+
+
+def _power(S: np.ndarray) -> np.ndarray:
+    """``|S|^2`` without the square root ``np.abs`` takes."""
+    return S.real * S.real + S.imag * S.imag
+
+
+def _highpass_gain(nu: np.ndarray, speeds: np.ndarray, s: FeatureSettings) -> np.ndarray:
+    """The profile's temporal high-pass ``f^4 / (f^4 + f_hp^4)`` at ``f = nu v`` per segment."""
+    f = np.maximum(nu[None, :] * np.asarray(speeds, float)[:, None], 1e-9)
+    f4 = f * f
+    f4 *= f4
+    return f4 / (f4 + s.highpass_hz ** 4)
+
+
+def features_batch(Z: np.ndarray, speeds: np.ndarray, s: FeatureSettings, _pre=None) -> np.ndarray:
+    """Feature vectors of gap-free segments ``Z`` (n_segments, samples) driven at ``speeds``
+    (``_pre``: ``_spectra(Z)`` and the high-pass gain, when the caller has them)."""
+    from scipy import fft as sfft
+
+    nu, zc, spec = _pre[0] if _pre is not None else _spectra(Z, s.dx)
+    gain = _pre[1] if _pre is not None else _highpass_gain(nu, speeds, s)
+    n = zc.shape[1]
+    _nu, A, W = _bin_matrices(n, s)
+    w = np.hanning(n)
+    psd = _power(spec) * (2 * s.dx / np.sum(w ** 2)) / np.maximum(gain * gain, 1e-6)
     bins = np.log10(psd @ A + 1e-18) @ W.T
-    inside = (nu >= s.band_lo) & (nu <= s.band_hi)
-    zb = sfft.irfft(sfft.rfft(zc, axis=1) * inside / np.maximum(gain, 1e-3), n, axis=1)
-    rms = np.sqrt(np.mean(zb ** 2, axis=1)) + 1e-12
-    slope = np.sqrt(np.mean(np.diff(zb, axis=1) ** 2, axis=1)) / s.dx + 1e-12
-    kurt = np.mean(zb ** 4, axis=1) / rms ** 4
+    inside = np.flatnonzero((nu >= s.band_lo) & (nu <= s.band_hi))
+    band = np.zeros((zc.shape[0], nu.size), complex)  # the band alone, the high-pass undone
+    band[:, inside] = sfft.rfft(zc, axis=1)[:, inside] / np.maximum(gain[:, inside], 1e-3)
+    zb = sfft.irfft(band, n, axis=1)
+    z2 = zb * zb
+    ms = np.mean(z2, axis=1)
+    rms = np.sqrt(ms) + 1e-12
+    dz = zb[:, 1:] - zb[:, :-1]
+    slope = np.sqrt(np.mean(dz * dz, axis=1)) / s.dx + 1e-12
+    r2 = rms * rms
+    kurt = np.mean(z2 * z2, axis=1) / (r2 * r2)
     crest = np.max(np.abs(zb), axis=1) / rms
     return np.column_stack([bins, np.log10(rms), np.log10(slope), kurt, crest])
 
 
-def coherence_batch(ZL: np.ndarray, ZR: np.ndarray, speeds: np.ndarray, s: FeatureSettings) -> np.ndarray:
-    """In-phase left-right coherence per ``coherence_bands`` of segments ``ZL``, ``ZR``
-    (n_segments, samples) driven at ``speeds``; 0 in a band the speed does not resolve."""
-    from scipy import fft as sfft
+def _band_matrix(nu: np.ndarray, s: FeatureSettings) -> np.ndarray:
+    """(lines, coherence bands) indicator: which periodogram lines each band sums."""
+    bands = coherence_bands(s)
+    M = np.zeros((nu.size, len(bands)))
+    for k, (lo, hi) in enumerate(bands):
+        M[(nu >= lo) & (nu < hi), k] = 1.0
+    return M
 
-    n = ZL.shape[1]
-    nu = np.fft.rfftfreq(n, s.dx)
-    w = np.hanning(n)
-    A = sfft.rfft((ZL - ZL.mean(axis=1, keepdims=True)) * w, axis=1)
-    B = sfft.rfft((ZR - ZR.mean(axis=1, keepdims=True)) * w, axis=1)
-    speeds = np.asarray(speeds, float)
-    out = np.zeros((ZL.shape[0], len(coherence_bands(s))))
-    for k, (lo, hi) in enumerate(coherence_bands(s)):
-        sel = (nu >= lo) & (nu < hi)
-        if not sel.any():
-            continue
-        cross = np.real(np.sum(A[:, sel] * np.conj(B[:, sel]), axis=1))
-        power = np.sqrt(np.sum(np.abs(A[:, sel]) ** 2, axis=1) * np.sum(np.abs(B[:, sel]) ** 2, axis=1))
-        rho = cross / np.maximum(power, 1e-300)
-        out[:, k] = np.where(s.usable_hz / np.maximum(speeds, 1e-9) >= hi, rho, 0.0)
-    return out
+
+def coherence_batch(ZL: np.ndarray, ZR: np.ndarray, speeds: np.ndarray, s: FeatureSettings,
+                    _pre=None) -> np.ndarray:
+    """In-phase left-right coherence per ``coherence_bands`` of segments ``ZL``, ``ZR``
+    (n_segments, samples) driven at ``speeds``; 0 in a band the speed does not resolve
+    (``_pre``: both wheels' ``_spectra``, when the caller has them)."""
+    (nu, _zl, A), (_nu, _zr, B) = _pre if _pre is not None else (_spectra(ZL, s.dx), _spectra(ZR, s.dx))
+    M = _band_matrix(nu, s)
+    cross = (A.real * B.real + A.imag * B.imag) @ M  # Re sum L R*
+    power = np.sqrt((_power(A) @ M) * (_power(B) @ M))
+    rho = cross / np.maximum(power, 1e-300)
+    hi = np.array([h for _lo, h in coherence_bands(s)])
+    resolved = (s.usable_hz / np.maximum(np.asarray(speeds, float), 1e-9))[:, None] >= hi[None, :]
+    return np.where(resolved & (M.sum(axis=0) > 0)[None, :], rho, 0.0)
 
 
 def mask_unresolved(X: np.ndarray, speeds: np.ndarray, s: FeatureSettings, factor: float) -> np.ndarray:
@@ -226,29 +260,35 @@ def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, inde
     if s.coherence and not pairs:
         raise ConfigError("terrain: the model's coherence features need a left and a right wheel accelerometer of "
                           "one axle (accel_z_fl and accel_z_fr, or accel_z_rl and accel_z_rr)")
-    bounds = segment_bounds(zs[0].size, s)
-    info, rows, speeds = [], [], []
-    for a, b in bounds:
-        ia, ib = index[a], index[b - 1]
-        row = (float(profile.t[ia]), float(profile.t[ib]), float(profile.x[ia]), float(profile.x[ib]))
-        v = float(np.mean(profile.v[index[a:b]]))
-        if not all(np.isfinite(z_[a:b]).all() for z_ in zs):
-            info.append((*row, v, "gap"))
-        elif not s.min_speed_mps <= v <= s.max_speed_mps:
-            info.append((*row, v, "speed"))
-        else:
-            info.append((*row, v, ""))
-            rows.append(a)
-            speeds.append(v)
-    if not rows:
+    bounds = np.asarray(segment_bounds(zs[0].size, s), dtype=np.int64).reshape(-1, 2)
+    if not len(bounds):
+        return np.zeros((0, s.n_features)), []
+    length = int(bounds[0, 1] - bounds[0, 0])
+    starts = bounds[:, 0]
+    # every segment at once: its mean speed (the same pairwise sum as np.mean of each slice),
+    # whether any wheel has a gap in it (a running count of non-finite samples)
+    v = np.mean(profile.v[index[starts[:, None] + np.arange(length)[None, :]]], axis=1)
+    bad = np.zeros(zs[0].size + 1, np.int64)
+    for z_ in zs:
+        bad[1:] += np.cumsum(~np.isfinite(z_))
+    gap = bad[bounds[:, 1]] > bad[starts]
+    slow_or_fast = ~((v >= s.min_speed_mps) & (v <= s.max_speed_mps))
+    reason = np.where(gap, "gap", np.where(slow_or_fast, "speed", ""))
+    ia, ib = index[starts], index[bounds[:, 1] - 1]
+    info = list(zip(profile.t[ia].tolist(), profile.t[ib].tolist(), profile.x[ia].tolist(), profile.x[ib].tolist(),
+                    v.tolist(), reason.tolist()))
+    sel = reason == ""
+    if not sel.any():
         return np.zeros((0, s.n_features)), info
-    length = bounds[0][1] - bounds[0][0]
-    take = np.asarray(rows)[:, None] + np.arange(length)[None, :]
-    v = np.array(speeds)
-    Zs = [z_[take] for z_ in zs]
+    take = starts[sel][:, None] + np.arange(length)[None, :]
+    v = v[sel]
     mapper = mapper or (lambda fn, items: [fn(i) for i in items])
-    X = np.mean(mapper(lambda Z: features_batch(Z, v, s), Zs), axis=0)
+    # per wheel once: the segments' spectra, shared by the features and the coherence
+    spectra = mapper(lambda z_: _spectra(z_[take], s.dx), zs)
+    gain = _highpass_gain(spectra[0][0], v, s)  # depends on the speeds only: the same for every wheel
+    X = np.mean(mapper(lambda sp: features_batch(None, v, s, _pre=(sp, gain)), spectra), axis=0)
     if s.coherence:
-        C = np.mean(mapper(lambda ij: coherence_batch(Zs[ij[0]], Zs[ij[1]], v, s), list(pairs)), axis=0)
+        C = np.mean(mapper(lambda ij: coherence_batch(None, None, v, s, _pre=(spectra[ij[0]], spectra[ij[1]])),
+                           list(pairs)), axis=0)
         X = np.column_stack([X, C])
     return X, info

@@ -30,14 +30,18 @@ class Impulse:
         return {k: round(float(v), 4) for k, v in self.__dict__.items()}
 
 
-def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
-    """Centred moving mean over ``n`` samples ignoring NaN (NaN where the window is empty)."""
+def _moving_mean(x: np.ndarray, n: int, ok: np.ndarray | None = None,
+                 count: np.ndarray | None = None) -> np.ndarray:
+    """Centred moving mean over ``n`` samples ignoring NaN (NaN where the window is empty);
+    ``ok``, ``count``: ``x``'s finite mask and its moving count, when already known."""
     from scipy.ndimage import uniform_filter1d
 
-    ok = np.isfinite(x)
     size = 2 * (n // 2) + 1
+    if ok is None:
+        ok = np.isfinite(x)
+    if count is None:
+        count = uniform_filter1d(ok.astype(float), size, mode="constant")
     total = uniform_filter1d(np.where(ok, x, 0.0), size, mode="constant")
-    count = uniform_filter1d(ok.astype(float), size, mode="constant")
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0.5 / size, total / count, np.nan)
 
@@ -45,17 +49,21 @@ def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
 def detect(z: np.ndarray, dx: float, short_m: float = 1.0, long_m: float = 16.0, threshold: float = 3.0,
            grow_m: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
     """(impulse mask, short-over-long ratio) per profile sample."""
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
     ns = max(3, int(round(short_m / dx)))
-    m1 = _moving_mean(z, ns)
-    m2 = _moving_mean(z * z, ns)
+    ok = np.isfinite(z)
+    count = uniform_filter1d(ok.astype(float), 2 * (ns // 2) + 1, mode="constant")  # z and z^2 share it
+    m1 = _moving_mean(z, ns, ok, count)
+    m2 = _moving_mean(z * z, ns, ok, count)
     sd = np.sqrt(np.maximum(m2 - m1 * m1, 0.0))
     ref = _moving_mean(sd, max(ns, int(round(long_m / dx))))
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = sd / ref
     hit = np.nan_to_num(ratio) > threshold
     g = int(round(grow_m / dx))
-    if g and hit.any():
-        hit = np.convolve(hit.astype(float), np.ones(2 * g + 1), mode="same") > 0.5
+    if g and hit.any():  # grown by g samples each side: any hit within the window
+        hit = maximum_filter1d(hit.view(np.uint8), 2 * g + 1, mode="constant", cval=0).view(bool)
     return hit, ratio
 
 

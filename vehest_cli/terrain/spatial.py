@@ -34,12 +34,16 @@ def distance(t: np.ndarray, speed: np.ndarray) -> np.ndarray:
     return d
 
 
-def keys_weights(u: np.ndarray) -> np.ndarray:
-    """Cubic-convolution weights of the taps at offsets -1, 0, 1, 2 for fractions ``u`` in [0, 1)."""
-    a = -0.5
-    u2, u3 = u * u, u * u * u
-    return np.stack([a * (u3 - 2 * u2 + u), (a + 2) * u3 - (a + 3) * u2 + 1,
-                     -(a + 2) * u3 + (2 * a + 3) * u2 - a * u, -a * (u3 - u2)], axis=-1)
+def keys_weights(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Cubic-convolution weights of the taps at offsets -1, 0, 1, 2 for fractions ``u`` in [0, 1)
+    (Keys 1981, a = -0.5: ``w(-1) = a (u^3 - 2u^2 + u)``, ``w(0) = (a+2) u^3 - (a+3) u^2 + 1``,
+    ``w(1) = -(a+2) u^3 + (2a+3) u^2 - a u``, ``w(2) = -a (u^3 - u^2)``)."""
+    um1 = u - 1.0
+    t = u * um1  # the same polynomials factored: fewer passes over the arrays
+    w0 = -0.5 * um1 * t
+    w3 = 0.5 * u * t
+    w1 = u * u * (1.5 * u - 2.5) + 1.0
+    return w0, w1, 1.0 - w0 - w1 - w3, w3  # the four sum to one
 
 
 def spatial_profile(t: np.ndarray, height: np.ndarray, speed: np.ndarray, dx: float = 0.02,
@@ -49,16 +53,16 @@ def spatial_profile(t: np.ndarray, height: np.ndarray, speed: np.ndarray, dx: fl
 
 
 def spatial_profiles(t: np.ndarray, heights: np.ndarray, speed: np.ndarray, dx: float = 0.02,
-                     min_speed_mps: float = 0.5) -> list[SpatialProfile]:
+                     min_speed_mps: float = 0.5, mapper=None) -> list[SpatialProfile]:
     """Profiles of several wheels ``heights`` (n, wheels), sampled uniformly in time, on one
-    distance axis."""
+    distance axis (``mapper``: a ``map`` to resample the wheels with, e.g. a thread pool's)."""
     t = np.asarray(t, float)
     heights = np.asarray(heights, float)
     speed = np.asarray(speed, float)
     d = distance(t, speed)
     n = int(np.floor(d[-1] / dx)) + 1 if t.size else 0
     x = np.arange(n) * dx
-    z = np.full((n, heights.shape[1]), np.nan)
+    z = np.full((n, heights.shape[1]), np.nan, order="F")  # a wheel per contiguous column
     going = (np.abs(np.nan_to_num(speed)) > min_speed_mps) & np.isfinite(speed)
     if not going.any() or t.size < 4:
         nan = np.full(n, np.nan)
@@ -73,7 +77,17 @@ def spatial_profiles(t: np.ndarray, heights: np.ndarray, speed: np.ndarray, dx: 
     run_id = np.cumsum(np.r_[True, ~going[1:] | ~going[:-1]])
     ok = going[i0 - 1] & going[i0 + 2] & (run_id[i0 - 1] == run_id[i0 + 2]) & (pos >= 1) & (pos < t.size - 2)
     k = np.flatnonzero(ok)
-    w = keys_weights(pos[k] - i0[k])  # (m, 4)
-    taps = i0[k][:, None] + np.arange(-1, 3)[None, :]
-    z[k] = np.einsum("mt,mtw->mw", w, heights[taps])  # NaN taps stay NaN
-    return [SpatialProfile(x, z[:, j].copy(), tt, vv, dx) for j in range(heights.shape[1])]
+    w = keys_weights(pos[k] - i0[k])
+    i0k = i0[k]
+    # wheel by wheel and tap by tap, each a 1-D take: a (m, taps, wheels) gather and einsum
+    # made a 16-wide temporary and took 2.5x as long; NaN taps stay NaN
+    def wheel(j: int) -> None:
+        h = np.ascontiguousarray(heights[:, j])
+        zj = w[0] * h.take(i0k - 1)
+        tmp = np.empty_like(zj)
+        for tap in (0, 1, 2):
+            zj += np.multiply(w[tap + 1], h.take(i0k + tap), out=tmp)
+        z[k, j] = zj
+
+    (mapper or (lambda fn, items: [fn(i) for i in items]))(wheel, range(heights.shape[1]))
+    return [SpatialProfile(x, z[:, j], tt, vv, dx) for j in range(heights.shape[1])]

@@ -72,7 +72,7 @@ def analyse(cols: dict, fs_hz: float, qc: QuarterCar, fs: FeatureSettings, imp: 
     # per-wheel work in threads: the FFTs and ufuncs release the GIL (about 10 % faster on 2 cores)
     heights = np.column_stack(_map(lambda c: road_profile(np.asarray(cols[c], float), fs_hz, qc, fs.highpass_hz),
                                    chans))
-    profiles = spatial_profiles(t, heights, speed, fs.dx, fs.min_speed_mps)
+    profiles = spatial_profiles(t, heights, speed, fs.dx, fs.min_speed_mps, mapper=_map)
     prof = profiles[0]
     found: list[Impulse] = []
     zs, index = [p.z for p in profiles], None

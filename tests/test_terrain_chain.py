@@ -1,0 +1,95 @@
+"""The terrain chain's vectorised parts against plain references written here: the segment
+bookkeeping (gap / speed / classified) against a loop over segments, the spectral bins
+against scipy's periodogram, the impulse mask's growth against a convolution, the
+multi-wheel resampling against one wheel at a time, and the shared-spectra path of the
+features and coherence against each wheel computed alone."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from vehest_cli.terrain.features import (FeatureSettings, _bin_matrices, coherence_batch, features_batch,
+                                         segment_bounds, trip_segments)
+from vehest_cli.terrain.impulses import detect
+from vehest_cli.terrain.spatial import SpatialProfile, spatial_profile, spatial_profiles
+
+S = FeatureSettings(segment_m=4.0, band_lo=0.5, band_hi=5.0, n_bins=8, coherence=True, max_speed_mps=30.0)
+
+
+def _profile(rng, n: int = 20_000, dx: float = 0.02) -> SpatialProfile:
+    x = np.arange(n) * dx
+    z = np.cumsum(rng.standard_normal(n)) * 1e-4
+    v = np.interp(x, [0, x[-1] / 3, 2 * x[-1] / 3, x[-1]], [1.0, 12.0, 35.0, 10.0])  # slow, fine, fast
+    return SpatialProfile(x, z, x / 10.0, v, dx)
+
+
+def test_segment_reasons_and_rows_match_a_loop_over_segments():
+    rng = np.random.default_rng(3)
+    prof = _profile(rng)
+    zs = [prof.z.copy(), prof.z.copy() + 1e-4 * rng.standard_normal(prof.z.size)]
+    zs[0][3_000:3_050] = np.nan  # a gap in one wheel only
+    zs[1][9_199] = np.inf  # the last sample of a segment (9000-9199)
+    index = np.arange(prof.z.size)
+    X, info = trip_segments(prof, S, index=index, zs=zs, pairs=[(0, 1)])
+    ref = []
+    for a, b in segment_bounds(prof.z.size, S):
+        v = float(np.mean(prof.v[a:b]))
+        reason = ("gap" if not all(np.isfinite(z[a:b]).all() for z in zs)
+                  else "speed" if not S.min_speed_mps <= v <= S.max_speed_mps else "")
+        ref.append((prof.t[a], prof.t[b - 1], prof.x[a], prof.x[b - 1], v, reason))
+    assert [r[5] for r in info] == [r[5] for r in ref]
+    np.testing.assert_allclose(np.array([r[:5] for r in info]), np.array([r[:5] for r in ref]), rtol=0, atol=1e-12)
+    assert {"gap", "speed", ""} <= {r[5] for r in info}
+    keep = [i for i, r in enumerate(ref) if r[5] == ""]
+    assert X.shape[0] == len(keep)
+    # the first classified segment's features, each wheel alone, then averaged
+    a, b = segment_bounds(prof.z.size, S)[keep[0]]
+    v = np.array([ref[keep[0]][4]])
+    alone = np.mean([features_batch(z[a:b][None, :], v, S)[0] for z in zs], axis=0)
+    np.testing.assert_allclose(X[0, :alone.size], alone, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(X[0, alone.size:], coherence_batch(zs[0][a:b][None, :], zs[1][a:b][None, :], v, S)[0],
+                               rtol=1e-10, atol=1e-12)
+
+
+def test_spectral_bins_are_the_hann_periodogram_averaged_over_each_bin():
+    rng = np.random.default_rng(4)
+    n = int(S.segment_m / S.dx)
+    Z = rng.standard_normal((5, n)) * 1e-3
+    speeds = np.full(5, 25.0)
+    got = features_batch(Z, speeds, S)
+    nu, psd = signal.periodogram(Z, fs=1 / S.dx, window=np.hanning(n), detrend="constant", scaling="density", axis=1)
+    f = nu * 25.0
+    gain = f ** 4 / (f ** 4 + S.highpass_hz ** 4)
+    psd[:, 1:] /= np.maximum(gain[1:] ** 2, 1e-6)
+    _nu, A, W = _bin_matrices(n, S)
+    np.testing.assert_allclose(got[:, :W.shape[0]], np.log10(psd @ A + 1e-18) @ W.T, rtol=1e-9)
+
+
+def test_an_impulse_is_grown_by_its_margin_on_each_side():
+    rng = np.random.default_rng(5)
+    dx = 0.02
+    z = rng.standard_normal(20_000) * 1e-3
+    z[7_000:7_005] += 0.05
+    z[12_000] += 0.08
+    z[4_000:4_100] = np.nan
+    hit, ratio = detect(z, dx, grow_m=0.2)
+    raw = np.nan_to_num(ratio) > 3.0
+    g = int(round(0.2 / dx))
+    ref = np.convolve(raw.astype(float), np.ones(2 * g + 1), mode="same") > 0.5
+    assert hit.any() and np.array_equal(hit, ref)
+
+
+def test_several_wheels_resample_as_each_wheel_alone():
+    fs = 500.0
+    t = np.arange(int(30 * fs)) / fs
+    speed = 5 + 4 * np.sin(t / 4) ** 2
+    speed[4000:4500] = 0.0
+    rng = np.random.default_rng(6)
+    heights = np.cumsum(rng.standard_normal((t.size, 3)), axis=0) * 1e-4
+    heights[100:140, 1] = np.nan
+    both = spatial_profiles(t, heights, speed, 0.02, 0.5, mapper=lambda fn, items: list(map(fn, items)))
+    for j in range(3):
+        alone = spatial_profile(t, heights[:, j], speed, 0.02, 0.5)
+        np.testing.assert_array_equal(both[j].z, alone.z)
+        np.testing.assert_array_equal(both[j].t, alone.t)
