@@ -8,8 +8,9 @@ The oracle, per case:
 * no internal error: reading and ingesting either succeed or raise a ``VehestError`` (a
   documented exit code and a one-line message), never anything else;
 * no hang: each case runs under a 20 s alarm;
-* bounded memory: the peak traced allocation (numpy included) stays under 256 MB for these
-  10-second logs;
+* bounded memory: the peak resident set's growth over a case stays under 256 MB for these
+  short logs, and no allocation beyond twice that can be made at all (``_bounded``: the data
+  segment is limited; ``tracemalloc``'s traced peak where Linux's counters are missing);
 * no data lost on a truncation: vehest's reader returns at least the frames (CAN) or messages
   per topic (MCAP) that the reference library (python-can, mcap) recovers from the same cut
   file.
@@ -62,19 +63,65 @@ def _logs() -> dict[str, bytes]:
     return out
 
 
+def _status_kb(key: str) -> int:
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1])
+    raise KeyError(key)
+
+
+def _rss_probe() -> bool:
+    """Whether this system can reset and read the peak resident set (Linux: /proc/self/clear_refs
+    "5" resets VmHWM) and limit the data segment (RLIMIT_DATA)."""
+    try:
+        import resource
+
+        resource.getrlimit(resource.RLIMIT_DATA)
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        _status_kb("VmHWM"), _status_kb("VmData")
+        return True
+    except (OSError, ImportError, KeyError, ValueError):
+        return False
+
+
+RSS_PEAK = _rss_probe()
+
+
 @contextmanager
 def _bounded(seconds: int = 20, tally: dict | None = None):
+    """The case's time and memory bound.  Memory, where Linux allows (``RSS_PEAK``): the peak
+    resident set's growth over the case (VmHWM reset before it) under ``MEMORY_BOUND``, and the
+    data segment limited to twice that above its size at the start (``RLIMIT_DATA``), so an
+    allocation sized by a hostile field fails even when it is never touched (a lazily mapped
+    ``np.empty`` would not show in the resident set).  Elsewhere ``tracemalloc``'s traced peak,
+    which slows Python-heavy readers 2-5x (ASC, MCAP JSON)."""
     def alarm(*_):
         raise TimeoutError(f"case ran over {seconds} s")
 
     old = signal.signal(signal.SIGALRM, alarm)
     signal.alarm(seconds)
-    tracemalloc.start()
+    if RSS_PEAK:
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_DATA)
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        base_kb = _status_kb("VmRSS")
+        cap = _status_kb("VmData") * 1024 + 2 * MEMORY_BOUND
+        resource.setrlimit(resource.RLIMIT_DATA, (cap if limit[1] == resource.RLIM_INFINITY else min(cap, limit[1]),
+                                                  limit[1]))
+    else:
+        tracemalloc.start()
     try:
         yield
     finally:
-        _, peak = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
+        if RSS_PEAK:
+            resource.setrlimit(resource.RLIMIT_DATA, limit)
+            peak = max(0, _status_kb("VmHWM") - base_kb) * 1024
+        else:
+            _, peak = tracemalloc.get_traced_memory()
+            tracemalloc.stop()
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old)
         if tally is not None:
@@ -211,6 +258,23 @@ def test_hostile_length_fields_are_clean(name, tmp_path, at, value, wide):
     if pos + size <= len(blob):
         struct.pack_into(fmt, blob, pos, value & ((1 << (8 * size)) - 1))
     _case(tmp_path / f"len{_suffix(name)}", bytes(blob), name)
+
+
+def test_the_memory_oracle_fails_a_case_that_allocates_too_much_touched_or_not():
+    """The oracle itself: a case that fills 300 MB fails the bound, a case asking for 8 GB it
+    never touches (a count from a hostile header) fails at the allocation."""
+    import numpy as np
+
+    with pytest.raises(AssertionError, match="peak"):
+        with _bounded():
+            big = np.ones(300 << 17)  # 300 MB, every page touched
+            del big
+    if RSS_PEAK:  # tracemalloc counts the request, untouched or not, the same way
+        with pytest.raises(MemoryError):
+            with _bounded():
+                np.empty(1 << 30)
+    with _bounded():  # and an ordinary case passes
+        np.ones(1 << 20).sum()
 
 
 def test_a_blf_zip_bomb_container_is_bounded(tmp_path):
