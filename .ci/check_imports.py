@@ -28,7 +28,7 @@ from pathlib import Path
 # neighbours only when their layer is given: an unlisted part is reported.
 LAYERS = {
     "errors": 0, "units": 0, "flags": 0, "yamlsafe": 0, "smallfiles": 0, "_startup": 0, "dsp": 0, "models": 0, "predictors": 0,
-    "channels": 1, "config": 1, "vehicles": 1, "io": 1, "artifacts": 1, "sim": 1,
+    "channels": 1, "config": 1, "noconfig": 1, "vehicles": 1, "io": 1, "artifacts": 1, "sim": 1,
     "estimators": 2, "longitudinal": 2, "terrain": 2, "fusion": 2,
     "steps": 3,
     "pipeline": 4,

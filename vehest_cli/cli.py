@@ -41,11 +41,12 @@ def _say_config(path, how: str) -> None:
         emit("config", how if "own config" in how else f"{path} ({how})")
 
 
-def _load(config: str | None, pipeline: bool = True, near=None):
+def _load(config: str | None, pipeline: bool = True, near=None, light: bool = False):
     """The config for a command (``jobs/configs.py``: ``-c``, ``$VEHEST_CONFIG``, a parquet trip
     table's own (the config it was ingested with, kept in its metadata), the nearest
     ``vehest.yaml`` to the log, ``./vehest.yaml``, the built-in default), its pipeline parsed
-    when the command runs one; one line on stderr says which.  Imported here, not at the top:
+    when the command runs one; one line on stderr says which (``light``: with no config file, the
+    pydantic-free defaults of ``noconfig.py``, for ``info``).  Imported here, not at the top:
     pydantic and the pipeline's imports (scipy, filterpy, the step models) cost 0.1 s and 0.3 s
     that ``vehest --help`` and ``vehest info`` / ``ingest`` (``pipeline=False``) do not need."""
     from .jobs.configs import find
@@ -62,7 +63,11 @@ def _load(config: str | None, pipeline: bool = True, near=None):
             return cfg
     path, how = find(config, near if not isinstance(near, str) or "://" not in near else None, builtin=pipeline)
     _say_config(path, how)
-    if not pipeline:
+    if not pipeline and not path and light:  # read-only commands with no config: no pydantic (noconfig.py)
+        from .noconfig import NoConfig
+
+        cfg = NoConfig()
+    elif not pipeline:
         from .config import config_from_dict, load_config
 
         cfg = load_config(path) if path else config_from_dict({}, source="(no config)")
@@ -223,7 +228,7 @@ def info(log_file, config: str | None, dbc: tuple[Path, ...], as_json: bool, j19
     PGN and source address), DBC coverage."""
     from .io.info import log_info
 
-    cfg = _with_j1939(_load(config, pipeline=False, near=log_file), j1939)
+    cfg = _with_j1939(_load(config, pipeline=False, near=log_file, light=True), j1939)
     with _progress(f"reading {_name(log_file)}", True) as progress:
         out = log_info(log_file, cfg, list(dbc), progress)
     if as_json:

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..config import Config
 from .dbc import pgn_of, sa_of
 from .frames import FrameBatch
 from .read import read_log
+
+if TYPE_CHECKING:  # the config's models (pydantic) are not imported to read a log
+    from ..config import Config
 
 
 class IdCounter:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..config import Config
 from ..errors import MissingChannelError
 from .dbc import DbcDecoder
 from .dbc_cache import load_plans
@@ -18,6 +18,9 @@ from .prefetch import prefetch
 from .reader import ReaderOptions
 from .sources import LogSource, Source
 from .timeguard import TimeGuard
+
+if TYPE_CHECKING:  # the config's models (pydantic) are not imported to read a log
+    from ..config import Config
 
 Progress = Callable[[int, int], None]  # (bytes_done, bytes_total)
 

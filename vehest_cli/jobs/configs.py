@@ -21,8 +21,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..config import Config, config_from_dict, load_config
+from typing import TYPE_CHECKING
+
 from ..errors import ConfigError
+
+if TYPE_CHECKING:
+    from ..config import Config
 
 
 BUILTIN = Path(__file__).resolve().parents[2] / "configs" / "default.yaml"
@@ -50,6 +54,8 @@ def find(explicit: str | Path | None, near: str | Path | None = None, builtin: b
 
 
 def load(path: str | Path | None) -> Config:
+    from ..config import config_from_dict, load_config
+
     cfg = load_config(path) if path else config_from_dict({}, source="(no config)")
     validate_pipeline(cfg, str(path) if path else "(no config)")
     return cfg
@@ -78,6 +84,8 @@ def meta_config(meta: dict, name: str) -> tuple[Config, str] | None:
     stored["sources"] = {**(stored.get("sources") or {}), "dbc": []}
     where = meta.get("config_path")
     source = f"{name}'s own config" + (f" (ingested with {where})" if where else "")
+    from ..config import config_from_dict
+
     cfg = config_from_dict(stored, source=source)
     cfg.path = Path(where) if where else Path.cwd() / "(table config)"
     validate_pipeline(cfg, source)
