@@ -411,6 +411,7 @@ def test_calibrate_then_estimate_with_the_model(tmp_path, capsys):
     cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
     cfg["sources"]["dbc"] = [str(REPO / "configs" / "vehest_demo.dbc")]
     cfg["pipeline"] = [{"estimator": "longitudinal", "model": str(tmp_path / "model")}]
+    cfg["outputs"] = {"report": "none"}  # the page is tested elsewhere
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
     log, _, truth, _ = _simulate(tmp_path, 200.0, 14, gain=0.04, length_scale=0.5)
     capsys.readouterr()

@@ -119,14 +119,21 @@ def physical_values(theta: dict, air_density: float = 1.2) -> dict:
     return {k: (float(v) if v is not None else None) for k, v in out.items()}
 
 
-def residual_target(trips: list[CalibrationTrip], theta: np.ndarray):
-    """Features and residual ``m_j a - f_theta`` on the selected samples, for the network."""
+NETWORK_RATE_HZ = 5.0  # the network's training samples: 10x the signals' 0.5 Hz low-pass
+
+
+def residual_target(trips: list[CalibrationTrip], theta: np.ndarray, rate_hz: float = NETWORK_RATE_HZ):
+    """Features and residual ``m_j a - f_theta`` on the selected samples, for the network, taken
+    at ``rate_hz``: every signal has passed the 0.5 Hz low-pass (``signals.derive``), so
+    samples at 100 Hz repeat each other; at 5 Hz the fit costs a twentieth and the network's
+    early-stopping validation split is no longer its training samples' next neighbours."""
     fm = ForceModel("calibrated", theta)
     p_a, p_f = fm.coefficients()
     X, r = [], []
     for tr in trips:
-        z = tr.z[tr.keep]
-        X.append(tr.features[tr.keep])
+        rows = np.flatnonzero(tr.keep)[::max(1, int(round(tr.fs_hz / rate_hz)))]
+        z = tr.z[rows]
+        X.append(tr.features[rows])
         r.append(tr.mass_kg * (z @ p_a) - z @ p_f)
     X, r = np.vstack(X), np.concatenate(r)
     ok = np.isfinite(X).all(axis=1) & np.isfinite(r)
