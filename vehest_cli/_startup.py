@@ -13,10 +13,13 @@ that imported vehest before python-can, ``can.MF4Reader`` is unavailable; use as
 from __future__ import annotations
 
 import sys
-from importlib.abc import MetaPathFinder
 
 
-class HideAsammdfFromPythonCan(MetaPathFinder):
+class HideAsammdfFromPythonCan:
+    """A meta path finder (``find_spec`` is the whole protocol; not derived from
+    ``importlib.abc.MetaPathFinder``, whose import pulls in importlib.resources, tempfile and
+    shutil: 20 ms of every command's start)."""
+
     def find_spec(self, name, path=None, target=None):
         if name != "asammdf":
             return None
