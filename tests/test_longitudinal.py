@@ -494,3 +494,48 @@ def test_calibrate_longitudinal_refuses_a_non_physical_fit_with_exit_2(tmp_path,
     err = capsys.readouterr().err
     assert exc.value.code == 2 and "no physical force model fits these 3 trips" in err and "Traceback" not in err
     assert not (tmp_path / "model").exists()
+
+
+def test_the_pitch_per_acceleration_is_the_full_cars_own():
+    """``VehicleConfig.pitch_per_accel`` (the load transfer's moment over the wheel rates' pitch
+    stiffness, tyres in series) against the simulator's full car integrated under a step of
+    2 m/s^2 on a flat road: its steady pitch per unit acceleration."""
+    from vehest_cli.config import config_from_dict
+    from vehest_cli.sim.fullcar import simulate_ride
+    from vehest_cli.sim.vehicle import preset
+
+    v = preset("altima")
+    fs = 500.0
+    n = int(20 * fs)
+    ax = np.where(np.arange(n) / fs > 5, 2.0, 0.0)
+    ride = simulate_ride(v, np.zeros((n, 4)), np.zeros((n, 4)), fs, accel_x=ax)
+    sim = (ride.pitch[-1] - ride.pitch[int(4 * fs)]) / 2.0
+    cfg = config_from_dict({"vehicle": {
+        "spring_front_npm": v.spring_front_npm, "spring_rear_npm": v.spring_rear_npm, "wheelbase_m": v.wheelbase_m,
+        "cg_to_front_m": v.cg_to_front_m, "cg_height_m": v.cg_height_m,
+        "prior": {"mass_mean_kg": v.sprung_mass_kg, "mass_spread_kg": 100.0, "damping_mean_nspm": 5000.0,
+                  "damping_spread_nspm": 1000.0},
+        "quarter_car": {"sprung_kg": 300.0, "unsprung_kg": 40.0, "spring_npm": 30_000.0, "damper_nspm": 2_000.0,
+                        "tyre_npm": v.tyre_stiffness_npm, "tyre_damping_nspm": 100.0}}})
+    assert sim > 0  # nose up under acceleration
+    assert cfg.vehicle.pitch_per_accel() == pytest.approx(sim, rel=0.05)
+    assert config_from_dict({"vehicle": {"preset": "altima", "cg_height_m": None}}).vehicle.pitch_per_accel() is None
+
+
+def test_the_imu_pitch_correction_takes_the_bodys_pitch_out_of_the_mass(long_trip):
+    """The IMU on the body reads its pitch under acceleration as grade, a term in the
+    acceleration the mass cannot be told from: the trip's mass reads low without the
+    correction, closer to the simulator's truth with it (the preset's typical c.g. height,
+    not the simulator's)."""
+    from vehest_cli.config import load_config
+    from vehest_cli.steps.longitudinal import LongitudinalOptions, run_longitudinal
+
+    _, trip, truth, _ = long_trip
+    vehicle = load_config(DEFAULT_CONFIG).vehicle
+    true = truth["masses"]["total_kg"]
+    got = {pc: run_longitudinal(trip.columns, trip.rate_hz, vehicle, LongitudinalOptions(pitch_correction=pc))
+           ["longitudinal"] for pc in (False, True)}
+    assert got[False].value < true  # the body's pitch made it read low
+    assert abs(got[True].value - true) < 0.7 * abs(got[False].value - true)
+    assert any("pitch under acceleration" in n for n in got[True].notes)
+    assert not any("pitch under acceleration" in n for n in got[False].notes)

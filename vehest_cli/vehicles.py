@@ -34,6 +34,7 @@ VEHICLE_PRESETS = {
                "prior": {"mass_mean_kg": 1400.0, "mass_spread_kg": 700.0, "damping_mean_nspm": 8000.0,
                          "damping_spread_nspm": 7500.0},
                **_SEDAN_POWERTRAIN, "nominal_total_mass_kg": 1460.0,
+               "cg_height_m": 0.52,  # a typical sedan's (Gillespie: 0.5-0.56 m)
                "quarter_car": {"sprung_kg": 324.0, "unsprung_kg": 41.0, "spring_npm": 36_750.0,
                                "damper_nspm": 2_850.0, "tyre_npm": 220_000.0, "tyre_damping_nspm": 150.0}},
     "bmw325": {"spring_front_npm": 25_000.0, "spring_rear_npm": 25_000.0, "wheelbase_m": 2.57,
@@ -42,6 +43,7 @@ VEHICLE_PRESETS = {
                          "damping_spread_nspm": 4500.0},
                **_SEDAN_POWERTRAIN, "wheel_radius_m": 0.30, "gear_ratios": [3.83, 2.20, 1.40, 1.00, 0.81],
                "final_drive": 3.73, "nominal_total_mass_kg": 1430.0,
+               "cg_height_m": 0.52,  # a typical sedan's (Gillespie: 0.5-0.56 m)
                # Ward and Iagnemma's m_s, m_us, B_t; the paper lost K_s, K_t, B_s (typical values)
                "quarter_car": {"sprung_kg": 325.0, "unsprung_kg": 32.5, "spring_npm": 25_000.0,
                                "damper_nspm": 1_800.0, "tyre_npm": 200_000.0, "tyre_damping_nspm": 50.0}},
@@ -51,6 +53,7 @@ VEHICLE_PRESETS = {
                               "damping_spread_nspm": 11000.0},
                     **_SEDAN_POWERTRAIN, "wheel_radius_m": 0.36, "gear_ratios": [4.7, 2.6, 1.6, 1.15, 0.9, 0.75],
                     "final_drive": 3.9, "cda_m2": 1.9, "rolling_resistance": 0.012, "nominal_total_mass_kg": 2630.0,
+                    "cg_height_m": 0.80,  # a loaded pickup's, typical
                     "quarter_car": {"sprung_kg": 575.0, "unsprung_kg": 82.0, "spring_npm": 92_500.0,
                                     "damper_nspm": 6_400.0, "tyre_npm": 400_000.0, "tyre_damping_nspm": 300.0}},
     # A 4x2 tractor with a 3-axle semitrailer (EU long haul): curb about 15 t, legal gross 40-44 t.
@@ -151,6 +154,9 @@ class VehicleConfig(_Strict):
     wheelbase_m: float | None = Field(None, gt=0)
     cg_to_front_m: float | None = Field(None, gt=0, description="c.g. behind the front axle")
     pitch_gyration_m: float = Field(1.2, gt=0, description="pitch radius of gyration")
+    cg_height_m: float | None = Field(None, gt=0, le=5, description="c.g. height above the road: with the wheel "
+                                      "rates, the body's pitch per unit acceleration, which an IMU's accel_x "
+                                      "reads as grade (the longitudinal step allows for it)")
     body_accel_x_m: float = Field(0.0, ge=-3, le=3, description="the body accelerometer this far ahead of the "
                                   "c.g. (negative: behind); the 4th-order models allow for it, the 2nd-order cannot")
     unsprung_mass_kg: float = Field(0.0, ge=0, description="added to the sprung mass for the total")
@@ -241,6 +247,29 @@ class VehicleConfig(_Strict):
         if not self.springs_follow_load:
             return 0.0
         return load_elasticity(*self.spring_laws(), sprung_kg, self.cg_to_front_m, self.wheelbase_m)
+
+    def pitch_per_accel(self) -> float | None:
+        """The body's quasi-static pitch per unit longitudinal acceleration [rad per m/s^2],
+        nose up under acceleration: the pitch moment ``m_s h a`` over the pitch stiffness
+        ``K = 2 (k_f l_f^2 + k_r l_r^2)`` of the wheel rates at the operating point, each in
+        series with the tyre when ``quarter_car.tyre_npm`` is known (Gillespie, Fundamentals of
+        Vehicle Dynamics, ch. 2, load transfer; anti-squat geometry neglected).  ``None``
+        without ``cg_height_m`` or the spring rates and geometry."""
+        if self.cg_height_m is None or None in (self.spring_front_npm, self.spring_rear_npm, self.wheelbase_m,
+                                                self.cg_to_front_m):
+            return None
+        if self.nominal_total_mass_kg and self.unsprung_mass_kg:
+            sprung = self.nominal_total_mass_kg - self.unsprung_mass_kg
+        else:
+            sprung = self.ride_prior().mass_mean
+        geo = self.ride_geometry(sprung)
+        kf, kr = geo.spring_front_npm, geo.spring_rear_npm
+        if self.quarter_car is not None:
+            kt = self.quarter_car.tyre_npm
+            kf, kr = kf * kt / (kf + kt), kr * kt / (kr + kt)
+        lf = self.cg_to_front_m
+        lr = self.wheelbase_m - lf
+        return float(sprung * self.cg_height_m / (2.0 * (kf * lf ** 2 + kr * lr ** 2)))
 
     def ride_prior(self) -> Prior:
         """The vehicle's prior, else the estimators' default (``models/base_excitation.py``)."""

@@ -197,7 +197,8 @@ GRADE_SOURCES = ("auto", "accel_x+altitude", "accel_x", "altitude", "joint", "jo
 
 
 def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, grade_lowpass_hz: float = 0.2,
-           rate_hz: float = 10.0, assume_flat: bool = False, grade: str = "auto") -> LongSignals:
+           rate_hz: float = 10.0, assume_flat: bool = False, grade: str = "auto",
+           pitch_per_accel: float = 0.0) -> LongSignals:
     """All derived signals, filtered at ``fs_hz`` and decimated to ``rate_hz``.
 
     The grade (``grade="auto"``): from ``accel_x`` (an IMU), else from GNSS ``altitude``
@@ -205,7 +206,9 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
     stretch of road estimated with the mass (``joint``: ``grade.within_stretches``, applied to
     the regression's components by the step; the grade signal is zero); ``joint_rls`` tracks
     it with the mass by Vahidi's RLS (``grade.joint_mass_grade``); ``grade`` names one source
-    to use it alone."""
+    to use it alone.  ``pitch_per_accel`` [rad per m/s^2]: the body's pitch under acceleration,
+    which an IMU fixed to the body reads as grade (``accel_x = a + g sin(alpha) + g theta``,
+    ``theta = pitch_per_accel a``; ``VehicleConfig.pitch_per_accel``); taken out of the grade."""
     if "speed" not in cols:
         raise MissingChannelError("longitudinal: needs the vehicle speed; map it in the config, e.g.\n"
                                   "  channels:\n    speed: {signal: MESSAGE.SIGNAL, unit: km/h}")
@@ -215,7 +218,7 @@ def derive(cols: dict, fs_hz: float, pt: Powertrain, lowpass_hz: float = 0.5, gr
     v = lowpass(np.asarray(cols["speed"], float), fs_hz, lowpass_hz)
     acc = _derivative(v, fs_hz)
     tw = lowpass(torque, fs_hz, lowpass_hz)
-    src = _grade(cols, fs_hz, v, acc, lowpass_hz, grade_lowpass_hz, assume_flat, grade)
+    src = _grade(cols, fs_hz, v, acc, lowpass_hz, grade_lowpass_hz, assume_flat, grade, pitch_per_accel)
     alpha = src.alpha if src is not None else np.zeros_like(v)
     ratio = driveline_ratio(cols, pt)
     ratio = ratio / pt.wheel_radius_m if ratio is not None else np.full(v.shape, np.nan)
@@ -250,13 +253,14 @@ def _joint(sig: LongSignals, pt: Powertrain) -> GradeEstimate:
 
 
 def _grade(cols: dict, fs_hz: float, v: np.ndarray, acc: np.ndarray, lowpass_hz: float, grade_lowpass_hz: float,
-           assume_flat: bool, which: str) -> GradeEstimate:
+           assume_flat: bool, which: str, pitch_per_accel: float = 0.0) -> GradeEstimate:
     """The first grade source the trip has (``which="auto"``), or the one named."""
     if which not in GRADE_SOURCES:
         raise ConfigError(f"longitudinal.grade: '{which}' is not one of {', '.join(GRADE_SOURCES)}")
     if which in ("auto", "accel_x", "accel_x+altitude") and "accel_x" in cols:
         ax = lowpass(np.asarray(cols["accel_x"], float), fs_hz, lowpass_hz)
-        alpha = lowpass(np.arcsin(np.clip((ax - acc) / G0, -0.5, 0.5)), fs_hz, grade_lowpass_hz)
+        body = G0 * pitch_per_accel * acc  # the body's pitch under acceleration (small angle)
+        alpha = lowpass(np.arcsin(np.clip((ax - acc - body) / G0, -0.5, 0.5)), fs_hz, grade_lowpass_hz)
         if which in ("auto", "accel_x+altitude") and "altitude" in cols:
             gnss = grade_from_altitude(np.asarray(cols["altitude"], float), v, fs_hz)
             return fuse_imu_gnss(alpha, gnss, distance_m(v, fs_hz))

@@ -96,6 +96,9 @@ class LongitudinalOptions(StepOptions):
     estimate_offset: bool = Field(True, description="estimate a constant force with the mass (the rolling "
                                   "resistance's, a constant drag's and an accelerometer offset's error, under their "
                                   "configured spreads); false: the paper's fixed force model")
+    pitch_correction: bool = Field(True, description="take the body's pitch under acceleration out of accel_x's "
+                                   "grade (from vehicle.cg_height_m and the wheel rates; the physical model only: a "
+                                   "calibrated one learns it with the rotating mass)")
     selection: SelectionOptions = SelectionOptions()
     uncertainty: UncertaintyOptions = UncertaintyOptions()
     min_selected_s: float = Field(LongitudinalEstimator.min_selected_s, ge=0)
@@ -168,7 +171,13 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
     force models to use instead of the options' (name -> ``ForceModel``; benchmarks)."""
     params = vehicle.params()
     pt = powertrain(params)
-    sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat, st.grade)
+    physical = all(fm.kind == "physical" for fm in models.values()) if models else st.model == "physical"
+    pitch = (vehicle.pitch_per_accel() or 0.0) if st.pitch_correction and physical else 0.0
+    sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat, st.grade, pitch)
+    if pitch and sig.grade_source is not None and sig.grade_source.source.startswith("accel_x"):
+        sig.notes.append(f"accel_x's grade allows for the body's pitch under acceleration ({1e3 * pitch:.2f} mrad per "
+                         f"m/s^2: {100 * G0 * pitch:.1f} % of the acceleration, from vehicle.cg_height_m and the "
+                         "wheel rates)")
     sel = select(sig, st.rules())
     if models is None and st.model == "physical":
         models = {"longitudinal": physical_model(pt, Uncertainty(**st.uncertainty.model_dump()),
