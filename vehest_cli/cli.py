@@ -46,7 +46,7 @@ def _load(config: str | None, pipeline: bool = True, near=None, light: bool = Fa
     table's own (the config it was ingested with, kept in its metadata), the nearest
     ``vehest.yaml`` to the log, ``./vehest.yaml``, the built-in default), its pipeline parsed
     when the command runs one; one line on stderr says which (``light``: with no config file, the
-    pydantic-free defaults of ``noconfig.py``, for ``info``).  Imported here, not at the top:
+    pydantic-free defaults of ``noconfig.py``, for ``info`` and ``ingest``).  Imported here, not at the top:
     pydantic and the pipeline's imports (scipy, filterpy, the step models) cost 0.1 s and 0.3 s
     that ``vehest --help`` and ``vehest info`` / ``ingest`` (``pipeline=False``) do not need."""
     from .jobs.configs import find
@@ -178,7 +178,7 @@ def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, ra
     from .io.ingest import ingest_log
     from .io.tripfile import write_trip
 
-    cfg = _with_j1939(_load(config, pipeline=False, near=log_file), j1939)
+    cfg = _with_j1939(_load(config, pipeline=False, near=log_file, light=True), j1939)
     if rate is not None:  # validated like the file's resample.rate_hz (> 0, at most 100 kHz)
         cfg = cfg.with_overrides({"resample": {"rate_hz": rate}}, source="--rate")
     if not cfg.sources.dbc and not dbc and not _name(log_file).lower().endswith((".mcap", ".mf4", ".mdf")):

@@ -1,6 +1,7 @@
 """The config of a command run with none, without pydantic.
 
-``vehest info LOG`` with no ``-c``, no ``$VEHEST_CONFIG`` and no ``vehest.yaml`` reads the log
+``vehest info LOG`` and ``vehest ingest LOG --dbc FILE`` with no ``-c``, no ``$VEHEST_CONFIG``
+and no ``vehest.yaml`` read the log
 with ``config.Config()``'s defaults: no DBC (unless ``--dbc``), no channel mapping, the default
 ``sources:`` and ``resample:``.  Importing pydantic and building the config's models costs
 0.1-0.3 s of a command that otherwise takes about as long (``benchmarks/bench_startup.py``), so
@@ -32,7 +33,8 @@ class NoResample:
 
 
 class NoConfig:
-    """``Config()`` as the readers see it (``sources``, ``channels``, ``resample``, ``path``)."""
+    """``Config()`` as the readers see it (``sources``, ``channels``, ``resample``, ``path``;
+    ``model_dump`` for a trip table's metadata)."""
 
     path = None
     pipeline = None
@@ -51,6 +53,11 @@ class NoConfig:
         cfg = config_from_dict({}, source="(no config)")
         cfg._found_by = self._found_by
         return cfg
+
+    def model_dump(self, **_kw) -> dict:
+        """What a trip table records as the config it was ingested with: none, ``{}`` (which
+        validates back to these defaults, ``jobs/configs.meta_config``)."""
+        return {}
 
     def with_overrides(self, changes: dict, source: str = "command line"):
         """As ``Config.with_overrides``: validated, so a real ``Config``."""

@@ -19,16 +19,19 @@ import difflib
 from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..channels import CANONICAL, UNITS, unit_conversion
-from ..config import ChannelMap, Config
 from ..errors import ConfigError, LogFormatError, MissingChannelError
 from .align import ChannelSpec, Grid, GroupAligner, assemble
 from .read import Progress, decoder_stats, read_log
 from .sources import LogSource, Source, sha256_of
 from .tripfile import TripTable, read_trip
+
+if TYPE_CHECKING:  # the config's models (pydantic) are not imported to read a log
+    from ..config import ChannelMap, Config
 
 
 def conversion(m: ChannelMap, source_unit: str, channel: str) -> Callable[[np.ndarray], np.ndarray]:

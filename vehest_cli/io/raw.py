@@ -30,13 +30,16 @@ import re
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..config import Config
 from ..errors import LogFormatError
 from .read import read_log
 from .sources import LogSource, Source, sha256_of
+
+if TYPE_CHECKING:  # the config's models (pydantic) are not imported to read a log
+    from ..config import Config
 
 _SAFE = re.compile(r"[^A-Za-z0-9_.@-]+")
 
