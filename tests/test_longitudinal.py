@@ -520,6 +520,8 @@ def test_the_pitch_per_acceleration_is_the_full_cars_own():
     assert sim > 0  # nose up under acceleration
     assert cfg.vehicle.pitch_per_accel() == pytest.approx(sim, rel=0.05)
     assert config_from_dict({"vehicle": {"preset": "altima", "cg_height_m": None}}).vehicle.pitch_per_accel() is None
+    measured = {"preset": "altima", "pitch_gradient_rad_per_mps2": 0.002}  # a measured one wins
+    assert config_from_dict({"vehicle": measured}).vehicle.pitch_per_accel() == 0.002
 
 
 def test_the_imu_pitch_correction_takes_the_bodys_pitch_out_of_the_mass(long_trip):

@@ -157,6 +157,10 @@ class VehicleConfig(_Strict):
     cg_height_m: float | None = Field(None, gt=0, le=5, description="c.g. height above the road: with the wheel "
                                       "rates, the body's pitch per unit acceleration, which an IMU's accel_x "
                                       "reads as grade (the longitudinal step allows for it)")
+    pitch_gradient_rad_per_mps2: float | None = Field(None, ge=0, le=0.05, description="the body's measured pitch "
+                                                      "per unit acceleration (nose up), instead of the estimate from "
+                                                      "cg_height_m and the wheel rates, which neglects anti-squat "
+                                                      "and anti-dive geometry")
     body_accel_x_m: float = Field(0.0, ge=-3, le=3, description="the body accelerometer this far ahead of the "
                                   "c.g. (negative: behind); the 4th-order models allow for it, the 2nd-order cannot")
     unsprung_mass_kg: float = Field(0.0, ge=0, description="added to the sprung mass for the total")
@@ -254,7 +258,10 @@ class VehicleConfig(_Strict):
         ``K = 2 (k_f l_f^2 + k_r l_r^2)`` of the wheel rates at the operating point, each in
         series with the tyre when ``quarter_car.tyre_npm`` is known (Gillespie, Fundamentals of
         Vehicle Dynamics, ch. 2, load transfer; anti-squat geometry neglected).  ``None``
-        without ``cg_height_m`` or the spring rates and geometry."""
+        without ``cg_height_m`` or the spring rates and geometry; ``pitch_gradient_rad_per_mps2``
+        when given (measured on the vehicle: anti-squat geometry makes the real one smaller)."""
+        if self.pitch_gradient_rad_per_mps2 is not None:
+            return float(self.pitch_gradient_rad_per_mps2)
         if self.cg_height_m is None or None in (self.spring_front_npm, self.spring_rear_npm, self.wheelbase_m,
                                                 self.cg_to_front_m):
             return None
