@@ -1,4 +1,5 @@
-"""Longitudinal total-mass accuracy: physical (config) vs calibrated vs hybrid force model.
+"""Longitudinal total-mass accuracy: physical (config; with the constant force; with the body's
+pitch taken out of the grade too, the step's default) vs calibrated vs hybrid force model.
 
     python benchmarks/bench_longitudinal_accuracy.py
 
@@ -40,11 +41,15 @@ def main() -> None:
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "default.yaml")
     st = LongitudinalOptions()
     pt = powertrain(cfg.vehicle.params())
-    prepared = {}
+    prepared, pitched = {}, {}
+    pitch = cfg.vehicle.pitch_per_accel() or 0.0  # the step's pitch_correction (physical model only)
     for name in names:
         trip, truth = load(name)
         sig = derive(trip.columns, 100.0, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz)
         prepared[name] = (sig, select(sig, st.rules()), truth["masses"]["total_kg"], truth["duration_s"])
+        if name.startswith("test"):
+            sig = derive(trip.columns, 100.0, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, pitch_per_accel=pitch)
+            pitched[name] = (sig, select(sig, st.rules()), truth["masses"]["total_kg"], truth["duration_s"])
     cal = [n for n in names if n.startswith("cal")]
     test = [n for n in names if n.startswith("test")]
     kw = {"memory_s": st.memory_s, "hac_lag_s": st.hac_lag_s, "report_s": st.report_s}
@@ -56,7 +61,9 @@ def main() -> None:
     fit.pop("probe_X")
     models = {
         "physical (config)": physical_model(pt, Uncertainty(), True),
-        "physical, constant force estimated (vehest's default)": physical_model(pt, Uncertainty(), True),
+        "physical, constant force estimated": physical_model(pt, Uncertainty(), True),
+        "physical, constant force estimated, body pitch out of the grade (vehest's default)":
+            physical_model(pt, Uncertainty(), True),
         "calibrated": ForceModel("calibrated", np.array(list(fit["calibrated"]["theta"].values())), None,
                                  fit["calibrated"]["model_rel_sd"], None, "bench",
                                  fit["calibrated"]["residual_ratio"]),
@@ -74,7 +81,7 @@ def main() -> None:
         err, half, inside, flagged, tr_err, tr_true = [], [], [], 0, [], []
         err10, half10, inside10 = [], [], []
         for n in test:
-            sig, sel, mass, _ = prepared[n]
+            sig, sel, mass, _ = (pitched if "pitch" in label else prepared)[n]
             est = LongitudinalEstimator(fm, st.memory_s, st.report_s, st.hac_lag_s, st.min_selected_s,
                                         st.max_relative_std, st.max_residual_ratio)
             z = components(sig, fm)
