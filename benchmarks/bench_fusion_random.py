@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -77,12 +78,16 @@ def build(seed: int) -> Path:
     from vehest_cli.sim.scenario import run_scenario
 
     d = CACHE / f"s{seed}"
+    sc, drawn = scenario(seed)
+    spec = json.dumps({"spec": drawn["spec"], "preset": drawn["preset"]})
     if (d / "fusion.blf").exists():
+        if (d / "spec.json").read_text() != spec:  # the datasheet grew (the dampers' split): estimate again
+            (d / "spec.json").write_text(spec)
+            shutil.rmtree(d / "out", ignore_errors=True)  # out_fixed, the previous release's baseline, stays
         return d
     d.mkdir(parents=True, exist_ok=True)
-    sc, drawn = scenario(seed)
     (d / "s.yaml").write_text(yaml.safe_dump(sc))
-    (d / "spec.json").write_text(json.dumps({"spec": drawn["spec"], "preset": drawn["preset"]}))
+    (d / "spec.json").write_text(spec)
     run_scenario(d / "s.yaml", d)
     return d
 

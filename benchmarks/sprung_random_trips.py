@@ -61,6 +61,12 @@ def draw(seed: int) -> dict:
     tol = rng.normal(0.0, 0.03, 2)
     spec = {"preset": name, "spring_front_npm": kf * (1 + tol[0]), "spring_rear_npm": kr * (1 + tol[1]),
             "spring_rated_load_front_n": wf0, "spring_rated_load_rear_n": wr0, "spring_load_exponent": exponent}
+    # the dampers' datasheet (drawn after everything above, which stays as it was): each axle's
+    # low-speed slope, the mean of compression and rebound, with a 5 % tolerance error
+    c_tol = rng.normal(0.0, 0.05, 2)
+    c_front = 0.5 * (over["damper_front_comp"] + over["damper_front_reb"]) * (1 + c_tol[0])
+    c_rear = 0.5 * (over["damper_rear_comp"] + over["damper_rear_reb"]) * (1 + c_tol[1])
+    spec["damping_front_share"] = c_front / (c_front + c_rear)
     return {"scenario": scenario, "spec": spec, "preset": name, "terrain": terrain, "speed_kmh": speed,
             "exponent": exponent}
 

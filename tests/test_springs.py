@@ -150,3 +150,55 @@ def test_a_body_accelerometer_ahead_of_the_cg_is_allowed_for_by_the_4th_order_mo
         results[name] = json.loads((d / "out" / "summary.json").read_text())["estimates"]["exact_ml_pitch"]["value_kg"]
     assert abs(results["ahead"] / results["cg"] - 1) > 0.2  # pitch read as heave: far off
     assert results["ahead_told"] == pytest.approx(results["cg"], rel=0.03)
+
+
+def _linear_car_signals(v, seconds: float = 60.0, fs_phys: float = 500.0, fs: float = 100.0, seed: int = 1):
+    """The simulator's full car (linear springs and dampers, no anti-roll bar) over two
+    independent random tracks at 15 m/s: the estimators' inputs and output as the prefilter
+    leaves them (gravity removed, the 5 Hz low-pass, decimated to ``fs``), no bus in between."""
+    from scipy import signal
+
+    from vehest_cli.dsp.filters import lowpass
+    from vehest_cli.models.base_excitation import RideGeometry, unsprung_inputs
+    from vehest_cli.sim.fullcar import simulate_ride
+    from vehest_cli.sim.vehicle import G
+
+    rng = np.random.default_rng(seed)
+    dx, speed = 0.01, 15.0
+    x = np.arange(int((speed * seconds + 10) / dx)) * dx
+    b, a = signal.butter(1, [0.05, 20], "band", fs=1 / dx)
+    tracks = [signal.lfilter(b, a, np.cumsum(rng.standard_normal(x.size)) * 4e-4) for _ in range(2)]
+    xs = speed * np.arange(int(seconds * fs_phys)) / fs_phys
+    road = np.column_stack([np.interp(xs + v.wheelbase_m, x, tracks[0]), np.interp(xs + v.wheelbase_m, x, tracks[1]),
+                            np.interp(xs, x, tracks[0]), np.interp(xs, x, tracks[1])])
+    ride = simulate_ride(v, road, np.gradient(road, 1 / fs_phys, axis=0), fs_phys)
+    step = int(fs_phys / fs)
+    aw = [lowpass(ride.accel_wheel[:, i] - G, fs_phys, 5.0)[::step] for i in range(4)]
+    y = lowpass(ride.accel_body - G, fs_phys, 5.0)[::step]
+    geo = RideGeometry(v.spring_front_npm, v.spring_rear_npm, v.cg_to_front_m, v.wheelbase_m, v.pitch_gyration_m)
+    return np.arange(y.size) / fs, np.column_stack(unsprung_inputs(geo, *aw)), y, geo
+
+
+def test_the_pitch_models_weigh_right_when_told_how_the_dampers_split():
+    """Pence et al.'s 4th-order model splits the damping between the axles like the springs; a
+    car whose dampers split otherwise (here 0.544 of it at the front against the springs' 0.569,
+    the simulator's Altima) is weighed low by exact ML with that split, and close to the
+    simulator's truth with the dampers' own (``vehicle.damping_front_share``)."""
+    from dataclasses import replace
+
+    from vehest_cli.estimators.exact_ml import ExactMlEstimator
+    from vehest_cli.models.base_excitation import Prior
+    from vehest_cli.sim.vehicle import preset
+
+    v = preset("altima", spring_progression=0.0, damper_front_comp=3100.0, damper_front_reb=3100.0,
+               damper_rear_comp=2600.0, damper_rear_reb=2600.0, damper_knee_mps=100.0, damper_high_ratio=1.0,
+               arb_front_npm=0.0, arb_rear_npm=0.0)
+    t, u, y, geo = _linear_car_signals(v)
+    share = 3100.0 / (3100.0 + 2600.0)
+    assert abs(share - geo.front_damping_share) > 0.02  # the springs say otherwise
+    err = {}
+    for name, g in (("springs", geo), ("dampers", replace(geo, damping_front_share=share))):
+        res = ExactMlEstimator(g, Prior(1400.0, 700.0, 6000.0, 5500.0), order=4).run(t, u, y, 100.0)
+        err[name] = res.trace_value[-1] / v.sprung_mass_kg - 1
+    assert err["springs"] < -0.025  # the springs' split reads low
+    assert abs(err["dampers"]) < 0.025 and abs(err["dampers"]) < abs(err["springs"]) - 0.015

@@ -154,6 +154,10 @@ class VehicleConfig(_Strict):
     wheelbase_m: float | None = Field(None, gt=0)
     cg_to_front_m: float | None = Field(None, gt=0, description="c.g. behind the front axle")
     pitch_gyration_m: float = Field(1.2, gt=0, description="pitch radius of gyration")
+    damping_front_share: float | None = Field(None, gt=0, lt=1, description="the front axle's share of the "
+                                              "suspension damping, C_f / (C_f + C_r), from the dampers' data; "
+                                              "null: the springs' share (Pence et al.'s assumption), which "
+                                              "biases the pitch models' mass when the dampers split otherwise")
     cg_height_m: float | None = Field(None, gt=0, le=5, description="c.g. height above the road: with the wheel "
                                       "rates, the body's pitch per unit acceleration, which an IMU's accel_x "
                                       "reads as grade (the longitudinal step allows for it)")
@@ -226,7 +230,8 @@ class VehicleConfig(_Strict):
         if self.springs_follow_load or self.motion_ratio_front != 1 or self.motion_ratio_rear != 1:
             kf, kr = wheel_rates(*self.spring_laws(), self.operating_sprung_kg(sprung_kg), self.cg_to_front_m,
                                  self.wheelbase_m)
-        return RideGeometry(kf, kr, self.cg_to_front_m, self.wheelbase_m, self.pitch_gyration_m, self.body_accel_x_m)
+        return RideGeometry(kf, kr, self.cg_to_front_m, self.wheelbase_m, self.pitch_gyration_m, self.body_accel_x_m,
+                            self.damping_front_share)
 
     def spring_laws(self) -> tuple[SpringLaw, SpringLaw]:
         def law(rate, rated, curve, ratio):

@@ -17,9 +17,13 @@ acceleration ``y = z_s''``::
     y   = -(K/m) x1 - (C/m) x2          Y/U = (C s + K) / (m s^2 + C s + K)
 
 **4th order** (with pitch), state ``[z, z', th, th']``, inputs ``[z_u'', th_u'']``, the axle
-dampings split like the stiffnesses (``C_f = C K_f/K``, ``C_r = C K_r/K``) and the pitch
-inertia ``I_y = m r_y^2`` (configured radius of gyration), so the unknowns stay ``m`` and
-``C``.  Front deflection ``z - a th``, rear ``z + b th``::
+dampings split like the stiffnesses (``C_f = C K_f/K``, ``C_r = C K_r/K``; Pence et al.'s
+assumption) unless the vehicle's ``damping_front_share`` ``s`` gives the dampers' own split
+(``C_f = s C``, ``C_r = (1 - s) C``), and the pitch inertia ``I_y = m r_y^2`` (configured
+radius of gyration), so the unknowns stay ``m`` and ``C``.  The split matters: on a linear
+full car whose dampers share 0.544 of the damping at the front against the springs' 0.569,
+exact ML read the mass 4.3 % low with the springs' split and 1.5 % low with the dampers'
+(``tests/test_springs.py``).  Front deflection ``z - a th``, rear ``z + b th``::
 
     F   = -K z - (K_r b - K_f a) th - C z' - (C_r b - C_f a) th'
     M_y = (K_f a - K_r b) z - (K_f a^2 + K_r b^2) th + (C_f a - C_r b) z' - (C_f a^2 + C_r b^2) th'
@@ -69,6 +73,12 @@ class RideGeometry:
     wheelbase_m: float
     pitch_gyration_m: float = 1.2
     body_accel_x_m: float = 0.0  # the body accelerometer this far ahead of the c.g. (4th order only)
+    damping_front_share: float | None = None  # C_f / C (4th order only); None: the springs' K_f / K
+
+    @property
+    def front_damping_share(self) -> float:
+        """``C_f / C``: the configured share, else the stiffnesses' ``K_f / K`` (the paper's split)."""
+        return self.K_f / self.K if self.damping_front_share is None else self.damping_front_share
 
     @property
     def a(self) -> float:
@@ -112,7 +122,8 @@ def fourth_order(geo: RideGeometry, m: float, c: float):
     """(A, B, C, D) of the 4th-order model (states z, z', th, th'; inputs z_u'', th_u''); the
     output is the body acceleration where the accelerometer sits (``body_accel_x_m``)."""
     a, b, Kf, Kr, K = geo.a, geo.b, geo.K_f, geo.K_r, geo.K
-    Cf, Cr = c * Kf / K, c * Kr / K
+    share = geo.front_damping_share
+    Cf, Cr = c * share, c * (1.0 - share)
     iy = m * geo.pitch_gyration_m ** 2
     f = np.array([-K, -c, -(Kr * b - Kf * a), -(Cr * b - Cf * a)])  # F = f . [z, z', th, th']
     my = np.array([Kf * a - Kr * b, Cf * a - Cr * b, -(Kf * a * a + Kr * b * b), -(Cf * a * a + Cr * b * b)])
