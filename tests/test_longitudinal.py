@@ -522,6 +522,11 @@ def test_the_pitch_per_acceleration_is_the_full_cars_own():
     assert config_from_dict({"vehicle": {"preset": "altima", "cg_height_m": None}}).vehicle.pitch_per_accel() is None
     measured = {"preset": "altima", "pitch_gradient_rad_per_mps2": 0.002}  # a measured one wins
     assert config_from_dict({"vehicle": measured}).vehicle.pitch_per_accel() == 0.002
+    from vehest_cli.errors import ConfigError
+
+    soft = config_from_dict({"vehicle": {"preset": "altima", "spring_front_npm": 50.0, "spring_rear_npm": 50.0}})
+    with pytest.raises(ConfigError, match="cg_height_m .* pitch_gradient_rad_per_mps2"):
+        soft.vehicle.pitch_per_accel()  # springs of 50 N/m: a unit slip, named with the values
 
 
 def test_the_imu_pitch_correction_takes_the_bodys_pitch_out_of_the_mass(long_trip):

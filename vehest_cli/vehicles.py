@@ -130,6 +130,9 @@ class QuarterCarParams(_Strict):
     tyre_damping_nspm: float = Field(ge=0)
 
 
+MAX_PITCH_PER_ACCEL = 0.05  # rad per m/s^2: ten times a soft car's; pitch_gradient_rad_per_mps2's bound too
+
+
 class VehicleConfig(_Strict):
     """``vehicle:``; every value optional here, each estimator says what it lacks."""
 
@@ -161,7 +164,7 @@ class VehicleConfig(_Strict):
     cg_height_m: float | None = Field(None, gt=0, le=5, description="c.g. height above the road: with the wheel "
                                       "rates, the body's pitch per unit acceleration, which an IMU's accel_x "
                                       "reads as grade (the longitudinal step allows for it)")
-    pitch_gradient_rad_per_mps2: float | None = Field(None, ge=0, le=0.05, description="the body's measured pitch "
+    pitch_gradient_rad_per_mps2: float | None = Field(None, ge=0, le=MAX_PITCH_PER_ACCEL, description="the body's measured pitch "
                                                       "per unit acceleration (nose up), instead of the estimate from "
                                                       "cg_height_m and the wheel rates, which neglects anti-squat "
                                                       "and anti-dive geometry")
@@ -281,7 +284,13 @@ class VehicleConfig(_Strict):
             kf, kr = kf * kt / (kf + kt), kr * kt / (kr + kt)
         lf = self.cg_to_front_m
         lr = self.wheelbase_m - lf
-        return float(sprung * self.cg_height_m / (2.0 * (kf * lf ** 2 + kr * lr ** 2)))
+        pitch = float(sprung * self.cg_height_m / (2.0 * (kf * lf ** 2 + kr * lr ** 2)))
+        if not pitch <= MAX_PITCH_PER_ACCEL:  # a car pitches 2-6 mrad per m/s^2
+            raise ConfigError(f"vehicle: cg_height_m {self.cg_height_m:g} m with wheel rates {kf:.0f} / {kr:.0f} N/m "
+                              f"and {lf:g} / {lr:g} m to the axles makes the body pitch {1e3 * pitch:.0f} mrad per "
+                              f"m/s^2 (at most {1e3 * MAX_PITCH_PER_ACCEL:.0f}); check those values, or give "
+                              "pitch_gradient_rad_per_mps2 as measured")
+        return pitch
 
     def ride_prior(self) -> Prior:
         """The vehicle's prior, else the estimators' default (``models/base_excitation.py``)."""
