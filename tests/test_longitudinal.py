@@ -422,6 +422,8 @@ def test_calibrate_then_estimate_with_the_model(tmp_path, capsys):
     assert set(est) == {"longitudinal", "longitudinal_hybrid"}
     for e in est.values():
         assert e["quantity"] == "total_mass"
+        # a calibrated model learnt the body's pitch with its rotating mass: not corrected twice
+        assert not any("pitch under acceleration" in n for n in e["notes"])
         lo, hi = e["interval_95_kg"]
         assert lo < e["value_kg"] < hi
         assert e["value_kg"] == pytest.approx(truth["masses"]["total_kg"], rel=0.08)
@@ -546,3 +548,22 @@ def test_the_imu_pitch_correction_takes_the_bodys_pitch_out_of_the_mass(long_tri
     assert abs(got[True].value - true) < 0.7 * abs(got[False].value - true)
     assert any("pitch under acceleration" in n for n in got[True].notes)
     assert not any("pitch under acceleration" in n for n in got[False].notes)
+
+
+def test_the_hybrid_network_trains_on_5_hz_samples_of_the_selected_driving():
+    """``residual_target`` takes every 20th selected sample of a 100 Hz trip (the signals are
+    low-passed at 0.5 Hz), and each residual is ``m a - f`` of those samples."""
+    from vehest_cli.longitudinal.calibrate import CalibrationTrip, residual_target
+    from vehest_cli.longitudinal.force_model import ForceModel
+
+    rng = np.random.default_rng(8)
+    n = 3000
+    z = rng.standard_normal((n, 8))
+    keep = rng.random(n) < 0.6
+    trip = CalibrationTrip("t", 1500.0, z, rng.standard_normal((n, 6)), keep, np.arange(n) / 100.0, 100.0)
+    theta = np.array([0.01, 5.0, 3.0, -10.0, -0.1, -0.4, 0.0, 0.0])
+    X, r = residual_target([trip], theta)
+    rows = np.flatnonzero(keep)[::20]
+    assert X.shape == (rows.size, 6) and np.array_equal(X, trip.features[rows])
+    p_a, p_f = ForceModel("calibrated", theta).coefficients()
+    np.testing.assert_allclose(r, 1500.0 * (z[rows] @ p_a) - z[rows] @ p_f)
