@@ -30,13 +30,18 @@ class Impulse:
         return {k: round(float(v), 4) for k, v in self.__dict__.items()}
 
 
+def _odd(n: int) -> int:
+    """The centred window of about ``n`` samples: ``n`` rounded up to odd."""
+    return 2 * (n // 2) + 1
+
+
 def _moving_mean(x: np.ndarray, n: int, ok: np.ndarray | None = None,
                  count: np.ndarray | None = None) -> np.ndarray:
     """Centred moving mean over ``n`` samples ignoring NaN (NaN where the window is empty);
     ``ok``, ``count``: ``x``'s finite mask and its moving count, when already known."""
     from scipy.ndimage import uniform_filter1d
 
-    size = 2 * (n // 2) + 1
+    size = _odd(n)
     if ok is None:
         ok = np.isfinite(x)
     if count is None:
@@ -53,7 +58,7 @@ def detect(z: np.ndarray, dx: float, short_m: float = 1.0, long_m: float = 16.0,
 
     ns = max(3, int(round(short_m / dx)))
     ok = np.isfinite(z)
-    count = uniform_filter1d(ok.astype(float), 2 * (ns // 2) + 1, mode="constant")  # z and z^2 share it
+    count = uniform_filter1d(ok.astype(float), _odd(ns), mode="constant")  # z and z^2 share it
     m1 = _moving_mean(z, ns, ok, count)
     m2 = _moving_mean(z * z, ns, ok, count)
     sd = np.sqrt(np.maximum(m2 - m1 * m1, 0.0))
