@@ -175,9 +175,10 @@ def run_longitudinal(cols: dict, fs_hz: float, vehicle, st: LongitudinalOptions,
     pitch = (vehicle.pitch_per_accel() or 0.0) if st.pitch_correction and physical else 0.0
     sig = derive(cols, fs_hz, pt, st.lowpass_hz, st.grade_lowpass_hz, st.rate_hz, st.assume_flat, st.grade, pitch)
     if pitch and sig.grade_source is not None and sig.grade_source.source.startswith("accel_x"):
+        source = ("vehicle.pitch_gradient_rad_per_mps2" if vehicle.pitch_gradient_rad_per_mps2 is not None
+                  else "vehicle.cg_height_m and the wheel rates")
         sig.notes.append(f"accel_x's grade allows for the body's pitch under acceleration ({1e3 * pitch:.2f} mrad per "
-                         f"m/s^2: {100 * G0 * pitch:.1f} % of the acceleration, from vehicle.cg_height_m and the "
-                         "wheel rates)")
+                         f"m/s^2: {100 * G0 * pitch:.1f} % of the acceleration, from {source})")
     sel = select(sig, st.rules())
     if models is None and st.model == "physical":
         models = {"longitudinal": physical_model(pt, Uncertainty(**st.uncertainty.model_dump()),
