@@ -39,7 +39,8 @@ import numpy as np
 
 from ..errors import TimestampError
 
-PROCESS_ROWS = 262_144  # rows a group collects before it emits grid values
+PROCESS_ROWS = 65_536  # rows a group collects before it emits grid values (smaller: more of
+# the aligning overlaps the read; 262,144 left most of a 1 M-frame log to the end, 0.23 s)
 
 
 def lowpass_fir(fs_hz: float, cutoff_hz: float, ratio: float) -> np.ndarray:

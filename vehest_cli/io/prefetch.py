@@ -4,8 +4,8 @@ zlib inflation and most numpy work release the GIL, so on two cores the reader's
 (inflate, object scan, field gathers) runs beside the decoder's and aligner's.  At most
 ``depth`` batches and ``max_bytes`` of their arrays are in flight (memory stays bounded; one
 batch larger than the budget still passes, alone).  The budget must cover the consumer's
-longest pause: the aligner turns a group's 262,144 buffered rows into grid values in one go
-(60-100 ms for five anti-aliased 500 Hz channels), and a reader held back during it idles.
+longest pause: the aligner turns a group's buffered rows into grid values in one go (60-100 ms
+for five anti-aliased 500 Hz channels at 262,144 rows), and a reader held back during it idles.
 With 4 batches in flight the main thread then waited 0.9 s for the reader on a 5 M-frame BLF;
 with 16, 0.3-0.45 s (`benchmarks/bench_ingest.py`, docs/benchmarks.md).  An exception in the
 reader is re-raised in the consumer, at the point where the data stops.
