@@ -181,3 +181,29 @@ def test_logs_from_an_fsspec_url(tmp_path):
     src = summ["trip"]["source"]  # the URL, not the local copy
     assert src.startswith("memory://") and src.endswith("fleetmem/VAN07/evening.blf")
     assert not list((tmp_path / "out" / ".tmp").glob("*.blf"))  # the local copy is gone
+
+
+def test_the_local_dask_cluster_keeps_glibc_s_allocator_settings():
+    """Distributed's nannies would start the workers with MALLOC_TRIM_THRESHOLD_=65536 (its
+    shipped default), which made each trip 1.2x slower than on the local pool; a value the user
+    configured is kept."""
+    import dask
+    from distributed import Client
+
+    from vehest_cli.batch.run import TRIM_KEY, cluster_settings, local_cluster
+
+    if "MALLOC_TRIM_THRESHOLD_" in os.environ:
+        pytest.skip("MALLOC_TRIM_THRESHOLD_ is set in this environment: the workers inherit it")
+    assert dask.config.get(TRIM_KEY) == 65536  # distributed's default, which the cluster drops
+    with dask.config.set({TRIM_KEY: 12345}):
+        assert cluster_settings() == {}  # the user's own value stays
+    saved = dict(os.environ)
+    try:
+        cluster = local_cluster(1)
+        with Client(cluster) as client:
+            env = client.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("OMP_NUM_THREADS")))
+        cluster.close()
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    assert list(env.values()) == [(None, "1")]

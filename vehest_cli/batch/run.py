@@ -113,16 +113,40 @@ def _warm_imports() -> None:
     from ..steps import terrain  # noqa: F401
 
 
+TRIM_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+DASK_TRIM_DEFAULT = 65536  # what distributed's own config sets
+
+
+def cluster_settings() -> dict:
+    """The dask config for ``local_cluster``: distributed's default trim threshold dropped."""
+    import dask
+
+    return {TRIM_KEY: None} if dask.config.get(TRIM_KEY, None) == DASK_TRIM_DEFAULT else {}
+
+
+def local_cluster(workers: int):
+    """A ``LocalCluster`` of single-threaded worker processes with glibc's own allocator
+    settings.  Distributed's nannies start their workers with ``MALLOC_TRIM_THRESHOLD_=65536``
+    (``distributed.nanny.pre-spawn-environ``), which returns freed memory to the system at once:
+    numpy's large temporaries are then faulted in afresh every time.  A trip took 1.2x longer on
+    a Dask worker than on the local pool's (`benchmarks/bench_batch.py`); a loop of 1.6 MB numpy
+    temporaries 18.9 s against 14.0 s without the setting.  A value the user configured is kept."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(cluster_settings()):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+
+
 def _completed(opts: BatchOptions, tasks: list[tuple[object, tuple]], pool=None):
     """Run ``process_trip(*args)`` for each ``(tag, args)``; yield ``(tag, row)`` as each one
     finishes (so the manifest records it at once), on Dask, a local pool, or in this process."""
     if opts.dask:
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import Client, as_completed
 
         cluster = None
         if opts.dask == "local":
-            cluster = LocalCluster(n_workers=max(1, opts.jobs), threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+            cluster = local_cluster(max(1, opts.jobs))
             client = Client(cluster)
         else:
             client = Client(opts.dask, timeout="10s")
