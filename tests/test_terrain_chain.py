@@ -80,6 +80,46 @@ def test_an_impulse_is_grown_by_its_margin_on_each_side():
     assert hit.any() and np.array_equal(hit, ref)
 
 
+def test_the_impulse_detector_in_blocks_is_the_detector_over_the_whole_profile():
+    """Blocks with their halo give the one-pass result: the same mask, the same NaN, the
+    ratio to rounding, with impulses and gaps on and next to the block edges."""
+    rng = np.random.default_rng(8)
+    dx, block = 0.02, 5_000
+    z = np.cumsum(rng.standard_normal(43_210)) * 1e-5 + rng.standard_normal(43_210) * 1e-3
+    for at in (4_990, 5_000, 10_003, 19_999, 30_000, 43_100):  # impulses at and beside the edges
+        z[at:at + 4] += 0.05 * rng.choice([-1, 1])
+    z[14_990:15_020] = np.nan  # a gap across an edge
+    z[:40] = np.nan
+    whole = detect(z, dx, block=10 ** 9)
+    blocked = detect(z, dx, block=block)
+    assert whole[0].sum() > 100
+    np.testing.assert_array_equal(blocked[0], whole[0])
+    np.testing.assert_array_equal(np.isnan(blocked[1]), np.isnan(whole[1]))
+    np.testing.assert_allclose(blocked[1], whole[1], rtol=1e-7, atol=1e-9)
+
+
+def test_the_resampling_in_blocks_is_the_resampling_at_once(monkeypatch):
+    """Blocks of grid points (threads take them in any order) give exactly the whole-array
+    result, across stops and gaps."""
+    from vehest_cli.terrain import spatial
+
+    fs = 500.0
+    t = np.arange(int(40 * fs)) / fs
+    speed = 6 + 4 * np.sin(t / 5) ** 2
+    speed[6000:6600] = 0.0
+    rng = np.random.default_rng(9)
+    heights = np.cumsum(rng.standard_normal((t.size, 2)), axis=0) * 1e-4
+    heights[9000:9100, 0] = np.nan
+    monkeypatch.setattr(spatial, "BLOCK", 10 ** 9)
+    whole = spatial_profiles(t, heights, speed, 0.02, 0.5)
+    monkeypatch.setattr(spatial, "BLOCK", 777)
+    backwards = lambda fn, items: [fn(i) for i in reversed(list(items))]  # noqa: E731
+    blocked = spatial_profiles(t, heights, speed, 0.02, 0.5, mapper=backwards)
+    assert whole[0].z.size > 10 * 777
+    for a, b in zip(whole, blocked):
+        np.testing.assert_array_equal(a.z, b.z)
+
+
 def test_several_wheels_resample_as_each_wheel_alone():
     fs = 500.0
     t = np.arange(int(30 * fs)) / fs

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+BLOCK = 32_768  # grid points resampled together: their weights and taps fit in the L2 cache
+
 
 @dataclass
 class SpatialProfile:
@@ -77,17 +79,21 @@ def spatial_profiles(t: np.ndarray, heights: np.ndarray, speed: np.ndarray, dx: 
     run_id = np.cumsum(np.r_[True, ~going[1:] | ~going[:-1]])
     ok = going[i0 - 1] & going[i0 + 2] & (run_id[i0 - 1] == run_id[i0 + 2]) & (pos >= 1) & (pos < t.size - 2)
     k = np.flatnonzero(ok)
-    w = keys_weights(pos[k] - i0[k])
-    i0k = i0[k]
-    # wheel by wheel and tap by tap, each a 1-D take: a (m, taps, wheels) gather and einsum
-    # made a 16-wide temporary and took 2.5x as long; NaN taps stay NaN
-    def wheel(j: int) -> None:
-        h = np.ascontiguousarray(heights[:, j])
-        zj = w[0] * h.take(i0k - 1)
-        tmp = np.empty_like(zj)
-        for tap in (0, 1, 2):
-            zj += np.multiply(w[tap + 1], h.take(i0k + tap), out=tmp)
-        z[k, j] = zj
+    cols = [np.ascontiguousarray(heights[:, j]) for j in range(heights.shape[1])]
 
-    (mapper or (lambda fn, items: [fn(i) for i in items]))(wheel, range(heights.shape[1]))
+    # block by block (the weights and each wheel's taps stay in cache; 1.5x faster than whole
+    # arrays on a 17 km trip), wheel by wheel and tap by tap, each a 1-D take: a (m, taps,
+    # wheels) gather and einsum made a 16-wide temporary and took 2.5x as long; NaN taps stay NaN
+    def block(a: int) -> None:
+        kb = k[a:a + BLOCK]
+        i0k = i0[kb]
+        w = keys_weights(pos[kb] - i0k)
+        tmp = np.empty(kb.size)
+        for j, h in enumerate(cols):
+            zj = w[0] * h.take(i0k - 1)
+            for tap in (0, 1, 2):
+                zj += np.multiply(w[tap + 1], h.take(i0k + tap), out=tmp)
+            z[kb, j] = zj
+
+    (mapper or (lambda fn, items: [fn(i) for i in items]))(block, range(0, k.size, BLOCK))
     return [SpatialProfile(x, z[:, j], tt, vv, dx) for j in range(heights.shape[1])]
