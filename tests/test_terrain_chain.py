@@ -120,6 +120,27 @@ def test_the_resampling_in_blocks_is_the_resampling_at_once(monkeypatch):
         np.testing.assert_array_equal(a.z, b.z)
 
 
+def test_segment_features_in_blocks_are_the_features_of_the_whole_set(monkeypatch):
+    """Blocks of segments (threads take them in any order) give the whole set's features and
+    coherence, row for row."""
+    from vehest_cli.terrain import features
+
+    rng = np.random.default_rng(10)
+    n = 60_000
+    x = np.arange(n) * 0.02
+    zl, zr = (np.cumsum(rng.standard_normal(n)) * 1e-4 for _ in range(2))
+    zl[20_000:20_300] = np.nan
+    prof = SpatialProfile(x, zl, x / 10.0, 8 + 4 * np.sin(x / 50.0), 0.02)
+    s = FeatureSettings(coherence=True)
+    monkeypatch.setattr(features, "SEGMENT_BLOCK", 10 ** 9)
+    whole, info = trip_segments(prof, s, zs=[zl, zr], pairs=[(0, 1)])
+    monkeypatch.setattr(features, "SEGMENT_BLOCK", 7)
+    backwards = lambda fn, items: [fn(i) for i in reversed(list(items))][::-1]  # noqa: E731
+    blocked, info_b = trip_segments(prof, s, zs=[zl, zr], pairs=[(0, 1)], mapper=backwards)
+    assert whole.shape[0] > 3 * 7 and info == info_b
+    np.testing.assert_allclose(blocked, whole, rtol=1e-12, atol=1e-14)
+
+
 def test_several_wheels_resample_as_each_wheel_alone():
     fs = 500.0
     t = np.arange(int(30 * fs)) / fs

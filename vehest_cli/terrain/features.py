@@ -74,6 +74,7 @@ class FeatureSettings:
 
 
 NYQUIST_CPM = 25.0  # the 0.02 m grid's Nyquist spatial frequency
+SEGMENT_BLOCK = 128  # segments whose features are computed together (their arrays fit in cache)
 
 
 def coherence_bands(s: FeatureSettings) -> list[tuple[float, float]]:
@@ -283,12 +284,18 @@ def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, inde
     take = starts[sel][:, None] + np.arange(length)[None, :]
     v = v[sel]
     mapper = mapper or (lambda fn, items: [fn(i) for i in items])
-    # per wheel once: the segments' spectra, shared by the features and the coherence
-    spectra = mapper(lambda z_: _spectra(z_[take], s.dx), zs)
-    gain = _highpass_gain(spectra[0][0], v, s)  # depends on the speeds only: the same for every wheel
-    X = np.mean(mapper(lambda sp: features_batch(None, v, s, _pre=(sp, gain)), spectra), axis=0)
-    if s.coherence:
-        C = np.mean(mapper(lambda ij: coherence_batch(None, None, v, s, _pre=(spectra[ij[0]], spectra[ij[1]])),
-                           list(pairs)), axis=0)
-        X = np.column_stack([X, C])
-    return X, info
+
+    def block(rows: slice) -> np.ndarray:
+        """The features of segments ``rows``: per wheel once the segments' spectra, shared by the
+        features and the coherence.  Every step is row by row, so blocks of segments (their
+        arrays in cache) give what the whole set does."""
+        tk, vb = take[rows], v[rows]
+        spectra = [_spectra(z_[tk], s.dx) for z_ in zs]
+        gain = _highpass_gain(spectra[0][0], vb, s)  # depends on the speeds only: the same for every wheel
+        Xb = np.mean([features_batch(None, vb, s, _pre=(sp, gain)) for sp in spectra], axis=0)
+        if s.coherence:
+            C = np.mean([coherence_batch(None, None, vb, s, _pre=(spectra[i], spectra[j])) for i, j in pairs], axis=0)
+            Xb = np.column_stack([Xb, C])
+        return Xb
+
+    return np.vstack(mapper(block, [slice(a, a + SEGMENT_BLOCK) for a in range(0, v.size, SEGMENT_BLOCK)])), info
