@@ -103,13 +103,7 @@ def test_the_resampling_in_blocks_is_the_resampling_at_once(monkeypatch):
     result, across stops and gaps."""
     from vehest_cli.terrain import spatial
 
-    fs = 500.0
-    t = np.arange(int(40 * fs)) / fs
-    speed = 6 + 4 * np.sin(t / 5) ** 2
-    speed[6000:6600] = 0.0
-    rng = np.random.default_rng(9)
-    heights = np.cumsum(rng.standard_normal((t.size, 2)), axis=0) * 1e-4
-    heights[9000:9100, 0] = np.nan
+    t, speed, heights = _wheels_driving(40, 2, seed=9, v0=6, stop=(6000, 6600), gap=(9000, 9100, 0))
     monkeypatch.setattr(spatial, "BLOCK", 10 ** 9)
     whole = spatial_profiles(t, heights, speed, 0.02, 0.5)
     monkeypatch.setattr(spatial, "BLOCK", 777)
@@ -141,14 +135,20 @@ def test_segment_features_in_blocks_are_the_features_of_the_whole_set(monkeypatc
     np.testing.assert_allclose(blocked, whole, rtol=1e-12, atol=1e-14)
 
 
+def _wheels_driving(seconds: float, wheels: int, seed: int, v0: float, stop: tuple, gap: tuple, fs: float = 500.0):
+    """(t, speed, heights): random-walk road heights under ``wheels`` wheels at a varying
+    speed from ``v0`` m/s, with a stop (sample range) and one wheel's gap (start, end, wheel)."""
+    t = np.arange(int(seconds * fs)) / fs
+    speed = v0 + 4 * np.sin(t / (v0 - 1)) ** 2
+    speed[stop[0]:stop[1]] = 0.0
+    rng = np.random.default_rng(seed)
+    heights = np.cumsum(rng.standard_normal((t.size, wheels)), axis=0) * 1e-4
+    heights[gap[0]:gap[1], gap[2]] = np.nan
+    return t, speed, heights
+
+
 def test_several_wheels_resample_as_each_wheel_alone():
-    fs = 500.0
-    t = np.arange(int(30 * fs)) / fs
-    speed = 5 + 4 * np.sin(t / 4) ** 2
-    speed[4000:4500] = 0.0
-    rng = np.random.default_rng(6)
-    heights = np.cumsum(rng.standard_normal((t.size, 3)), axis=0) * 1e-4
-    heights[100:140, 1] = np.nan
+    t, speed, heights = _wheels_driving(30, 3, seed=6, v0=5, stop=(4000, 4500), gap=(100, 140, 1))
     both = spatial_profiles(t, heights, speed, 0.02, 0.5, mapper=lambda fn, items: list(map(fn, items)))
     for j in range(3):
         alone = spatial_profile(t, heights[:, j], speed, 0.02, 0.5)
