@@ -504,3 +504,67 @@ def test_pc_ml_jackknife_std_matches_the_spread_of_repeated_trials():
     spread = np.std(est, ddof=1)
     assert np.median(jk) == pytest.approx(spread, rel=0.4)
     assert curvature < 0.5 * spread
+
+
+def test_the_zoom_keeps_a_narrowed_answer_only_when_it_fits_better(monkeypatch):
+    """``zoom``: the order search again on ``m +- 20 %`` (inside the configured prior), re-centred
+    on each better answer, kept only where the exact cost is lower; never a worse fit."""
+    from vehest_cli.estimators.base import EstimateResult
+    from vehest_cli.steps import pc_ml as step
+
+    def result(m):
+        r = EstimateResult(name="pc_ml", quantity="sprung_mass", value=m, std=10.0,
+                           trace_t=np.zeros(1), trace_value=np.zeros(1), trace_std=np.zeros(1))
+        r.final_extras["damping_nspm"] = 4000.0
+        return r
+
+    priors = []
+    answers = {}  # the narrowed search's answer, by the narrowed prior's centre
+
+    def fake_auto(x, prior, st, run):
+        priors.append(prior)
+        return result(answers[round(prior.mass_mean)])
+
+    truth = 1400.0
+    monkeypatch.setattr(step, "auto_order", fake_auto)
+    monkeypatch.setattr(step, "exact_cost", lambda x, prior, order, m, c: (m - truth) ** 2 + 1.0)
+    opts = step.PcMlOptions(p="auto")
+    # the first answer 1200 kg; narrowed around it the search says 1350, around that 1398
+    answers.update({1200: 1350.0, 1350: 1398.0, 1398: 1399.0})
+    got = step.zoom(None, PRIOR, opts, lambda pr: None, result(1200.0))
+    assert got.value == 1399.0 and got.details["pc_zoom"]["values_kg"] == [1350.0, 1398.0, 1399.0]
+    lo, hi = PRIOR.mass_mean - PRIOR.mass_spread, PRIOR.mass_mean + PRIOR.mass_spread
+    for p, centre in zip(priors, (1200.0, 1350.0, 1398.0)):
+        assert p.mass_mean - p.mass_spread == pytest.approx(max(lo, 0.8 * centre))
+        assert p.mass_mean + p.mass_spread == pytest.approx(min(hi, 1.2 * centre))
+    # a narrowed answer that fits worse is not kept, and the search stops there
+    priors.clear()
+    answers.clear()
+    answers.update({1390: 1300.0})
+    got = step.zoom(None, PRIOR, opts, lambda pr: None, result(1390.0))
+    assert got.value == 1390.0 and len(priors) == 1 and not got.details["pc_zoom"]["zoomed"]
+
+
+def test_the_zoom_removes_the_truncation_error_of_a_wide_prior():
+    """A light truck's geometry on its preset's prior (2600 +- 1300 kg), data from the 4-state
+    model itself at a mass near either end of it: the order search alone stops 1.8-2.1 % off
+    (truncation on the wide prior), the zoom ends within 0.3 % of the truth."""
+    from vehest_cli.steps.pc_ml import PcMlOptions, PcMlStep
+    from vehest_cli.steps.sprung import SprungInputs
+
+    geo = RideGeometry(75_000.0, 110_000.0, 1.6, 3.45, pitch_gyration_m=1.5)
+    prior = Prior(2600.0, 1300.0, 12000.0, 10000.0)
+    rng = np.random.default_rng(4)
+    n = 9000
+    sos = signal.butter(2, [0.5, 12], "band", fs=FS, output="sos")
+    zu = signal.sosfilt(sos, rng.standard_normal(n)) * 2
+    thu = signal.sosfilt(sos, rng.standard_normal(n)) * 0.4
+    for m_true in (1700.0, 3300.0):
+        A, B, C, D = fourth_order(geo, m_true, 9000.0)
+        _, y, _ = signal.dlsim(signal.cont2discrete((A, B, C, D), 1 / FS, method="foh"), np.column_stack([zu, thu]))
+        x = SprungInputs(np.arange(n) / FS, zu, thu, y[:, 0] + rng.normal(0, 0.01, n), FS, None, geo, prior, None)
+        plain = PcMlStep().estimate(x, prior, PcMlOptions(order=4, p="auto", zoom=False))
+        zoomed = PcMlStep().estimate(x, prior, PcMlOptions(order=4, p="auto"))
+        assert abs(plain.value - m_true) > 0.01 * m_true  # the case the zoom is for
+        assert zoomed.value == pytest.approx(m_true, rel=0.003)
+        assert zoomed.details["pc_zoom"]["zoomed"]

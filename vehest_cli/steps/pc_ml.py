@@ -1,9 +1,10 @@
 """``pc_ml``: polynomial-chaos maximum likelihood (Pence et al., section 3;
 ``estimators/pc_ml.py``), at a fixed truncation order ``p`` with a ``p + 2`` check, or raising
 ``p`` (3, 5, 7, 9) until the estimate stops moving (the paper's advice) or the exact likelihood
-of the answer stops improving; the best-fitting order is kept (:func:`auto_order`).
+of the answer stops improving; the best-fitting order is kept (:func:`auto_order`); then again
+on a prior narrowed around that answer, kept where it fits better (:func:`zoom`).
 
-    - pc_ml: {order: 4, p: auto, p_tolerance: 0.01}
+    - pc_ml: {order: 4, p: auto, p_tolerance: 0.01, zoom: true}
 """
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from ..estimators.exact_ml import ExactMlEstimator
+from ..errors import ConfigError
 from ..estimators.pc_ml import PcMlEstimator
 from ..flags import Flag
+from ..models.base_excitation import Prior
 from .sprung import OrderOptions, SprungStep
 
 AUTO_ORDERS = (3, 5, 7, 9)
@@ -26,6 +29,8 @@ class PcMlOptions(OrderOptions):
                                      "the estimate moves less than p_tolerance")
     p_tolerance: float = Field(0.01, gt=0, description="relative move that stops the auto order")
     check_order: bool = Field(True, description="fixed p: also run p + 2 and report how far the estimate moves")
+    zoom: bool = Field(True, description="p: auto: expand again on a prior narrowed around the first answer "
+                       "(mass +-20 %) and keep it when its exact likelihood is better")
 
     @model_validator(mode="after")
     def _p_range(self):
@@ -46,9 +51,10 @@ class PcMlStep(SprungStep):
     def estimate(self, x, prior, st: PcMlOptions):
         t, u, y, fs, exclude = x.t, x.u(st.order), x.y, x.fs_hz, x.exclude
 
-        def run(p):
-            return PcMlEstimator(x.geometry, prior, order=st.order, p=p).run(t, u, y, fs, exclude)
+        def run_on(pr):
+            return lambda p: PcMlEstimator(x.geometry, pr, order=st.order, p=p).run(t, u, y, fs, exclude)
 
+        run = run_on(prior)
         if st.p != "auto":
             res = run(int(st.p))
             if st.check_order and res.value is not None:
@@ -62,7 +68,70 @@ class PcMlStep(SprungStep):
                         res.notes.append(note)
                     res.final_extras["pc_order_check_pct"] = 100 * moved
             return res
-        return auto_order(x, prior, st, run)
+        res = auto_order(x, prior, st, run)
+        return zoom(x, prior, st, run_on, res) if st.zoom else res
+
+
+ZOOM_MASS = 0.2  # the narrowed prior: the first answer's mass +-20 %
+ZOOM_DAMPING = 0.6  # and its damping +-60 % (the damping is poorly identified)
+ZOOM_ROUNDS = 3  # re-centred on each better answer that moved more than p_tolerance
+
+
+def zoom(x, prior, st, run_on, res):
+    """The polynomial-chaos expansion again on a prior narrowed around ``res`` (vehest's
+    addition to Pence et al.).  On the prior's full width (a preset's is +-50 % of its mean) a
+    truncation order of 9 can still be far from the exact likelihood's answer: on the
+    randomised light trucks of ``bench_sprung_random.py``'s tuning trips the 4th-order PC-ML read
+    -7.5 to -12.7 % where exact ML read -0.5 to -4.6 %, its order search still moving at p=9.
+    The narrowed prior is ``m +- ZOOM_MASS m`` and ``C +- ZOOM_DAMPING C``, inside the
+    configured one; the order search runs on it as on the first (:func:`auto_order`), is
+    re-centred on its answer while that fits better and moved more than ``p_tolerance`` (at
+    most ``ZOOM_ROUNDS`` times), and an answer is kept only when the exact model's cost there is
+    lower than at the best before: the zoom cannot report an answer that fits the data worse."""
+    if res is None or res.value is None:
+        return res
+    first_m, first_c = res.value, res.final_extras.get("damping_nspm", prior.damping_mean)
+    best, best_cost = res, exact_cost(x, prior, st.order, first_m, first_c)
+    m, c = first_m, first_c
+    tried = []
+    for _ in range(ZOOM_ROUNDS):
+        narrow = _narrowed(prior, m, c)
+        if narrow is None:
+            break
+        try:
+            got = auto_order(x, narrow, st, run_on(narrow))
+        except ConfigError:  # the expanded system unstable on this prior: keep what we have
+            break
+        if got is None or got.value is None:
+            break
+        c_got = got.final_extras.get("damping_nspm", narrow.damping_mean)
+        cost = exact_cost(x, prior, st.order, got.value, c_got)
+        tried.append((narrow, got.value, cost))
+        if cost < best_cost:
+            best, best_cost = got, cost
+        if got is not best or abs(got.value - m) <= st.p_tolerance * abs(m):
+            break  # the narrowed answer fits worse, or the centre was the answer already
+        m, c = got.value, c_got
+    steps = "; ".join(f"{n.mass_mean - n.mass_spread:.0f}-{n.mass_mean + n.mass_spread:.0f} kg: {v:.0f} kg "
+                      f"(exact cost {cst / max(best_cost, 1e-300):.4f} of the best)" for n, v, cst in tried)
+    note = (f"zoom: the first answer {first_m:.0f} kg, then on narrowed priors {steps}; kept "
+            f"{best.value:.0f} kg, the best exact likelihood" if tried else "zoom: no narrowed prior to try")
+    best.notes.append(note)
+    best.details["pc_zoom"] = {"first_kg": first_m, "values_kg": [v for _, v, _ in tried],
+                               "kept_kg": best.value, "zoomed": best is not res}
+    return best
+
+
+def _narrowed(prior, m: float, c: float):
+    """``m +- ZOOM_MASS m``, ``c +- ZOOM_DAMPING c`` intersected with ``prior``; ``None`` when
+    the intersection is empty or no narrower."""
+    lo_m = max(prior.mass_mean - prior.mass_spread, m * (1 - ZOOM_MASS))
+    hi_m = min(prior.mass_mean + prior.mass_spread, m * (1 + ZOOM_MASS))
+    lo_c = max(prior.damping_mean - prior.damping_spread, c * (1 - ZOOM_DAMPING))
+    hi_c = min(prior.damping_mean + prior.damping_spread, c * (1 + ZOOM_DAMPING))
+    if hi_m <= lo_m or hi_c <= lo_c or lo_m <= 0 or lo_c <= 0 or hi_m - lo_m >= 2 * prior.mass_spread * 0.999:
+        return None
+    return Prior((lo_m + hi_m) / 2, (hi_m - lo_m) / 2, (lo_c + hi_c) / 2, (hi_c - lo_c) / 2)
 
 
 def exact_cost(x, prior, order: int, mass_kg: float, damping_nspm: float) -> float:
