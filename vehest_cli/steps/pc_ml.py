@@ -13,8 +13,8 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from ..estimators.exact_ml import ExactMlEstimator
 from ..errors import ConfigError
+from ..estimators.exact_ml import ExactMlEstimator
 from ..estimators.pc_ml import PcMlEstimator
 from ..flags import Flag
 from ..models.base_excitation import Prior
