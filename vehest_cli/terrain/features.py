@@ -253,7 +253,7 @@ def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, inde
     several wheels' impulse-free profiles on that axis instead of ``z`` (features averaged over
     the wheels; a segment is classified when every wheel's profile is finite there), ``pairs``
     their (left, right) axles for the coherence features; ``mapper``: a ``map`` to compute
-    the wheels with (``trip.analyse`` passes a thread pool's: the FFTs release the GIL).
+    the blocks of segments with (``trip.analyse`` passes a thread pool's: the FFTs release the GIL).
     ``info`` rows: ``(t_start, t_end, x_start_m, x_end_m, speed, reason)`` with reason ``""``
     for a classified segment, or why not (``gap``, ``speed``)."""
     zs = list(zs) if zs is not None else [profile.z if z is None else z]

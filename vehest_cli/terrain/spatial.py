@@ -57,7 +57,7 @@ def spatial_profile(t: np.ndarray, height: np.ndarray, speed: np.ndarray, dx: fl
 def spatial_profiles(t: np.ndarray, heights: np.ndarray, speed: np.ndarray, dx: float = 0.02,
                      min_speed_mps: float = 0.5, mapper=None) -> list[SpatialProfile]:
     """Profiles of several wheels ``heights`` (n, wheels), sampled uniformly in time, on one
-    distance axis (``mapper``: a ``map`` to resample the wheels with, e.g. a thread pool's)."""
+    distance axis (``mapper``: a ``map`` to resample the blocks of grid points with, e.g. a thread pool's)."""
     t = np.asarray(t, float)
     heights = np.asarray(heights, float)
     speed = np.asarray(speed, float)
