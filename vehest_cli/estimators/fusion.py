@@ -23,7 +23,10 @@ before the estimates carried their own).  The two are tested for consistency,
   than the powertrain alone (4.8 % rms against 4.0 % on the 27 trips with both): averaging a biased input in moves the
   answer, whatever its weight, while the interval shrinks.  On the first half of those trips
   (the tuning half), selection was 4.03 % rms against 4.32 % for the powertrain alone and
-  4.67 % for the average; on the second it equals the better input's.
+  4.67 % for the average; on the second it equals the better input's.  With the body's pitch
+  out of the IMU's grade, the dampers' split and PC-ML's zoom (later sessions, same trips)
+  selection is 3.16 % rms over the 27 trips and 3.20 % on the held-out half, against the
+  better input's 3.78 % and 3.27 % (the average: 3.21 % and 3.00 %).
 * ``inverse_variance``: ``m = sum(m_i / s_i^2) / sum(1 / s_i^2)``, ``s^2 = 1 / sum(1 / s_i^2)``
   when the methods agree, the better-supported one alone when they disagree (the earlier
   default; better than either input on our own simulator's fixed vehicles,
