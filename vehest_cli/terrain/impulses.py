@@ -59,8 +59,8 @@ def detect(z: np.ndarray, dx: float, short_m: float = 1.0, long_m: float = 16.0,
     """(impulse mask, short-over-long ratio) per profile sample.
 
     Worked in blocks of ``block`` samples, each with the ``halo`` its windows reach on both
-    sides, so every pass stays in cache (a 17 km trip's 850,000 samples are 6.8 MB an array; 2.4x
-    faster than one pass over the whole).  The same as one block over the whole profile but for
+    sides, so every pass stays in cache (a 17 km trip's 850,000 samples are 6.8 MB an array; 1.6x
+    faster than one pass over the whole in the terrain chain).  The same as one block over the whole profile but for
     the running sums' rounding (``tests/test_terrain_chain.py``)."""
     ns = max(3, int(round(short_m / dx)))
     nl = max(ns, int(round(long_m / dx)))
@@ -68,17 +68,17 @@ def detect(z: np.ndarray, dx: float, short_m: float = 1.0, long_m: float = 16.0,
     halo = _odd(ns) // 2 + _odd(nl) // 2 + g + 1
     n = z.size
     if n <= block + 2 * halo:
-        return _detect(z, dx, ns, nl, threshold, g)
+        return _detect(z, ns, nl, threshold, g)
     hit, ratio = np.empty(n, bool), np.empty(n)
     for a in range(0, n, block):
         b = min(n, a + block)
         lo, hi = max(0, a - halo), min(n, b + halo)
-        h, r = _detect(z[lo:hi], dx, ns, nl, threshold, g)
+        h, r = _detect(z[lo:hi], ns, nl, threshold, g)
         hit[a:b], ratio[a:b] = h[a - lo:b - lo], r[a - lo:b - lo]
     return hit, ratio
 
 
-def _detect(z: np.ndarray, dx: float, ns: int, nl: int, threshold: float, g: int) -> tuple[np.ndarray, np.ndarray]:
+def _detect(z: np.ndarray, ns: int, nl: int, threshold: float, g: int) -> tuple[np.ndarray, np.ndarray]:
     """:func:`detect` on one block: windows of ``ns`` and ``nl`` samples, growth ``g``."""
     from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
