@@ -60,11 +60,28 @@ def run_trip(seed: int) -> list[dict]:
             rows.append({"seed": seed, "variant": variant, "estimator": key, "truth": m_true, "value": res.value,
                          "std": res.std, "flags": [str(f) for f in res.flags], "preset": drawn["preset"],
                          "terrain": drawn["terrain"], "exponent": drawn["exponent"], "seconds": dt,
-                         "iterations": res.details.get("springs", {}).get("iterations")})
+                         "iterations": res.details.get("springs", {}).get("iterations"),
+                         **_interval_parts(res)})
     return rows
 
 
-def stats(rows: list[dict], floor: float = 0.0) -> dict:
+def _interval_parts(res) -> dict:
+    """The terms of the reported interval (``steps/sprung.py`` ``at_operating_point``): the fit's
+    own std, the rate tolerance, the load amplification and the shipped model floor, so that a
+    floor can be measured on the tuning trips without the one it replaces."""
+    sp = res.details.get("springs", {})
+    return {"fit_std": sp.get("fit_std_kg"), "rate_sd": sp.get("rate_sd", 0.0),
+            "amp": sp.get("amplification", 1.0), "shipped_floor": res.details.get("model_floor", 0.0)}
+
+
+def _std_with_floor(r: dict, floor: float) -> float | None:
+    """The interval's std with ``floor`` in place of the shipped floor."""
+    if r["fit_std"] is None:
+        return r["std"]
+    return r["amp"] * float(np.sqrt(r["fit_std"] ** 2 + (r["rate_sd"] ** 2 + floor ** 2) * r["value"] ** 2))
+
+
+def stats(rows: list[dict], floor: float | None = None) -> dict:
     got = [r for r in rows if r["value"] is not None]
     if not got:
         return {"n": len(rows), "estimated": 0}
@@ -72,18 +89,28 @@ def stats(rows: list[dict], floor: float = 0.0) -> dict:
     with_std = [r for r in got if r["std"] is not None]
     cov = None
     if with_std:
-        cov = float(np.mean([abs(r["value"] - r["truth"]) <= 1.96 * np.hypot(r["std"], floor * r["value"])
+        cov = float(np.mean([abs(r["value"] - r["truth"]) <= 1.96 * (r["std"] if floor is None
+                                                                     else _std_with_floor(r, floor))
                              for r in with_std]))
     return {"n": len(rows), "estimated": len(got), "mean": 100 * e.mean(), "sd": 100 * e.std(ddof=1) if e.size > 1
             else 0.0, "max": 100 * np.abs(e).max(), "coverage": cov, "with_std": len(with_std)}
 
 
 def model_floor(rows: list[dict]) -> float:
-    """The relative error the intervals do not explain on these trips: ``sqrt(mean(e^2 - s^2))``."""
+    """The relative error the intervals without a floor do not explain on these trips,
+    ``sqrt(mean(e^2 / a^2 - (s_fit / m)^2 - s_rate^2))`` with the load amplification ``a``: the
+    value ``MODEL_FLOOR`` in ``steps/sprung.py`` is the larger of this and the fusion
+    benchmark's."""
     got = [r for r in rows if r["value"] is not None and r["std"] is not None]
     if not got:
         return float("nan")
-    ex = [((r["value"] - r["truth"]) ** 2 - r["std"] ** 2) / r["value"] ** 2 for r in got]
+    ex = []
+    for r in got:
+        e = (r["value"] - r["truth"]) / r["value"]
+        if r["fit_std"] is None:
+            ex.append(e ** 2 - (r["std"] / r["value"]) ** 2)
+        else:
+            ex.append(e ** 2 / r["amp"] ** 2 - (r["fit_std"] / r["value"]) ** 2 - r["rate_sd"] ** 2)
     return float(np.sqrt(max(0.0, np.mean(ex))))
 
 
@@ -109,7 +136,7 @@ def main() -> None:
           f"(ratio {secs['law'] / secs['linear']:.2f})\n")
     keys = list(dict.fromkeys(r["estimator"] for r in rows))
     print("| estimator | springs | trips | group | estimated | error mean % | error sd % | worst % | 95 % coverage "
-          "(with std) | floor from tuning % | held-out coverage with floor |")
+          "(with std) | shipped floor % | floor from tuning % | held-out coverage with it |")
     print("|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|")
     for key in keys:
         for variant in ("linear", "law"):
@@ -121,10 +148,12 @@ def main() -> None:
             s_f = stats(held, floor if np.isfinite(floor) else 0.0)
             cov_f = "-" if s_f.get("coverage") is None else f"{100 * s_f['coverage']:.0f} %"
             fl = "-" if not np.isfinite(floor) else f"{100 * floor:.1f}"
+            shipped = next((r["shipped_floor"] for r in part if r["fit_std"] is not None), None)
+            sh = "-" if shipped is None else f"{100 * shipped:.1f}"
             print(f"| {key} | {variant} | {_fmt(s_t).split(' | ')[0]} | tuning | " + " | ".join(_fmt(s_t).split(" | ")[1:])
-                  + " | | |")
+                  + " | | | |")
             print(f"| {key} | {variant} | {_fmt(s_h).split(' | ')[0]} | held out | "
-                  + " | ".join(_fmt(s_h).split(" | ")[1:]) + f" | {fl} | {cov_f} |")
+                  + " | ".join(_fmt(s_h).split(" | ")[1:]) + f" | {sh} | {fl} | {cov_f} |")
     print("\nHeld-out error mean % by preset and load exponent (law / linear):\n")
     print("| estimator | altima | light_truck | exponent < 0.25 | exponent >= 0.25 |")
     print("|---|---|---|---|---|")
