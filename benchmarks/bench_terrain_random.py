@@ -23,9 +23,13 @@ Protocols, the classifier frozen before its held-out trip is scored:
 
 Two pipelines on exactly the same data: the shipped chain (``vehest train-terrain``'s
 defaults: four wheels, 8 m segments, impulse removal, left-right coherence with speed
-augmentation, the novelty gate) and the paper's plain pipeline (one wheel, 4 m segments,
-impulse removal, PCA to 10, RBF SVM, 65 % threshold, no novelty gate), both on the fixed
-spatial band.  Each fold's training also reports its own cross-validation, grouped by vehicle
+augmentation, the novelty gate, the continuity prior along the road: ``terrain/continuity.py``,
+one surface change per 250 m) and the paper's plain pipeline (one wheel, 4 m segments, impulse
+removal, PCA to 10, RBF SVM, 65 % threshold, no novelty gate, each segment on its own), both on
+the fixed spatial band.  "shipped chain, each segment" is the shipped classifier without the
+continuity prior (``change_m: 0``).  A test trip's every classified segment is labelled, as
+``vehest classify`` would (those straddling two patches too: they carry the prior along), and
+the scores count the segments inside one patch.  Each fold's training also reports its own cross-validation, grouped by vehicle
 as ``train-terrain`` groups it by labels.csv's ``group`` column, beside the held-out score it
 should predict.
 
@@ -116,8 +120,10 @@ def build(args) -> str:
 
 
 def features(name: str, settings: dict) -> dict:
-    """Segments of one trip under one pipeline's settings: X, labels, segment speeds and which
-    patch (training or held-out speed) each came from."""
+    """Every classified segment of one trip under one pipeline's settings, in road order: X,
+    labels ("" where a segment straddles two patches), speeds, which patch (training or
+    held-out speed) each began in, its start and its chain along the road (a new one after an
+    unclassified segment), as ``vehest classify`` would see the trip."""
     from vehest_cli.config import load_config
     from vehest_cli.io.ingest import read_channels
     from vehest_cli.terrain.features import FeatureSettings, band_for
@@ -138,21 +144,24 @@ def features(name: str, settings: dict) -> dict:
     fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0, coherence=settings["coherence"])
     tt = analyse(cols, rate, quarter_car(told), fs, ImpulseSettings(enabled=True), settings["channels"])
     speeds = json.loads((d / "speeds.json").read_text())
-    X, y, v, held = [], [], [], []
-    k = 0
-    for t0, t1, _x0, _x1, vel, reason in tt.info:
+    X, y, v, held, x, chain = [], [], [], [], [], []
+    k, c, last = 0, -1, None
+    for at, (t0, t1, x0, _x1, vel, reason) in enumerate(tt.info):
         if reason:
             continue
         lab = label_of(rs, t0, t1)
-        if lab is not None:
-            seg = next(i for i, r_ in enumerate(rs) if r_.start <= t0 and t1 <= r_.end)
-            X.append(tt.X[k])
-            y.append(lab)
-            v.append(vel)
-            held.append(speeds[seg] in HELD_SPEEDS)
+        seg = next((i for i, r_ in enumerate(rs) if r_.start <= t0 < r_.end), len(rs) - 1)
+        c += last is None or at != last + 1
+        last = at
+        X.append(tt.X[k])
+        y.append("" if lab is None else lab)
+        v.append(vel)
+        held.append(speeds[seg] in HELD_SPEEDS)
+        x.append(x0)
+        chain.append(c)
         k += 1
     return {"X": np.array(X), "y": np.array(y, dtype=object), "speed": np.array(v), "held": np.array(held),
-            "settings": fs, "vehicle": int(name[1:].split("_")[0])}
+            "x": np.array(x), "chain": np.array(chain), "settings": fs, "vehicle": int(name[1:].split("_")[0])}
 
 
 def _shipped():
@@ -160,46 +169,68 @@ def _shipped():
 
     ts = TrainSettings()
     return {"channels": ts.channels, "segment_m": ts.segment_m, "novelty": ts.novelty_quantile,
-            "coherence": ts.coherence, "augment": ts.speed_augment}
+            "coherence": ts.coherence, "augment": ts.speed_augment, "change_m": ts.change_m}
 
 
 PIPELINES = {
     "shipped chain": _shipped(),
-    "paper plain": {"channels": ["accel_z_fl"], "segment_m": 4.0, "novelty": None, "coherence": False, "augment": []},
+    "paper plain": {"channels": ["accel_z_fl"], "segment_m": 4.0, "novelty": None, "coherence": False, "augment": [],
+                    "change_m": 0.0},
 }
+
+
+def _road(t: dict, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and chains of the segments ``m`` of trip ``t``: a chain also ends where a segment
+    outside ``m`` lay between two of them."""
+    idx = np.flatnonzero(m)
+    new = np.ones(idx.size, bool)
+    new[1:] = (np.diff(idx) != 1) | (np.diff(t["chain"][idx]) != 0)
+    return t["x"][idx], np.cumsum(new)
 
 
 def fit_predict(args):
     """One fold: train on ``train`` (grouped cross-validation by vehicle, as train-terrain's),
-    score ``test``; ``(truth, labels, speeds, cross-validated correct of the training)``."""
+    score ``test``; ``(truth, labels, speeds, cross-validated correct of the training, each
+    segment's own labels)``: ``labels`` after the continuity prior of ``change_m`` along the
+    test trip's road (and, for the cross-validation, along each training trip's)."""
     from vehest_cli.terrain.classifier import label, train as fit
+    from vehest_cli.terrain.continuity import smooth
     from vehest_cli.terrain.features import mask_unresolved
 
-    train, test, held_out_speeds, novelty, augment = args
-    mask_train = (lambda t: ~t["held"]) if held_out_speeds else (lambda t: np.ones(t["y"].size, bool))
+    train, test, held_out_speeds, novelty, augment, change_m = args
+    # trained and cross-validated on labelled segments; a test trip's every segment is classified
+    def mask_train(t):
+        m = (t["y"] != "") & (t["y"] != UNTRAINED)
+        return m & ~t["held"] if held_out_speeds else m
+
     mask_test = (lambda t: t["held"]) if held_out_speeds else (lambda t: np.ones(t["y"].size, bool))
     X = np.concatenate([t["X"][mask_train(t)] for t in train])
     y = np.concatenate([t["y"][mask_train(t)] for t in train])
     v = np.concatenate([t["speed"][mask_train(t)] for t in train])
     g = np.concatenate([np.full(mask_train(t).sum(), t["vehicle"]) for t in train])
-    keep = y != UNTRAINED
-    X, y, v, g = X[keep], y[keep], v[keep], g[keep]
+    roads = [_road(t, mask_train(t)) for t in train]
+    rx = np.concatenate([r[0] for r in roads])
+    rc = np.concatenate([r[1] + 1_000_000 * i for i, r in enumerate(roads)])
     copies = [mask_unresolved(X, v, train[0]["settings"], f) for f in augment]
     gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies, threshold=0.65)
-    cv_labels, _ = label(proba, search.classes_, 0.65, nov if novelty else None)
-    Xt = test["X"][mask_test(test)]
-    labels, _ = label(gated.predict_proba(Xt), gated.classes_, 0.65, gated.novelty(Xt) if novelty else None)
-    return test["y"][mask_test(test)], labels, test["speed"][mask_test(test)], float(np.mean(cv_labels == y))
+    cv_labels, _ = label(smooth(proba, rx, rc, change_m), search.classes_, 0.65, nov if novelty else None)
+    m = mask_test(test)
+    Xt = test["X"][m]
+    P, nt = gated.predict_proba(Xt), (gated.novelty(Xt) if novelty else None)
+    own, _ = label(P, gated.classes_, 0.65, nt)
+    tx, tc = _road(test, m)
+    labels, _ = label(smooth(P, tx, tc, change_m), gated.classes_, 0.65, nt)
+    return test["y"][m], labels, test["speed"][m], float(np.mean(cv_labels == y)), own
 
 
 def score(truth, pred) -> dict:
-    trained = truth != UNTRAINED
+    trained = (truth != UNTRAINED) & (truth != "")
     t, p = truth[trained], pred[trained]
     correct = float(np.mean(t == p)) if t.size else float("nan")
     unknown = float(np.mean(p == "unknown")) if t.size else float("nan")
     labelled = p != "unknown"
     of_lab = float(np.mean(t[labelled] == p[labelled])) if labelled.any() else float("nan")
-    grass = pred[~trained]
+    grass = pred[truth == UNTRAINED]
     return {"n": int(t.size), "correct": correct, "unknown": unknown, "of_labelled": of_lab,
             "grass_unknown": float(np.mean(grass == "unknown")) if grass.size else float("nan")}
 
@@ -222,12 +253,16 @@ def main() -> None:
             F = feats[pname]
             for proto in ("held-out vehicle+realisation", "held-out speeds"):
                 jobs = [([F[f"v{a}_r{b}"] for a, b in pairs if a != v and b != r], F[f"v{v}_r{r}"],
-                         proto == "held-out speeds", settings["novelty"], settings["augment"]) for v, r in pairs]
+                         proto == "held-out speeds", settings["novelty"], settings["augment"], settings["change_m"])
+                        for v, r in pairs]
                 out = list(pool.map(fit_predict, jobs))
-                results[(pname, proto)] = tuple(np.concatenate(x) for x in (
-                    [o[0] for o in out], [o[1] for o in out], [o[2] for o in out],
-                    [np.full(o[0].size, v) for o, (v, _r) in zip(out, pairs)]))
+                truth, speed, veh = (np.concatenate(x) for x in ([o[0] for o in out], [o[2] for o in out],
+                                                                  [np.full(o[0].size, v) for o, (v, _r) in zip(out, pairs)]))
+                results[(pname, proto)] = (truth, np.concatenate([o[1] for o in out]), speed, veh)
                 cv_pred[(pname, proto)] = float(np.mean([o[3] for o in out]))
+                if settings["change_m"]:  # the same classifier, each segment on its own (no continuity prior)
+                    results[(f"{pname}, each segment", proto)] = (truth, np.concatenate([o[4] for o in out]), speed, veh)
+                    cv_pred[(f"{pname}, each segment", proto)] = float("nan")
     print(f"{'fresh set' if FRESH else 'default set'}; training and scoring: {time.perf_counter() - t2:.0f} s\n")
     print("| pipeline | protocol | segments | correct | unknown | of labelled correct | grass unknown | worst class "
           "| training's grouped CV |")
@@ -238,19 +273,21 @@ def main() -> None:
         worst = min(per, key=per.get)
         print(f"| {pname} | {proto} | {s['n']} | {100 * s['correct']:.1f} % | {100 * s['unknown']:.1f} % | "
               f"{100 * s['of_labelled']:.1f} % | {100 * s['grass_unknown']:.0f} % | {worst} {100 * per[worst]:.0f} % | "
-              f"{100 * cv_pred[(pname, proto)]:.1f} % |")
+              + ("- |" if np.isnan(cv_pred[(pname, proto)]) else f"{100 * cv_pred[(pname, proto)]:.1f} % |"))
     for proto in ("held-out vehicle+realisation", "held-out speeds"):
-        print(f"\n{proto}: correct per class, per speed and per vehicle (shipped chain / paper plain)\n")
-        print("| | shipped chain | paper plain |")
-        print("|---|---:|---:|")
-        a, b = results[("shipped chain", proto)], results[("paper plain", proto)]
+        cols = [k for k in results if k[1] == proto]
+        print(f"\n{proto}: correct per class, per speed and per vehicle\n")
+        print("| | " + " | ".join(k[0] for k in cols) + " |")
+        print("|---|" + "---:|" * len(cols))
         groups = [(f"class {c}", lambda t, s, v, c=c: t == c) for c in TRAINED]
-        speeds = sorted(set(np.round(a[2]).astype(int)) | set(np.round(b[2]).astype(int)))
-        groups += [(f"speed {sp} m/s", lambda t, s, v, sp=sp: (np.round(s) == sp) & (t != UNTRAINED)) for sp in speeds]
-        groups += [(f"vehicle {v}", lambda t, s, v_, v=v: (v_ == v) & (t != UNTRAINED)) for v in range(VEHICLES)]
+        speeds = sorted(set(np.round(np.concatenate([results[k][2] for k in cols])).astype(int)))
+        groups += [(f"speed {sp} m/s", lambda t, s, v, sp=sp: (np.round(s) == sp) & (t != UNTRAINED) & (t != ""))
+                   for sp in speeds]
+        groups += [(f"vehicle {v}", lambda t, s, v_, v=v: (v_ == v) & (t != UNTRAINED) & (t != ""))
+                   for v in range(VEHICLES)]
         for gname, sel in groups:
             cells = []
-            for truth, pred, sp, veh in (a, b):
+            for truth, pred, sp, veh in (results[k] for k in cols):
                 m = sel(truth, sp, veh)
                 cells.append(f"{100 * np.mean(pred[m] == truth[m]):.0f} % ({m.sum()})" if m.any() else "-")
             if any(c != "-" for c in cells):

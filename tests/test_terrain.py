@@ -158,6 +158,8 @@ def trained(tmp_path_factory):
 
 
 def test_training_reports_a_cross_validated_confusion_and_writes_a_versioned_model(trained):
+    from vehest_cli.terrain.model import load_terrain_model
+
     out, report = trained
     meta = json.loads((out / "model.json").read_text())
     assert meta["schema"] == "vehest.terrain-model/1"
@@ -167,6 +169,10 @@ def test_training_reports_a_cross_validated_confusion_and_writes_a_versioned_mod
     assert not (out / "model.pkl").exists() and (out / "model.npz").is_file()
     cm = np.array(report["cv_confusion"]["counts"])
     assert cm.sum() == report["segments"] and report["cv"]["correct_of_labelled"] > 0.9
+    # the cross-validation scored as classify labels (the continuity prior), and each segment alone
+    assert meta["change_m"] == 250.0 and report["change_m"] == 250.0
+    assert report["cv_each_segment"]["segments"] == report["segments"]
+    assert load_terrain_model(out).change_m == 250.0
 
 
 def test_classify_the_held_out_grass_as_unknown_and_the_rest_by_label(trained, tmp_path, capsys):
@@ -181,13 +187,18 @@ def test_classify_the_held_out_grass_as_unknown_and_the_rest_by_label(trained, t
     import csv
 
     rows = list(csv.DictReader(open(tmp_path / "terrain.csv")))
-    assert list(rows[0]) == ["t_start", "t_end", "x_start_m", "x_end_m", "label", "probability", "reason"]
+    assert list(rows[0]) == ["t_start", "t_end", "x_start_m", "x_end_m", "label", "probability", "reason",
+                             "segment_label", "segment_probability"]
     labels = read_labels(REPO / "sample_logs" / "terrain")["terrain_03.blf"]
     truth = [(label_of(labels, float(r["t_start"]), float(r["t_end"])), r["label"]) for r in rows]
     grass = [p for t, p in truth if t == "grass"]
     others = [(t, p) for t, p in truth if t not in (None, "grass")]
     assert np.mean([p == "unknown" for p in grass]) >= 0.6
     assert np.mean([t == p for t, p in others]) >= 0.85
+    # each segment on its own too (the label before the continuity prior)
+    own = [(label_of(labels, float(r["t_start"]), float(r["t_end"])), r["segment_label"]) for r in rows]
+    assert np.mean([p == "unknown" for t, p in own if t == "grass"]) >= 0.6
+    assert np.mean([t == p for t, p in own if t not in (None, "grass")]) >= 0.85
 
 
 def test_default_config_ships_a_terrain_model_that_maps_the_ride_sample(tmp_path, capsys):

@@ -36,6 +36,8 @@ def test_the_shipped_model_loads():
     (lambda m: m.update(rate_hz=0), "rate_hz"),
     (lambda m: m.update(rate_hz=1e12), "rate_hz"),
     (lambda m: m.update(threshold="high"), "threshold"),
+    (lambda m: m.update(change_m=-5.0), "change_m"),
+    (lambda m: m.update(change_m=float("inf")), "change_m"),
     (lambda m: m.update(classes=[]), "classes"),
     (lambda m: m["features"].update(n_bins=10**9), "features.n_bins"),
     (lambda m: m.update(channels="accel_z_fl"), "channels"),

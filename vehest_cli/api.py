@@ -286,16 +286,19 @@ def estimate(trip_or_df, config=None, dbc=None) -> Result:
     return Result(run.summary, _traces_frame(run.results), terrain, impulses, run)
 
 
-def classify(trip_or_df, model: str | Path | None = None, config=None, dbc=None):
+def classify(trip_or_df, model: str | Path | None = None, config=None, dbc=None, change_m: float | None = None):
     """The terrain along a trip: a DataFrame of segments ``t_start, t_end, x_start_m, x_end_m,
-    label, probability, reason``; ``.attrs["summary"]`` the terrain summary (fractions,
-    impulses) and ``.attrs["impulses"]`` the impulse rows.  ``model``: a terrain model folder
-    (default: the config's terrain step's, else the shipped ``configs/terrain-model``)."""
+    label, probability, reason, segment_label, segment_probability`` (the label after the
+    continuity prior along the road, and the segment's own); ``.attrs["summary"]`` the terrain
+    summary (fractions, impulses) and ``.attrs["impulses"]`` the impulse rows.  ``model``: a
+    terrain model folder (default: the config's terrain step's, else the shipped
+    ``configs/terrain-model``); ``change_m``: the mean distance between surface changes of the
+    continuity prior (default: the model's, 250 m; 0: each segment on its own)."""
     from .steps.terrain import TerrainOptions, classify_with
 
     trip, cfg, reader, _ = _trip_and_reader(trip_or_df, config, dbc)
     model = Path(model) if model is not None else _config_model(cfg)
-    res = classify_with(reader, model, cfg.vehicle, TerrainOptions(model=str(model)))
+    res = classify_with(reader, model, cfg.vehicle, TerrainOptions(model=str(model), change_m=change_m))
     rows, imp = _terrain_frames(res)
     rows.attrs["summary"] = res.summary
     rows.attrs["impulses"] = imp.to_dict("records")

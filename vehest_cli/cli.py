@@ -500,13 +500,16 @@ _TS = TrainSettings()  # train-terrain's defaults live in terrain/settings.py
 @click.option("--no-impulses", is_flag=True, help="Do not cut impulses out of the profile.")
 @click.option("--threshold", type=float, default=_TS.threshold, show_default=True, help="Probability below "
               "which a segment is 'unknown'.")
+@click.option("--change-m", type=click.FloatRange(0, 1e7), default=_TS.change_m, show_default=True,
+              help="Mean distance between surface changes [m], the continuity prior stored in the model (0: each "
+              "segment on its own).")
 @click.option("--folds", type=int, default=_TS.folds, show_default=True, help="Cross-validation folds.")
 @click.option("--exclude", multiple=True, help="A label to leave out of training (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print the training report as JSON.")
 def train_terrain(folder: Path, config: str | None, out_dir: Path, channels: tuple[str, ...], rate_hz: float,
                   segment_m: float,
-                  overlap: float, max_speed_mps: float, no_impulses: bool, threshold: float, folds: int,
-                  exclude: tuple[str, ...], as_json: bool) -> None:
+                  overlap: float, max_speed_mps: float, no_impulses: bool, threshold: float, change_m: float,
+                  folds: int, exclude: tuple[str, ...], as_json: bool) -> None:
     """Train a terrain classifier on the logs of FOLDER and its labels.csv
     (file,t_start,t_end,label; seconds since each log's first frame)."""
     from .terrain.training import train_terrain as train
@@ -517,7 +520,7 @@ def train_terrain(folder: Path, config: str | None, out_dir: Path, channels: tup
         raise ConfigError("--folds must be >= 2")
     cfg = _load(config, near=folder)
     ts = TrainSettings(list(channels) or list(WHEELS), rate_hz, segment_m, overlap, max_speed_mps=max_speed_mps, impulses=not no_impulses,
-                       threshold=threshold, folds=folds, exclude=list(exclude))
+                       threshold=threshold, folds=folds, exclude=list(exclude), change_m=change_m)
     with _progress("reading logs", True) as p_logs, _progress("grid search", True) as p_fit:
         report = train(folder, cfg, out_dir, ts, p_logs, p_fit)
     if as_json:
@@ -541,6 +544,10 @@ def _print_training(r: dict) -> None:
     con.print(f"cross-validated ({r['cv_folds']} folds, {held}): "
               f"{100 * cv['correct']:.1f} % correct, {100 * cv['unknown']:.1f} % unknown, "
               f"{100 * cv['wrong']:.1f} % wrong, {100 * cv['correct_of_labelled']:.1f} % of labelled correct")
+    own = r.get("cv_each_segment")
+    if own and r.get("change_m"):
+        con.print(f"  (with the continuity prior, one change per {r['change_m']:g} m; each segment on its own: "
+                  f"{100 * own['correct']:.1f} % correct, {100 * own['correct_of_labelled']:.1f} % of labelled)")
     cm = r["cv_confusion"]
     t = Table("true \\ predicted", *cm["columns"], "correct")
     for name, row in zip(cm["rows"], cm["counts"]):
@@ -556,9 +563,11 @@ def _print_training(r: dict) -> None:
 @click.option("--dbc", "dbc", multiple=True, type=click.Path(dir_okay=False, path_type=Path), help="Extra DBC files.")
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Output folder (default: out/<log name>).")
+@click.option("--change-m", type=click.FloatRange(0, 1e7), help="Mean distance between surface changes [m]: the "
+              "continuity prior along the road (default: the model's, 250 m; 0: each segment on its own).")
 @click.option("--json", "as_json", is_flag=True, help="Print the terrain summary as JSON.")
 def classify(log_file, model_dir: Path, config: str | None, dbc: tuple[Path, ...], out_dir: Path | None,
-             as_json: bool) -> None:
+             change_m: float | None, as_json: bool) -> None:
     """Classify the terrain along LOG: OUTDIR/terrain.csv and OUTDIR/impulses.csv."""
     from .jobs.classify import classify_log
     from .report.outputs import write_terrain
@@ -568,7 +577,7 @@ def classify(log_file, model_dir: Path, config: str | None, dbc: tuple[Path, ...
     with _status() as status:
         if status is not None:
             status("classifying terrain")
-        res = classify_log(log_file, model_dir, cfg, list(dbc))
+        res = classify_log(log_file, model_dir, cfg, list(dbc), change_m)
     files = write_terrain(out_dir, res)
     if as_json:
         click.echo(json.dumps(res.summary, indent=2))

@@ -10,6 +10,8 @@ from ..steps.terrain import TerrainOptions, classify_with
 from ..terrain.run import TerrainResult
 
 
-def classify_log(path: Path, model_dir: Path, cfg: Config, extra_dbc=()) -> TerrainResult:
+def classify_log(path: Path, model_dir: Path, cfg: Config, extra_dbc=(), change_m: float | None = None
+                 ) -> TerrainResult:
+    """``change_m``: the continuity prior (``terrain/continuity.py``); None: the model's."""
     return classify_with(lambda ch, rate: read_channels(path, cfg, ch, rate, list(extra_dbc)),
-                         Path(model_dir), cfg.vehicle, TerrainOptions(model=str(model_dir)))
+                         Path(model_dir), cfg.vehicle, TerrainOptions(model=str(model_dir), change_m=change_m))

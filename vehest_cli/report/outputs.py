@@ -23,7 +23,9 @@
 
 ``traces.csv``: long format, one row per (time, estimator): ``t, estimator, quantity, value,
 std, damping``.  ``terrain.csv``: ``t_start, t_end, x_start_m, x_end_m, label, probability,
-reason`` (reason: why a segment is ``unknown``: low_probability, speed, gap); ``impulses.csv``:
+reason, segment_label, segment_probability`` (reason: why a segment is ``unknown``:
+low_probability, novel, speed, gap; ``label`` after the continuity prior along the road,
+``segment_label`` the segment's own, ``terrain/continuity.py``); ``impulses.csv``:
 ``t_start, t_end, x_start_m, x_end_m, peak_to_peak_m, ratio``.  ``overview.csv``: 1 Hz
 ``t, speed_mps, distance_m, <estimator>_selected``; ``signals.csv``: ``t_s`` and
 ``<channel>_mean / _min / _max`` per time bin (at most 4000 bins); ``spectra.csv``: ``f_hz,
@@ -109,7 +111,8 @@ NO_FUSION = {"total_kg": None, "std_kg": None, "interval_95_kg": None, "method":
              "methods": [], "consistency": None, "flags": []}
 
 
-TERRAIN_COLUMNS = ["t_start", "t_end", "x_start_m", "x_end_m", "label", "probability", "reason"]
+TERRAIN_COLUMNS = ["t_start", "t_end", "x_start_m", "x_end_m", "label", "probability", "reason", "segment_label",
+                   "segment_probability"]
 IMPULSE_COLUMNS = ["t_start", "t_end", "x_start_m", "x_end_m", "peak_to_peak_m", "ratio"]
 
 

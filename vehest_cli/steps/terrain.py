@@ -27,6 +27,9 @@ class TerrainOptions(StepOptions):
     channels: list[str] | None = Field(None, description="wheel accelerometers; default: the model's")
     rate_hz: float | None = Field(None, gt=0, le=20_000, description="read rate; default: the model's")
     threshold: float | None = Field(None, gt=0, lt=1, description="probability below which a segment is unknown")
+    change_m: float | None = Field(None, ge=0, le=1e7, description="mean distance between surface changes [m], the "
+                                   "continuity prior that smooths the labels along the road; 0: each segment on "
+                                   "its own; default: the model's (250 m)")
 
 
 class TerrainStep(Step):
@@ -55,6 +58,8 @@ def classify_with(read, model_path: Path, vehicle, st: TerrainOptions, model=Non
     model = model or load_for_vehicle(model_path, vehicle)
     if st.threshold is not None:
         model.threshold = st.threshold
+    if st.change_m is not None:
+        model.change_m = st.change_m
     channels = st.channels or model.channels
     cols, rate, source = read(list(channels), st.rate_hz or model.rate_hz)
     return classify_columns(model, model_path, cols, rate, source, channels)

@@ -21,6 +21,7 @@ from ..artifacts import ArtifactError, check_probe, load_arrays, read_meta, save
 from ..predictors import ArraysError, SvmClassifier
 from ..vehicles import QuarterCarParams
 from .classifier import UNKNOWN, label
+from .continuity import DEFAULT_CHANGE_M, chains, smooth
 from .features import FeatureSettings
 from .quarter_car import QuarterCar
 from .trip import ImpulseSettings, TripTerrain
@@ -42,6 +43,7 @@ class TerrainModel:
     threshold: float = 0.65
     source: str = ""
     notes: list[str] = field(default_factory=list)
+    change_m: float = DEFAULT_CHANGE_M  # the continuity prior (continuity.py); 0: each segment on its own
 
 
 def probe_outputs(classifier, X: np.ndarray) -> np.ndarray:
@@ -58,12 +60,12 @@ def save_terrain_model(out_dir: Path, model: TerrainModel, training: dict, probe
     meta = {"classes": list(model.classes), "features": model.features.as_dict(),
             "impulses": asdict(model.impulses), "quarter_car": model.quarter_car.as_dict(),
             "channels": list(model.channels), "rate_hz": model.rate_hz, "threshold": model.threshold,
-            "training": training}
+            "change_m": model.change_m, "training": training}
     return save(out_dir, SCHEMA, meta, model.classifier.arrays(), probe_X, probe_out)
 
 
 # bounds on what a model.json may ask for (a hostile one could ask for gigabytes)
-TOP_LIMITS = {"rate_hz": (1.0, 20_000.0), "threshold": (0.0, 1.0)}
+TOP_LIMITS = {"rate_hz": (1.0, 20_000.0), "threshold": (0.0, 1.0), "change_m": (0.0, 1e7)}
 FEATURE_LIMITS = {"n_bins": (1, 256), "segment_m": (0.5, 200.0), "dx": (0.001, 1.0), "overlap": (0.0, 0.95)}
 
 
@@ -124,7 +126,7 @@ def check_meta(meta: dict) -> None:
     ch = meta.get("channels", ["accel_z_fl"])
     if not isinstance(ch, list) or not 1 <= len(ch) <= 8 or not all(isinstance(c, str) for c in ch):
         raise ValueError("channels: expected a list of 1-8 channel names")
-    for key in ("rate_hz", "threshold"):
+    for key in ("rate_hz", "threshold", "change_m"):
         if key in meta:
             _number(meta[key], key, *TOP_LIMITS[key])
             if key == "rate_hz" and meta[key] <= 0:
@@ -158,7 +160,8 @@ def load_terrain_model(path: Path, qc: QuarterCar | None = None) -> TerrainModel
                      "the profile is computed with the model's values; retrain for this vehicle if labels look wrong")
     return TerrainModel(est, list(meta["classes"]), feats, ImpulseSettings(**meta["impulses"]), mqc,
                         list(meta.get("channels", ["accel_z_fl"])), float(meta.get("rate_hz", 500.0)),
-                        float(meta.get("threshold", 0.65)), str(path), notes)
+                        float(meta.get("threshold", 0.65)), str(path), notes,
+                        float(meta.get("change_m", DEFAULT_CHANGE_M)))
 
 
 def usable_hz(table_rate_hz: float, source_rate_hz: float | None, fraction: float) -> float:
@@ -184,22 +187,34 @@ def trip_settings(model: TerrainModel, table_rate_hz: float, source_rate_hz: flo
 
 
 def classify(model: TerrainModel, tt: TripTerrain) -> list[dict]:
-    """One row per segment: t_start, t_end, x_start_m, x_end_m, label, probability, reason."""
-    if tt.X.shape[0]:
+    """One row per segment: t_start, t_end, x_start_m, x_end_m, label, probability, reason, and
+    the segment's own label and probability before the continuity prior (``continuity.py``;
+    ``label`` and ``probability`` are the posterior's, equal to the segment's own with
+    ``change_m`` 0)."""
+    n = tt.X.shape[0]
+    labels, probs = np.array([]), np.array([])
+    own_labels, own_probs = labels, probs
+    if n:
         nov = model.classifier.novelty(tt.X)
-        labels, probs = label(model.classifier.predict_proba(tt.X), model.classifier.classes_, model.threshold, nov)
-    else:
-        labels, probs = np.array([]), np.array([])
+        proba = model.classifier.predict_proba(tt.X)
+        own_labels, own_probs = label(proba, model.classifier.classes_, model.threshold, nov)
+        classified = [(x0, x1, i) for i, (_t0, _t1, x0, x1, _v, reason) in enumerate(tt.info) if not reason]
+        x0s, x1s, at = (np.array(c, float) for c in zip(*classified))
+        joined = np.r_[False, np.diff(at) == 1]  # no unclassified segment between two neighbours
+        post = smooth(proba, x0s, chains(x0s, x1s, joined), model.change_m)
+        labels, probs = label(post, model.classifier.classes_, model.threshold, nov)
     rows, k = [], 0
     for t0, t1, x0, x1, _v, reason in tt.info:
         if reason:
             rows.append({"t_start": t0, "t_end": t1, "x_start_m": x0, "x_end_m": x1, "label": UNKNOWN,
-                         "probability": None, "reason": reason})
+                         "probability": None, "reason": reason, "segment_label": UNKNOWN,
+                         "segment_probability": None})
             continue
         p = float(probs[k])
         reason = "" if labels[k] != UNKNOWN else ("novel" if p >= model.threshold else "low_probability")
         rows.append({"t_start": t0, "t_end": t1, "x_start_m": x0, "x_end_m": x1, "label": str(labels[k]),
-                     "probability": p, "reason": reason})
+                     "probability": p, "reason": reason, "segment_label": str(own_labels[k]),
+                     "segment_probability": float(own_probs[k])})
         k += 1
     return rows
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 WHEELS = ("accel_z_fl", "accel_z_fr", "accel_z_rl", "accel_z_rr")
+DEFAULT_CHANGE_M = 250.0  # the continuity prior's mean distance between surface changes [m] (continuity.py)
 
 
 @dataclass
@@ -27,3 +28,4 @@ class TrainSettings:
     coherence: bool = True  # left-right coherence features, when the channels hold an axle's two wheels
     # training copies of each segment as if driven this many times faster (features.mask_unresolved)
     speed_augment: list[float] = field(default_factory=lambda: [1.5, 2.5])
+    change_m: float = DEFAULT_CHANGE_M  # stored in the model; 0: each segment on its own

@@ -9,6 +9,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..io.ingest import read_channels
 from .classifier import label, scores, train
+from .continuity import smooth
 from .features import FeatureSettings, axle_pairs, band_for, mask_unresolved
 from .labels import check_counts, group_of, label_of, read_labels
 from ..predictors import SvmClassifier
@@ -18,11 +19,14 @@ from .trip import ImpulseSettings, analyse, quarter_car
 
 
 def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
-    """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats)``;
-    ``groups``: each segment's cross-validation group (labels.csv's ``group``, else its log)."""
+    """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats, road)``;
+    ``groups``: each segment's cross-validation group (labels.csv's ``group``, else its log);
+    ``road``: (segments, 2) of each segment's start [m] and its chain along the road (a new one
+    with each log, and after a segment not trained on: the continuity prior's runs)."""
     rows = read_labels(folder)
     qc = quarter_car(cfg.vehicle)
-    X, y, groups, speeds, per_log = [], [], [], [], []
+    X, y, groups, speeds, per_log, road = [], [], [], [], [], []
+    chain = -1
     settings = None
     for i, (name, rs) in enumerate(sorted(rows.items())):
         cols, rate, source = read_channels(Path(folder) / name, cfg, ts.channels, ts.rate_hz)
@@ -31,8 +35,8 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
             settings = FeatureSettings(ts.segment_m, ts.overlap, 0.02, ts.n_bins, lo, hi, ts.min_speed_mps,
                                        ts.max_speed_mps, coherence=ts.coherence and bool(axle_pairs(ts.channels)))
         tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channels)
-        k, used = 0, 0
-        for t0, t1, x0, x1, v, reason in tt.info:
+        k, used, last = 0, 0, None
+        for at, (t0, t1, x0, x1, v, reason) in enumerate(tt.info):
             if reason:
                 continue
             r = rs if not rs[0].by_distance else None
@@ -42,6 +46,9 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
                 y.append(lab)
                 groups.append(group_of(name, rs))
                 speeds.append(v)
+                chain += last is None or at != last + 1
+                road.append((x0, chain))
+                last = at
                 used += 1
             k += 1
         per_log.append({"file": name, "segments": used, "impulses": len(tt.impulses)})
@@ -52,13 +59,14 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
                           "labels.csv rows, at a speed the model supports)")
     kept = {f: [r for r in rs if r.label not in ts.exclude] for f, rs in rows.items()}
     check_counts(y, kept, ts.min_segments)
-    return np.array(X), np.array(y, dtype=object), np.array(groups), np.array(speeds), settings, qc, per_log
+    return (np.array(X), np.array(y, dtype=object), np.array(groups), np.array(speeds), settings, qc, per_log,
+            np.array(road, float))
 
 
 def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_logs=None, progress_fit=None) -> dict:
     from dataclasses import replace
 
-    X, y, groups, speeds, settings, qc, per_log = collect(folder, cfg, ts, progress_logs)
+    X, y, groups, speeds, settings, qc, per_log, road = collect(folder, cfg, ts, progress_logs)
     copies = [mask_unresolved(X, speeds, settings, f) for f in ts.speed_augment] if settings.coherence else []
     gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
                                           novelty_quantile=ts.novelty_quantile, copies=copies, threshold=ts.threshold)
@@ -70,14 +78,17 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
     if len(set(groups)) < 2:
         notes.append("cross-validation could not be grouped (one log, one group): neighbouring segments sit on both "
                      "sides of a split, so its accuracy is optimistic; label more logs, or add a group column")
-    cv_labels, _ = label(proba, search.classes_, ts.threshold, novelty)
+    # scored as classify labels a trip: the posterior along each held-out log's road (its
+    # folds hold whole logs or groups, so a chain never mixes training and test segments)
+    own_labels, _ = label(proba, search.classes_, ts.threshold, novelty)
+    cv_labels, _ = label(smooth(proba, road[:, 0], road[:, 1], ts.change_m), search.classes_, ts.threshold, novelty)
     from sklearn.metrics import confusion_matrix
 
     cols = classes + ["unknown"]
     cm = confusion_matrix(y.astype(str), cv_labels.astype(str), labels=cols)[: len(classes)]
     per_class = {c: float(cm[i, i] / max(cm[i].sum(), 1)) for i, c in enumerate(classes)}
     model = TerrainModel(SvmClassifier.from_sklearn(gated), classes, settings, ImpulseSettings(enabled=ts.impulses), qc,
-                         list(ts.channels), ts.rate_hz, ts.threshold)
+                         list(ts.channels), ts.rate_hz, ts.threshold, change_m=ts.change_m)
     training = {"folder": str(folder), "logs": per_log, "segments": int(len(y)),
                 "segments_per_class": {c: int((y == c).sum()) for c in classes},
                 "speed_range_mps": [float(speeds.min()), float(speeds.max())],
@@ -85,6 +96,7 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
                 "cv_folds": len(search.cv), "cv_grouping": _grouping(groups, per_log),
                 "coherence": settings.coherence, "speed_augment": list(ts.speed_augment) if copies else [],
                 "notes": notes, "novelty_quantile": ts.novelty_quantile, "cv": scores(y, cv_labels), "cv_per_class_correct": per_class,
+                "change_m": ts.change_m, "cv_each_segment": scores(y, own_labels),
                 "cv_confusion": {"rows": classes, "columns": cols, "counts": cm.tolist()},
                 "excluded_labels": list(ts.exclude)}
     probe = X[:: max(1, len(X) // 16)][:16]
