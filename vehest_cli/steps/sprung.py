@@ -169,15 +169,18 @@ def scaled_fixed_point(vehicle, geo: RideGeometry, m_kg: float) -> float:
     return 0.5 * (lo + hi)
 
 
-# The relative error each estimator's own interval does not explain, ``sqrt(mean(e^2 - s^2))``,
-# the larger of two tuning sets' (randomised vehicles, loads and springs, the springs' law in the
-# config): the 12 tuning trips of benchmarks/bench_sprung_random.py (2-minute single-terrain
-# runs) and the first 15 of benchmarks/bench_fusion_random.py (8-minute mixed routes with
-# grades, stops and turns, where PC-ML and the EKF missed more: floors 5.2 % and 6.9 % against
-# 3.9 % and 0).  Each is scored on the other trips of its benchmark (docs/benchmarks.md).
-# 2nd-order exact ML shares PC-ML's model, the UKF the EKF's.
-MODEL_FLOOR = {"pc_ml": 0.052, "exact_ml": 0.052, "pc_ml_pitch": 0.049, "exact_ml_pitch": 0.0, "rls": 0.152,
-               "rtls": 0.112, "ekf": 0.069, "ukf": 0.069}
+# The relative error each estimator's own interval does not explain, ``sqrt(mean(e^2 / a^2 -
+# (s_fit / m)^2 - s_rate^2))`` with the fit's std ``s_fit``, the rate tolerance and the load
+# amplification ``a``, the larger of two tuning sets' (randomised vehicles, loads and springs, the
+# springs' law in the config): the 12 tuning trips of benchmarks/bench_sprung_random.py (2-minute
+# single-terrain runs) and the first 15 of benchmarks/bench_fusion_random.py (8-minute mixed
+# routes with grades, stops and turns).  Measured with PC-ML's zoom (2026-12-18): pc_ml 3.9 / 1.8 %,
+# pc_ml_pitch 0 / 0 (the zoom's answers are explained by their own intervals; 4.9 % before it),
+# rls 10.9 / 12.9 %, rtls 6.8 % (the sprung benchmark only), ekf 0 / 6.9 %.  Each is scored on the
+# other trips of its benchmark (docs/benchmarks.md).  2nd-order exact ML shares PC-ML's model, the
+# UKF the EKF's.
+MODEL_FLOOR = {"pc_ml": 0.039, "exact_ml": 0.039, "pc_ml_pitch": 0.0, "exact_ml_pitch": 0.0, "rls": 0.129,
+               "rtls": 0.068, "ekf": 0.069, "ukf": 0.069}
 
 
 RATE_TOLERANCE = 0.002  # the iteration stops when the wheel rates move less than this (relative)
