@@ -163,6 +163,39 @@ def per_estimator(done) -> dict:
     return out
 
 
+def print_floors(done, half: int) -> None:
+    """Each sprung estimator's model floor from the first half (the relative error its interval
+    without a floor does not explain: ``benchmarks/bench_sprung_random.py`` ``model_floor``, the
+    same formula over the interval's terms in the summary), and the second half's coverage with
+    the shipped floor and with that one: ``MODEL_FLOOR`` in ``steps/sprung.py`` is the larger of
+    this and the sprung benchmark's."""
+    rows: dict = {}
+    for seed, summ, _fixed, _truth, _ in done:
+        m_true = json.loads((CACHE / f"s{seed}" / "truth.json").read_text())["masses"]["sprung_kg"]
+        for name, e in summ["estimates"].items():
+            sp = e.get("springs") or {}
+            if e.get("quantity") != "sprung_mass" or e.get("value_kg") is None or sp.get("fit_std_kg") is None:
+                continue
+            rows.setdefault(name, []).append({"seed": seed, "value": e["value_kg"], "truth": m_true, "std": e["std_kg"],
+                                              "fit_std": sp["fit_std_kg"], "rate_sd": sp.get("rate_sd", 0.0),
+                                              "amp": sp.get("amplification", 1.0),
+                                              "shipped_floor": e.get("model_floor", 0.0)})
+    from benchmarks.bench_sprung_random import model_floor, stats
+
+    print("\nModel floors from the first half, scored on the second (sprung estimators, their own intervals):\n")
+    print("| estimator | shipped floor % | floor from the first half % | second half: coverage with the shipped floor "
+          "| with the first half's |")
+    print("|---|---:|---:|---:|---:|")
+    for name, rs in rows.items():
+        tune, held = [r for r in rs if r["seed"] < half], [r for r in rs if r["seed"] >= half]
+        f = model_floor(tune)
+        if not np.isfinite(f) or not held:
+            continue
+        a, b = stats(held), stats(held, f)
+        print(f"| {name} | {100 * rs[0]['shipped_floor']:.1f} | {100 * f:.1f} | {100 * a['coverage']:.0f} % "
+              f"({a['with_std']}) | {100 * b['coverage']:.0f} % |")
+
+
 def main() -> None:
     from concurrent.futures import ProcessPoolExecutor
 
@@ -224,6 +257,7 @@ def main() -> None:
         e, sd = np.array(recs).T
         print(f"| {name} | {len(recs)} | {e.mean():+.2f} | {np.sqrt(np.mean(e ** 2)):.2f} | {np.mean(1.96 * sd):.2f} | "
               f"{100 * np.mean(np.abs(e) <= 1.96 * sd):.0f} % |")
+    print_floors(done, half)
     both = [(seed, err) for seed, _, _, err in per_trip if "suspension" in err and "longitudinal" in err]
     print("\nOn the trips where both inputs gave a number (the fused value is the suspension's alone on the others):\n")
     print("| trips | n | suspension rms % | longitudinal rms % | " + " | ".join(f"fused rms %, {n}" for n in VARIANTS) + " |")

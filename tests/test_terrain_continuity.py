@@ -115,3 +115,45 @@ def test_classify_rows_carry_both_labels_and_the_gap_splits_the_chain():
     assert rows[5]["probability"] == pytest.approx(expected[0].max())
     model.change_m = 0.0
     assert [r["label"] for r in classify(model, tt)] == [r["segment_label"] for r in rows]
+
+
+def _loop(P, x, chain, change_m):
+    """The textbook recursion, one segment at a time, renormalised at each step."""
+    n, K = P.shape
+    E = np.maximum(P, FLOOR)
+    E = E / E.sum(axis=1, keepdims=True)
+
+    def T(i):
+        if chain[i] != chain[i - 1]:
+            return np.full((K, K), 1.0 / K)
+        eps = (K - 1) / K * (1 - np.exp(-(x[i] - x[i - 1]) * K / ((K - 1) * change_m)))
+        return np.full((K, K), eps / (K - 1)) + np.eye(K) * (1 - eps - eps / (K - 1))
+
+    a = np.empty((n, K))
+    b = np.ones((n, K))
+    a[0] = E[0] / E[0].sum()
+    for i in range(1, n):
+        a[i] = (T(i).T @ a[i - 1]) * E[i]
+        a[i] /= a[i].sum()
+    for i in range(n - 2, -1, -1):
+        b[i] = T(i + 1) @ (E[i + 1] * b[i + 1])
+        b[i] /= b[i].sum()
+    g = a * b
+    return g / g.sum(axis=1, keepdims=True)
+
+
+def test_a_long_trip_with_confident_changes_matches_the_step_by_step_recursion():
+    rng = np.random.default_rng(11)
+    n, K = 3000, 5
+    stretch = np.repeat(rng.integers(0, K, n // 50), 50)  # 50-segment stretches of one class
+    odd = rng.random(n) < 0.3
+    labels = np.where(odd, rng.integers(0, K, n), stretch)  # and odd segments anywhere
+    P = np.full((n, K), 1e-9)  # confident to the floor: the products would underflow unscaled
+    P[np.arange(n), labels] = 1.0
+    soft = rng.random(n) < 0.5
+    P[soft] = 0.5 * P[soft] + 0.5 * rng.dirichlet(np.ones(K), soft.sum())
+    x = np.cumsum(rng.uniform(0, 16, n))
+    chain = np.cumsum(rng.random(n) < 0.01)
+    got = smooth(P, x, chain, 250.0)
+    assert np.isfinite(got).all()
+    np.testing.assert_allclose(got, _loop(P, x, chain, 250.0), rtol=1e-7, atol=1e-10)
