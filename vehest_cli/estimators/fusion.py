@@ -11,8 +11,7 @@ rank (``steps/``: 4th-order PC-ML, then 2nd-order PC-ML, exact ML, EKF, UKF, RTL
 Each method's variance is its own estimate's (a sprung estimate's already holds the spring
 rate's uncertainty and the estimator's model floor measured on randomised vehicles,
 ``steps/sprung.py``), plus the unsprung mass's configured uncertainty (``unsprung_sd_kg``,
-default 10 kg) and any extra relative floor ``sprung_model_rel_sd`` (default 0; it was 3 %
-before the estimates carried their own).  The two are tested for consistency,
+default 10 kg) and an extra relative sd ``sprung_model_rel_sd`` (default 4 %, below).  The two are tested for consistency,
 ``|m_1 - m_2| <= z sqrt(s_1^2 + s_2^2)`` with ``z`` = 2.58 (99 %); beyond it
 ``methods_disagree`` is flagged with both candidates.  Then, by ``combine``:
 
@@ -27,6 +26,19 @@ before the estimates carried their own).  The two are tested for consistency,
   out of the IMU's grade, the dampers' split and PC-ML's zoom (later sessions, same trips)
   selection is 3.16 % rms over the 27 trips and 3.20 % on the held-out half, against the
   better input's 3.78 % and 3.27 % (the average: 3.21 % and 3.00 %).
+
+  **Why ``sprung_model_rel_sd`` is 4 %** (2026-12-18): once PC-ML pitch's own interval was
+  calibrated (its model floor 4.9 % -> 0: 96-97 % coverage of the sprung mass on both
+  randomised benchmarks), ``select`` preferred it on trips where its std was the smaller, yet
+  the ride models read low on nearly every randomised vehicle (mean -3.9 % as a total mass;
+  the independent simulator found the same sign on every trip) while the powertrain's error
+  has no common sign and its interval is wide (the datasheet's 5 % torque tolerance): fused
+  3.76 % rms against the powertrain's 3.78 %, and 3.37 % against 3.27 % on the held-out half.
+  A bias shared by the trips is not in any one trip's interval, so the suspension input carries
+  it as an extra relative sd when it is weighed against the other principle.  Chosen on the
+  fusion benchmark's first half from 0, 3, 4, 4.9 and 6 % (fused 4.08, 3.96, **3.04**, 3.29,
+  3.13 % against the powertrain's 4.20 %), scored on the second half: 3.24 % against the
+  better input's 3.27 % (all 27 trips: 3.14 % against 3.78 %).
 * ``inverse_variance``: ``m = sum(m_i / s_i^2) / sum(1 / s_i^2)``, ``s^2 = 1 / sum(1 / s_i^2)``
   when the methods agree, the better-supported one alone when they disagree (the earlier
   default; better than either input on our own simulator's fixed vehicles,
@@ -53,7 +65,7 @@ LONG_ORDER = ("longitudinal_hybrid", "longitudinal")
 
 @dataclass(frozen=True)
 class FusionSettings:
-    sprung_model_rel_sd: float = 0.0  # each sprung estimate carries its own measured floor (steps/sprung.py)
+    sprung_model_rel_sd: float = 0.04  # the suspension input's shared bias as a total mass (module docstring)
     unsprung_sd_kg: float = 10.0
     z: float = 2.58
     combine: str = "select"  # or "inverse_variance" (the module's docstring)

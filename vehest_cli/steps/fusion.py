@@ -2,7 +2,7 @@
 test (``estimators/fusion.py``).  The pipeline appends it last when the config does not place
 it; placed explicitly, it fuses what ran before it.
 
-    - fusion: {unsprung_sd_kg: 10, z: 2.58, sprung_model_rel_sd: 0, combine: select}
+    - fusion: {unsprung_sd_kg: 10, z: 2.58, sprung_model_rel_sd: 0.04, combine: select}
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ from .base import Step, StepOptions, StepResult
 
 
 class FusionOptions(StepOptions):
-    sprung_model_rel_sd: float = Field(FusionSettings.sprung_model_rel_sd, ge=0, description="extra relative model floor of a sprung estimate (each carries its own already)")
+    sprung_model_rel_sd: float = Field(FusionSettings.sprung_model_rel_sd, ge=0, description="extra relative sd of the suspension input as a total mass (the ride models' shared low "
+                                       "reading on randomised vehicles; estimators/fusion.py)")
     unsprung_sd_kg: float = Field(FusionSettings.unsprung_sd_kg, ge=0, description="uncertainty of the configured unsprung mass")
     z: float = Field(FusionSettings.z, gt=0, description="consistency limit in sigma (2.58: 99 %)")
     combine: Literal["select", "inverse_variance"] = Field(
