@@ -9,8 +9,8 @@ it is another class with probability (the continuous-time chain's transition)
 
     eps = (K - 1) / K * (1 - exp(-d K / ((K - 1) change_m)))
 
-(``d / change_m`` for short steps; never more than ``(K - 1) / K``, the uniform spread).  Each segment's classifier
-probabilities stand in for its emission likelihoods (the "scaled likelihood" of hybrid
+(``d / change_m`` for short steps; never more than ``(K - 1) / K``, the uniform spread).
+Each segment's classifier probabilities stand in for its emission likelihoods (the "scaled likelihood" of hybrid
 classifier-HMMs, Bourlard and Morgan 1994, with equal class priors: training sets of
 comparable size per class), and the forward-backward recursion gives each segment's
 posterior given the whole chain:
@@ -28,8 +28,9 @@ segment driven too fast or too slow starts a new one (``chains``).  The threshol
 novelty gate act on the posterior afterwards, as on a single segment's probabilities.
 
 Measured on ``benchmarks/bench_terrain_random.py`` (140 m patches, held out vehicles and
-realisations, docs/benchmarks.md): the correct share rises by 4-6 points on both sets; the
-rest of the errors are whole patches called the wrong class, which no smoothing mends.
+realisations and held-out speeds, docs/benchmarks.md): the correct share rises by 3.6-6.3
+points on both sets (default 87.3 -> 91.5 % and 85.5 -> 91.8 %, fresh 81.1 -> 87.3 % and
+79.6 -> 83.2 %); the rest of the errors are whole patches called the wrong class, which no smoothing mends.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from .settings import DEFAULT_CHANGE_M  # noqa: F401 - the default lives with train-terrain's (a prior, not fitted)
+
 FLOOR = 1e-6  # an emission never quite zero: one confident segment cannot veto its whole chain
 
 
