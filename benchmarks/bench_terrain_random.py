@@ -122,8 +122,8 @@ def build(args) -> str:
 def features(name: str, settings: dict) -> dict:
     """Every classified segment of one trip under one pipeline's settings, in road order: X,
     labels ("" where a segment straddles two patches), speeds, which patch (training or
-    held-out speed) each began in, its start and its chain along the road (a new one after an
-    unclassified segment), as ``vehest classify`` would see the trip."""
+    held-out speed) each began in, its start and end and its place in the trip's segment list
+    (what its chain along the road follows from), as ``vehest classify`` would see the trip."""
     from vehest_cli.config import load_config
     from vehest_cli.io.ingest import read_channels
     from vehest_cli.terrain.features import FeatureSettings, band_for
@@ -144,24 +144,23 @@ def features(name: str, settings: dict) -> dict:
     fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0, coherence=settings["coherence"])
     tt = analyse(cols, rate, quarter_car(told), fs, ImpulseSettings(enabled=True), settings["channels"])
     speeds = json.loads((d / "speeds.json").read_text())
-    X, y, v, held, x, chain = [], [], [], [], [], []
-    k, c, last = 0, -1, None
-    for at, (t0, t1, x0, _x1, vel, reason) in enumerate(tt.info):
+    X, y, v, held, x, x_end, pos = [], [], [], [], [], [], []
+    k = 0
+    for at, (t0, t1, x0, x1, vel, reason) in enumerate(tt.info):
         if reason:
             continue
         lab = label_of(rs, t0, t1)
         seg = next((i for i, r_ in enumerate(rs) if r_.start <= t0 < r_.end), len(rs) - 1)
-        c += last is None or at != last + 1
-        last = at
         X.append(tt.X[k])
         y.append("" if lab is None else lab)
         v.append(vel)
         held.append(speeds[seg] in HELD_SPEEDS)
         x.append(x0)
-        chain.append(c)
+        x_end.append(x1)
+        pos.append(at)
         k += 1
     return {"X": np.array(X), "y": np.array(y, dtype=object), "speed": np.array(v), "held": np.array(held),
-            "x": np.array(x), "chain": np.array(chain), "settings": fs, "vehicle": int(name[1:].split("_")[0])}
+            "x": np.array(x), "x_end": np.array(x_end), "at": np.array(pos), "settings": fs, "vehicle": int(name[1:].split("_")[0])}
 
 
 def _shipped():
@@ -180,12 +179,12 @@ PIPELINES = {
 
 
 def _road(t: dict, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Starts and chains of the segments ``m`` of trip ``t``: a chain also ends where a segment
-    outside ``m`` lay between two of them."""
-    idx = np.flatnonzero(m)
-    new = np.ones(idx.size, bool)
-    new[1:] = (np.diff(idx) != 1) | (np.diff(t["chain"][idx]) != 0)
-    return t["x"][idx], np.cumsum(new)
+    """Starts and chains of the segments ``m`` of trip ``t``, as ``vehest classify`` chains them
+    (``continuity.road_chains``): a chain also ends where a segment outside ``m`` lay between
+    two of them."""
+    from vehest_cli.terrain.continuity import road_chains
+
+    return t["x"][m], road_chains(t["at"][m], t["x"][m], t["x_end"][m])
 
 
 def fit_predict(args):

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vehest_cli.terrain.continuity import FLOOR, chains, smooth
+from vehest_cli.terrain.continuity import FLOOR, chains, road_chains, smooth
 
 
 def _enumerated(P: np.ndarray, x: np.ndarray, chain: np.ndarray, change_m: float) -> np.ndarray:
@@ -77,6 +77,10 @@ def test_chains_break_at_gaps_and_unjoined_neighbours():
     joined = np.array([False, True, True, True, False, True])
     assert chains(x0, x1, joined).tolist() == [0, 0, 0, 1, 2, 2]
     assert chains(np.zeros(0), np.zeros(0)).size == 0
+    # kept segments at places 0, 1, 2, 4, 5 of the trip's list: place 3 (unclassified) splits them
+    assert road_chains(np.array([0, 1, 2, 4, 5, 6]), x0, x1).tolist() == [0, 0, 0, 1, 1, 1]
+    assert road_chains(np.array([0, 1, 3, 4, 5, 6]), x0, x1).tolist() == [0, 0, 1, 2, 2, 2]
+    assert road_chains(np.zeros(0), np.zeros(0), np.zeros(0)).size == 0
 
 
 class _Fixed:

@@ -60,6 +60,15 @@ def chains(x_start_m: np.ndarray, x_end_m: np.ndarray, joined: np.ndarray | None
     return np.cumsum(new) - 1
 
 
+def road_chains(position: np.ndarray, x_start_m: np.ndarray, x_end_m: np.ndarray) -> np.ndarray:
+    """:func:`chains` of the segments kept from a trip's segment list, ``position`` their places
+    in it (``TripTerrain.info``): two kept segments are neighbours only when nothing lay
+    between them.  What ``classify``, ``train-terrain``'s cross-validation and the benchmarks
+    all chain by."""
+    at = np.asarray(position)
+    return chains(x_start_m, x_end_m, np.r_[False, np.diff(at) == 1] if at.size else np.zeros(0, bool))
+
+
 def smooth(proba: np.ndarray, x_start_m: np.ndarray, chain: np.ndarray, change_m: float = DEFAULT_CHANGE_M
            ) -> np.ndarray:
     """Posterior class probabilities of every segment given its whole chain (module docstring);

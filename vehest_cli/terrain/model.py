@@ -21,7 +21,7 @@ from ..artifacts import ArtifactError, check_probe, load_arrays, read_meta, save
 from ..predictors import ArraysError, SvmClassifier
 from ..vehicles import QuarterCarParams
 from .classifier import UNKNOWN, label
-from .continuity import DEFAULT_CHANGE_M, chains, smooth
+from .continuity import DEFAULT_CHANGE_M, road_chains, smooth
 from .features import FeatureSettings
 from .quarter_car import QuarterCar
 from .trip import ImpulseSettings, TripTerrain
@@ -200,8 +200,7 @@ def classify(model: TerrainModel, tt: TripTerrain) -> list[dict]:
         own_labels, own_probs = label(proba, model.classifier.classes_, model.threshold, nov)
         classified = [(x0, x1, i) for i, (_t0, _t1, x0, x1, _v, reason) in enumerate(tt.info) if not reason]
         x0s, x1s, at = (np.array(c, float) for c in zip(*classified))
-        joined = np.r_[False, np.diff(at) == 1]  # no unclassified segment between two neighbours
-        post = smooth(proba, x0s, chains(x0s, x1s, joined), model.change_m)
+        post = smooth(proba, x0s, road_chains(at, x0s, x1s), model.change_m)
         labels, probs = label(post, model.classifier.classes_, model.threshold, nov)
     rows, k = [], 0
     for t0, t1, x0, x1, _v, reason in tt.info:

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..io.ingest import read_channels
 from .classifier import label, scores, train
-from .continuity import smooth
+from .continuity import road_chains, smooth
 from .features import FeatureSettings, axle_pairs, band_for, mask_unresolved
 from .labels import check_counts, group_of, label_of, read_labels
 from ..predictors import SvmClassifier
@@ -26,7 +26,6 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
     rows = read_labels(folder)
     qc = quarter_car(cfg.vehicle)
     X, y, groups, speeds, per_log, road = [], [], [], [], [], []
-    chain = -1
     settings = None
     for i, (name, rs) in enumerate(sorted(rows.items())):
         cols, rate, source = read_channels(Path(folder) / name, cfg, ts.channels, ts.rate_hz)
@@ -35,7 +34,7 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
             settings = FeatureSettings(ts.segment_m, ts.overlap, 0.02, ts.n_bins, lo, hi, ts.min_speed_mps,
                                        ts.max_speed_mps, coherence=ts.coherence and bool(axle_pairs(ts.channels)))
         tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channels)
-        k, used, last = 0, 0, None
+        k, used, kept = 0, 0, []
         for at, (t0, t1, x0, x1, v, reason) in enumerate(tt.info):
             if reason:
                 continue
@@ -46,11 +45,13 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
                 y.append(lab)
                 groups.append(group_of(name, rs))
                 speeds.append(v)
-                chain += last is None or at != last + 1
-                road.append((x0, chain))
-                last = at
+                kept.append((at, x0, x1))
                 used += 1
             k += 1
+        if kept:  # chains numbered on from the previous log's: a new one with each log
+            at, x0s, x1s = (np.array(c, float) for c in zip(*kept))
+            first = road[-1][1] + 1 if road else 0
+            road += [(x, first + c) for x, c in zip(x0s, road_chains(at, x0s, x1s))]
         per_log.append({"file": name, "segments": used, "impulses": len(tt.impulses)})
         if progress:
             progress(i + 1, len(rows))
