@@ -277,3 +277,16 @@ def test_an_unusable_model_in_an_optional_step_is_a_warning_not_a_failure(tmp_pa
         main(["estimate", str(REPO / "sample_logs" / "ride" / "mixed_ride.blf"), "-c", str(tmp_path / "c.yaml"),
               "-o", str(tmp_path / "o2")])
     assert exc.value.code == 2 and "model.npz" in capsys.readouterr().err
+
+
+def test_training_without_the_continuity_prior_scores_each_segment_alone(tmp_path):
+    """change_m 0: the cross-validation's labels are each segment's own, so its two reports agree
+    and the model file says 0 (classify then labels each segment alone)."""
+    from vehest_cli.config import load_config
+    from vehest_cli.terrain.model import load_terrain_model
+    from vehest_cli.terrain.training import TrainSettings, train_terrain
+
+    report = train_terrain(REPO / "sample_logs" / "terrain", load_config(DEFAULT_CONFIG), tmp_path / "m",
+                           TrainSettings(exclude=["grass"], folds=3, change_m=0.0))
+    assert report["cv"] == report["cv_each_segment"]
+    assert load_terrain_model(tmp_path / "m").change_m == 0.0
