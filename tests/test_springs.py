@@ -74,7 +74,7 @@ def test_a_loaded_car_on_progressive_springs_is_weighed_at_its_own_rates(tmp_pat
                                                                                             "vehest_demo.dbc"))
     pipeline = "pipeline:\n  - prefilter: {cutoff_hz: 5, zeta: 0.7, rate_hz: 100, bias_tau_s: 20}\n" \
                "  - pc_ml: {order: 2, p: 5, check_order: false}\n"
-    base = base[:base.index("pipeline:")] + pipeline
+    base = base[:base.index("pipeline:")] + pipeline + "outputs: {report: none}\n"  # the page has its own tests
     results = {}
     rated_at = f"  spring_rated_load_front_n: {wf}\n  spring_rated_load_rear_n: {wr}\n"
     for name, extra in (("rated", ""), ("law", "  spring_load_exponent: 0.5\n" + rated_at),
@@ -142,7 +142,8 @@ def test_a_body_accelerometer_ahead_of_the_cg_is_allowed_for_by_the_4th_order_mo
             log = next((d / "sim").glob("*.blf"))
         base = (REPO / "configs" / "default.yaml").read_text().replace(
             "vehest_demo.dbc", str(REPO / "configs" / "vehest_demo.dbc"))
-        base = base[:base.index("pipeline:")] + "pipeline:\n  - prefilter: {}\n  - exact_ml: {order: 4}\n"
+        base = base[:base.index("pipeline:")] + "pipeline:\n  - prefilter: {}\n  - exact_ml: {order: 4}\n" \
+            "outputs: {report: none}\n"
         cfg = d / "c.yaml"
         cfg.write_text(base.replace("  preset: altima", f"  preset: altima\n  body_accel_x_m: {told}", 1))
         code, _, err = run_cli(capsys, "estimate", log, "-c", cfg, "-o", d / "out")

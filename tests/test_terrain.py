@@ -263,6 +263,7 @@ def test_an_unusable_model_in_an_optional_step_is_a_warning_not_a_failure(tmp_pa
     cfg["sources"]["dbc"] = [str(REPO / "configs" / "vehest_demo.dbc")]
     cfg["pipeline"] = [{"estimator": "rls", "optional": True},
                        {"terrain": {"model": str(tmp_path / "m")}, "optional": True}]
+    cfg["outputs"] = {"report": "none"}  # the page is tested elsewhere
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
     with pytest.raises(SystemExit) as exc:
         main(["estimate", str(REPO / "sample_logs" / "ride" / "mixed_ride.blf"), "-c", str(tmp_path / "c.yaml"),
