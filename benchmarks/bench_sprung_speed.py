@@ -5,7 +5,12 @@ The data are the 2nd-order model's own response to a coloured random input (spee
 depend on realism).  Targets (issue 4): PC-ML 2nd order at least 1000x real time; 4th order
 at most 5x the cost of the 2nd (paper: about 4x).
 
-    python benchmarks/bench_sprung_speed.py [--minutes 60]
+    python benchmarks/bench_sprung_speed.py [--minutes 60] [--step-only]
+
+Then the ``pc_ml`` step as the default config runs it (``p: auto`` with the zoom, 2nd and 4th
+order) on the same trip, against its previous release's way in the same run: every candidate
+of the order search and the zoom traced (the minimisation at every report), where now only the
+one kept is (``PcMlEstimator.trace``); the answers must agree to the bit.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from vehest_cli.models.base_excitation import RideGeometry, second_order
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--step-only", action="store_true", help="only the pc_ml step's comparison")
     a = ap.parse_args()
     fs = 100.0
     n = int(a.minutes * 60 * fs)
@@ -50,6 +56,12 @@ def main() -> None:
         ("ukf (filterpy loop, baseline)", lambda: KalmanEstimator(geo, "ukf").run(t, u, y, fs)),
     ]
     print(f"{a.minutes:g} min trip at 100 Hz ({n:,} samples)\n")
+    if not a.step_only:
+        estimators(runs, n, fs)
+    step_table(t, u, thu, y, fs, geo, prior)
+
+
+def estimators(runs, n: int, fs: float) -> None:
     print("| estimator | compute s | x real time | final kg |")
     print("|---|---:|---:|---:|")
     times = {}
@@ -63,6 +75,35 @@ def main() -> None:
     r = times["pc_ml p=3 (4th order)"] / times["pc_ml p=3 (2nd order)"]
     print(f"\n4th / 2nd order PC-ML cost: {r:.1f}x; PC-ML p=3 vs the filterpy UKF loop: "
           f"{times['ukf (filterpy loop, baseline)'] / times['pc_ml p=3 (2nd order)']:.0f}x faster")
+
+
+def step_table(t, u, thu, y, fs: float, geo, prior) -> None:
+    """The pc_ml step (``p: auto``, zoom) with its candidates traced (before) and not (now)."""
+    from vehest_cli.steps import pc_ml as step
+    from vehest_cli.steps.sprung import SprungInputs
+
+    class Traced(PcMlEstimator):  # the previous release: every candidate run traced
+        def run(self, *args, **kw):
+            self.trace = True
+            return super().run(*args, **kw)
+
+    x = SprungInputs(t, u, thu, y, fs, None, geo, prior, None)
+    n = t.size
+    print("\n| pc_ml step (p: auto, zoom) | candidates traced s | kept one traced s | speed-up | x real time | "
+          "same answer |")
+    print("|---|---:|---:|---:|---:|---|")
+    for order in (2, 4):
+        got = {}
+        for how, cls in (("before", Traced), ("now", PcMlEstimator)):
+            step.PcMlEstimator = cls
+            t0 = time.perf_counter()
+            res = step.PcMlStep().estimate(x, prior, step.PcMlOptions(order=order, p="auto"))
+            got[how] = (time.perf_counter() - t0, res)
+        step.PcMlEstimator = PcMlEstimator
+        (tb, rb), (tn, rn) = got["before"], got["now"]
+        same = rb.value == rn.value and rb.std == rn.std and np.array_equal(rb.trace_value, rn.trace_value)
+        print(f"| order {order}, kept p={rn.final_extras.get('pc_order', float('nan')):.0f} | {tb:.2f} | {tn:.2f} | "
+              f"{tb / tn:.2f}x | {n / fs / tn:.0f}x | {'yes' if same else 'NO'} |")
 
 
 if __name__ == "__main__":

@@ -568,3 +568,37 @@ def test_the_zoom_removes_the_truncation_error_of_a_wide_prior():
         assert abs(plain.value - m_true) > 0.01 * m_true  # the case the zoom is for
         assert zoomed.value == pytest.approx(m_true, rel=0.003)
         assert zoomed.details["pc_zoom"]["zoomed"]
+
+
+def test_the_order_search_runs_its_candidates_for_their_last_point_and_traces_the_one_kept(sim_trip, monkeypatch):
+    """``trace=False`` (an order search's candidates): the last point of the traced run, and
+    nothing before it; the step's answer is a traced run at the prior and order it kept, its
+    trace whole, the search's notes and details on it."""
+    from vehest_cli.steps import pc_ml as step
+    from vehest_cli.steps.sprung import SprungInputs
+
+    _, trip, _ = sim_trip
+    t, zu, thu, y = _inputs(trip)
+    traced = PcMlEstimator(GEO, PRIOR, p=5).run(t, zu[:, None], y, FS)
+    last = PcMlEstimator(GEO, PRIOR, p=5, trace=False).run(t, zu[:, None], y, FS)
+    assert (last.value, last.std, last.final_extras) == (traced.value, traced.std, traced.final_extras)
+    assert last.trace_t.size == 1 and last.trace_t[0] == traced.trace_t[-1] and traced.trace_t.size > 100
+    runs = []
+    real = step.PcMlEstimator
+
+    class Spy(real):
+        def run(self, *a, **k):
+            runs.append((self.prior, self.p, self.trace))
+            return super().run(*a, **k)
+
+    monkeypatch.setattr(step, "PcMlEstimator", Spy)
+    x = SprungInputs(t, zu, thu, y, FS, None, GEO, PRIOR, None)
+    got = step.PcMlStep().estimate(x, PRIOR, step.PcMlOptions(p="auto"))
+    assert [r[2] for r in runs] == [False] * (len(runs) - 1) + [True]  # one traced run, the last
+    kept_prior, kept_p, _ = runs[-1]
+    assert (kept_prior, kept_p) in [r[:2] for r in runs[:-1]]
+    ref = real(GEO, kept_prior, p=kept_p).run(t, zu[:, None], y, FS)
+    np.testing.assert_array_equal(got.trace_value, ref.trace_value)
+    assert got.value == ref.value and got.std == ref.std and got.converged == ref.converged
+    assert got.final_extras["pc_order"] == kept_p and "pc_order_search" in got.details
+    assert any("truncation order auto" in n for n in got.notes)

@@ -160,6 +160,8 @@ class PcMlEstimator:
     settle_s: float = 2.0  # skip the filter's start-up after each gap
     min_excitation: float = 0.05  # m/s^2 rms of the (filtered) unsprung input
     max_relative_std: float = 0.25
+    trace: bool = True  # False: the final point only (an order search's candidates): the same value,
+    # std and damping, without the minimisation at every report (40 % of a run)
 
     def run(self, t: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float,
             exclude: np.ndarray | None = None) -> EstimateResult:
@@ -201,7 +203,8 @@ class PcMlEstimator:
         rb, sb, Sb = np.zeros(B), np.zeros((B, N)), np.zeros((B, N, N))
         prior = self.prior
         k0 = 0
-        for k_end in trace.ends(len(t), partial=True) + 1:
+        ends = trace.ends(len(t), partial=True) + 1
+        for k_end in ends:
             sel = use[k0:k_end]
             if sel.any():
                 cb = c[k0:k_end][sel]
@@ -216,7 +219,7 @@ class PcMlEstimator:
                     sb[b] += cb[inb].T @ yb[inb]
                     Sb[b] += cb[inb].T @ cb[inb]
             k0 = k_end
-            if n_used < 50:
+            if n_used < 50 or not (self.trace or k_end == ends[-1]):
                 continue
             x1, x2, jmin = grid.argmin(r, s, S)
             trace.add(t[k_end - 1], prior.mass_mean + prior.mass_spread * x1,

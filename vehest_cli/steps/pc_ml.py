@@ -49,10 +49,18 @@ class PcMlStep(SprungStep):
         return first + [PcMlOptions(order=4)] if first else []
 
     def estimate(self, x, prior, st: PcMlOptions):
+        """The estimate with its trace.  The order search's and the zoom's candidates are run
+        for their final point only (``PcMlEstimator.trace=False``: the same value, std and
+        damping); the one kept is run again for its trace, with what the search said of it."""
         t, u, y, fs, exclude = x.t, x.u(st.order), x.y, x.fs_hz, x.exclude
+        made = {}  # id(result) -> (prior, p) of each candidate
 
         def run_on(pr):
-            return lambda p: PcMlEstimator(x.geometry, pr, order=st.order, p=p).run(t, u, y, fs, exclude)
+            def run_p(p):
+                res = PcMlEstimator(x.geometry, pr, order=st.order, p=p, trace=False).run(t, u, y, fs, exclude)
+                made[id(res)] = (pr, p)
+                return res
+            return run_p
 
         run = run_on(prior)
         if st.p != "auto":
@@ -67,9 +75,19 @@ class PcMlStep(SprungStep):
                     else:
                         res.notes.append(note)
                     res.final_extras["pc_order_check_pct"] = 100 * moved
+        else:
+            res = auto_order(x, prior, st, run)
+            res = zoom(x, prior, st, run_on, res) if st.zoom else res
+        if res is None or id(res) not in made:
             return res
-        res = auto_order(x, prior, st, run)
-        return zoom(x, prior, st, run_on, res) if st.zoom else res
+        pr, p = made[id(res)]
+        full = PcMlEstimator(x.geometry, pr, order=st.order, p=p).run(t, u, y, fs, exclude)
+        if (full.value, full.std) != (res.value, res.std):  # the same sums: cannot differ
+            raise RuntimeError(f"pc_ml: the traced run ({full.value}, {full.std}) differs from its candidate's "
+                               f"({res.value}, {res.std})")
+        full.notes, full.flags, full.details = res.notes, res.flags, res.details
+        full.final_extras.update(res.final_extras)
+        return full
 
 
 ZOOM_MASS = 0.2  # the narrowed prior: the first answer's mass +-20 %
