@@ -29,6 +29,10 @@ from vehest_cli.estimators.regressors import RegressorEstimator
 from vehest_cli.models.base_excitation import RideGeometry, second_order
 
 
+EKF_NOW = "ekf (filterpy's state, our update)"
+EKF_BEFORE = "ekf, filterpy's own update (before)"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
@@ -52,13 +56,33 @@ def main() -> None:
         ("exact_ml (2nd order, 41 x 21 grid)", lambda: ExactMlEstimator(geo, prior).run(t, u[:, None], y, fs)),
         ("rls", lambda: RegressorEstimator(geo, "rls").run(t, u, y, fs)),
         ("rtls", lambda: RegressorEstimator(geo, "rtls").run(t, u, y, fs)),
-        ("ekf (filterpy)", lambda: KalmanEstimator(geo, "ekf").run(t, u, y, fs)),
+        (EKF_NOW, lambda: KalmanEstimator(geo, "ekf").run(t, u, y, fs)),
+        (EKF_BEFORE, lambda: filterpy_updates(lambda: KalmanEstimator(geo, "ekf").run(t, u, y, fs))),
         ("ukf (filterpy loop, baseline)", lambda: KalmanEstimator(geo, "ukf").run(t, u, y, fs)),
     ]
     print(f"{a.minutes:g} min trip at 100 Hz ({n:,} samples)\n")
     if not a.step_only:
         estimators(runs, n, fs)
     step_table(t, u, thu, y, fs, geo, prior)
+
+
+def filterpy_updates(fn):
+    """``fn()`` with the EKF's measurement update done by filterpy's ``ExtendedKalmanFilter.update``
+    on the filter itself (the previous release's ``kalman.step``), for the comparison."""
+    from vehest_cli.estimators import kalman
+
+    def old_step(f, kind, dt, u_prev, u_k, y_k):
+        if u_prev is not None:
+            F, f.x = kalman.F_jacobian(f.x, dt, (u_prev, u_k), with_step=True)
+            f.P = F @ f.P @ F.T + f.Q
+        if y_k is not None:
+            f.update(np.array([y_k]), kalman.H_jacobian, kalman.hx)
+
+    ours, kalman.step = kalman.step, old_step
+    try:
+        return fn()
+    finally:
+        kalman.step = ours
 
 
 def estimators(runs, n: int, fs: float) -> None:
@@ -72,6 +96,8 @@ def estimators(runs, n: int, fs: float) -> None:
         times[name] = dt
         val = "-" if res.value is None else f"{res.value:.0f}"
         print(f"| {name} | {dt:.2f} | {n / fs / dt:.0f}x | {val} |")
+    print(f"\nEKF: our scalar update {times[EKF_BEFORE] / times[EKF_NOW]:.2f}x faster than filterpy's "
+          "ExtendedKalmanFilter.update in the same run")
     r = times["pc_ml p=3 (4th order)"] / times["pc_ml p=3 (2nd order)"]
     print(f"\n4th / 2nd order PC-ML cost: {r:.1f}x; PC-ML p=3 vs the filterpy UKF loop: "
           f"{times['ukf (filterpy loop, baseline)'] / times['pc_ml p=3 (2nd order)']:.0f}x faster")

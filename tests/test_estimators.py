@@ -602,3 +602,39 @@ def test_the_order_search_runs_its_candidates_for_their_last_point_and_traces_th
     assert got.value == ref.value and got.std == ref.std and got.converged == ref.converged
     assert got.final_extras["pc_order"] == kept_p and "pc_order_search" in got.details
     assert any("truncation order auto" in n for n in got.notes)
+
+
+def test_the_ekf_update_is_filterpys_and_so_is_a_whole_run(sim_trip, monkeypatch):
+    """``joseph_update`` against filterpy's ``ExtendedKalmanFilter.update`` on random states and
+    covariances, then a whole EKF run on the full car with filterpy's update put back: the same
+    trace (the reference is the library; ours only drops its bookkeeping)."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    from vehest_cli.estimators import kalman
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        f = ExtendedKalmanFilter(dim_x=4, dim_z=1)
+        f.x = rng.normal(0, 1, 4) * [0.01, 0.1, 30, 3]
+        L = rng.normal(0, 1, (4, 4)) * 0.1
+        f.P = L @ L.T + np.eye(4) * 1e-4
+        f.R = np.array([[rng.uniform(0.01, 1.0)]])
+        y = float(rng.normal(0, 1))
+        x_ours, P_ours = kalman.joseph_update(f.x.copy(), f.P.copy(), y, float(f.R[0, 0]))
+        f.update(np.array([y]), H_jacobian, hx)
+        np.testing.assert_allclose(x_ours, f.x, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(P_ours, f.P, rtol=1e-12, atol=1e-15)
+    _, trip, _ = sim_trip
+    t, zu, _, y = _inputs(trip)
+    ours = KalmanEstimator(GEO, "ekf").run(t, zu, y, FS)
+
+    def filterpy_update(x, P, y_k, r):
+        f = ExtendedKalmanFilter(dim_x=4, dim_z=1)
+        f.x, f.P, f.R = x, P, np.array([[r]])
+        f.update(np.array([y_k]), H_jacobian, hx)
+        return f.x, f.P
+
+    monkeypatch.setattr(kalman, "joseph_update", filterpy_update)
+    ref = KalmanEstimator(GEO, "ekf").run(t, zu, y, FS)
+    np.testing.assert_allclose(ours.trace_value, ref.trace_value, rtol=1e-9)
+    assert ours.value == pytest.approx(ref.value, rel=1e-9) and ours.std == pytest.approx(ref.std, rel=1e-9)
