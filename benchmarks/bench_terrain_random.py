@@ -23,7 +23,7 @@ Protocols, the classifier frozen before its held-out trip is scored:
 
 Two pipelines on exactly the same data: the shipped chain (``vehest train-terrain``'s
 defaults: four wheels, 8 m segments, impulse removal, left-right coherence with speed
-augmentation, the novelty gate, the continuity prior along the road: ``terrain/continuity.py``,
+augmentation, level augmentation (copies through a 3 dB-sd unknown gain), the novelty gate, the continuity prior along the road: ``terrain/continuity.py``,
 one surface change per 250 m) and the paper's plain pipeline (one wheel, 4 m segments, impulse
 removal, PCA to 10, RBF SVM, 65 % threshold, no novelty gate, each segment on its own), both on
 the fixed spatial band.  "shipped chain, each segment" is the shipped classifier without the
@@ -33,8 +33,8 @@ the scores count the segments inside one patch.  Each fold's training also repor
 as ``train-terrain`` groups it by labels.csv's ``group`` column, beside the held-out score it
 should predict.
 
-The coherence bands and the augmentation factors were chosen looking at the default set's
-held-out scores; ``--fresh`` draws four other vehicles and three other road realisations
+The coherence bands, the augmentation factors and the level augmentation's 3 dB were chosen
+looking at the default set's held-out scores; ``--fresh`` draws four other vehicles and three other road realisations
 (other seeds), which no choice was made on.
 """
 
@@ -168,13 +168,14 @@ def _shipped():
 
     ts = TrainSettings()
     return {"channels": ts.channels, "segment_m": ts.segment_m, "novelty": ts.novelty_quantile,
-            "coherence": ts.coherence, "augment": ts.speed_augment, "change_m": ts.change_m}
+            "coherence": ts.coherence, "augment": ts.speed_augment, "change_m": ts.change_m,
+            "level_db": ts.level_augment_db, "level_copies": ts.level_copies}
 
 
 PIPELINES = {
     "shipped chain": _shipped(),
     "paper plain": {"channels": ["accel_z_fl"], "segment_m": 4.0, "novelty": None, "coherence": False, "augment": [],
-                    "change_m": 0.0},
+                    "change_m": 0.0, "level_db": 0.0, "level_copies": 0},
 }
 
 
@@ -194,9 +195,9 @@ def fit_predict(args):
     test trip's road (and, for the cross-validation, along each training trip's)."""
     from vehest_cli.terrain.classifier import label, train as fit
     from vehest_cli.terrain.continuity import smooth
-    from vehest_cli.terrain.features import mask_unresolved
+    from vehest_cli.terrain.features import level_copies, mask_unresolved
 
-    train, test, held_out_speeds, novelty, augment, change_m = args
+    train, test, held_out_speeds, novelty, augment, change_m, level_db, n_level = args
     # trained and cross-validated on labelled segments; a test trip's every segment is classified
     def mask_train(t):
         m = (t["y"] != "") & (t["y"] != UNTRAINED)
@@ -211,6 +212,7 @@ def fit_predict(args):
     rx = np.concatenate([r[0] for r in roads])
     rc = np.concatenate([r[1] + 1_000_000 * i for i, r in enumerate(roads)])
     copies = [mask_unresolved(X, v, train[0]["settings"], f) for f in augment]
+    copies += level_copies(X, train[0]["settings"], level_db, n_level)
     gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies, threshold=0.65)
     cv_labels, _ = label(smooth(proba, rx, rc, change_m), search.classes_, 0.65, nov if novelty else None)
     m = mask_test(test)
@@ -252,7 +254,8 @@ def main() -> None:
             F = feats[pname]
             for proto in ("held-out vehicle+realisation", "held-out speeds"):
                 jobs = [([F[f"v{a}_r{b}"] for a, b in pairs if a != v and b != r], F[f"v{v}_r{r}"],
-                         proto == "held-out speeds", settings["novelty"], settings["augment"], settings["change_m"])
+                         proto == "held-out speeds", settings["novelty"], settings["augment"], settings["change_m"],
+                         settings["level_db"], settings["level_copies"])
                         for v, r in pairs]
                 out = list(pool.map(fit_predict, jobs))
                 truth, speed, veh = (np.concatenate(x) for x in ([o[0] for o in out], [o[2] for o in out],

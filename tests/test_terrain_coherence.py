@@ -134,3 +134,26 @@ def test_training_by_group_on_one_wheel_says_so_and_a_model_without_coherence_st
     (tmp_path / "m" / "model.json").write_text(json.dumps(meta))
     model = load_terrain_model(tmp_path / "m")
     assert model.features.coherence is False and model.classifier.n_features == model.features.n_features
+
+
+def test_a_gain_moves_the_features_as_with_gain_says_and_level_copies_draw_it_per_segment():
+    """The same roads measured through a louder chain: features of ``g x`` profile (the
+    feature code itself, an independent path) equal ``with_gain`` of the features of the
+    profile; coherence unchanged.  ``level_copies``: per-segment gains of the stated sd."""
+    from vehest_cli.terrain.features import features_batch, level_copies, with_gain
+
+    rng = np.random.default_rng(5)
+    Z, R = _tracks(60, rng), _tracks(60, rng)
+    v = rng.uniform(3.0, 30.0, 60)
+    g_db = rng.uniform(-6, 6, 60)
+    a = 10 ** (g_db / 20)[:, None]
+    X = np.column_stack([features_batch(Z, v, S), coherence_batch(Z, R, v, S)])
+    Xg = np.column_stack([features_batch(a * Z, v, S), coherence_batch(a * Z, a * R, v, S)])
+    np.testing.assert_allclose(with_gain(X, S, g_db), Xg, rtol=1e-9, atol=1e-9)
+    copies = level_copies(X, S, 3.0, n=2, seed=0)
+    assert len(copies) == 2 and not np.array_equal(copies[0], copies[1])
+    nb = bins_for(S)
+    shift = (copies[0][:, :nb] - X[:, :nb]) * 10  # dB, the same for every bin of a segment
+    assert np.allclose(shift, shift[:, :1]) and 2.0 < shift[:, 0].std() < 4.0
+    assert np.array_equal(copies[0][:, nb + 2:], X[:, nb + 2:])  # kurtosis, crest, coherence
+    assert level_copies(X, S, 0.0) == [] and level_copies(X, S, 3.0, n=0) == []

@@ -503,13 +503,16 @@ _TS = TrainSettings()  # train-terrain's defaults live in terrain/settings.py
 @click.option("--change-m", type=click.FloatRange(0, 1e7), default=_TS.change_m, show_default=True,
               help="Mean distance between surface changes [m], the continuity prior stored in the model (0: each "
               "segment on its own).")
+@click.option("--level-augment-db", type=click.FloatRange(0, 20), default=_TS.level_augment_db, show_default=True,
+              help="Train also on copies of each segment through an unknown gain of this sd [dB], so that another "
+              "car's level does not decide its class (0: none).")
 @click.option("--folds", type=int, default=_TS.folds, show_default=True, help="Cross-validation folds.")
 @click.option("--exclude", multiple=True, help="A label to leave out of training (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print the training report as JSON.")
 def train_terrain(folder: Path, config: str | None, out_dir: Path, channels: tuple[str, ...], rate_hz: float,
                   segment_m: float,
                   overlap: float, max_speed_mps: float, no_impulses: bool, threshold: float, change_m: float,
-                  folds: int, exclude: tuple[str, ...], as_json: bool) -> None:
+                  level_augment_db: float, folds: int, exclude: tuple[str, ...], as_json: bool) -> None:
     """Train a terrain classifier on the logs of FOLDER and its labels.csv
     (file,t_start,t_end,label; seconds since each log's first frame)."""
     from .terrain.training import train_terrain as train
@@ -520,7 +523,8 @@ def train_terrain(folder: Path, config: str | None, out_dir: Path, channels: tup
         raise ConfigError("--folds must be >= 2")
     cfg = _load(config, near=folder)
     ts = TrainSettings(list(channels) or list(WHEELS), rate_hz, segment_m, overlap, max_speed_mps=max_speed_mps, impulses=not no_impulses,
-                       threshold=threshold, folds=folds, exclude=list(exclude), change_m=change_m)
+                       threshold=threshold, folds=folds, exclude=list(exclude), change_m=change_m,
+                       level_augment_db=level_augment_db)
     with _progress("reading logs", True) as p_logs, _progress("grid search", True) as p_fit:
         report = train(folder, cfg, out_dir, ts, p_logs, p_fit)
     if as_json:

@@ -229,6 +229,37 @@ def mask_unresolved(X: np.ndarray, speeds: np.ndarray, s: FeatureSettings, facto
     return X
 
 
+def with_gain(X: np.ndarray, s: FeatureSettings, gain_db: np.ndarray) -> np.ndarray:
+    """``X`` as the same roads measured through a chain ``gain_db`` (per segment) louder: a gain
+    ``g`` multiplies the profile, so the log10 PSD bins move by ``g / 10``, log10 rms and log10
+    slope rms by ``g / 20``; kurtosis, crest factor and coherence do not depend on it."""
+    X = np.array(X, float, copy=True)
+    g = np.asarray(gain_db, float).reshape(-1)
+    nb = bins_for(s)
+    X[:, :nb] += g[:, None] / 10.0
+    X[:, nb: nb + 2] += g[:, None] / 20.0
+    return X
+
+
+def level_copies(X: np.ndarray, s: FeatureSettings, sd_db: float, n: int = 1, seed: int = 0) -> list[np.ndarray]:
+    """Training's level augmentation: ``n`` copies of ``X``, each segment through a gain drawn from
+    ``N(0, sd_db)`` dB (:func:`with_gain`).  A vehicle's chain from road to feature has a gain
+    nobody is told: the accelerometer's sensitivity, its mounting, and above all the tyre and
+    unsprung mass the profile's inverse quarter car assumes (the preset's, not this car's), so
+    the same road reads louder on one car than on another.  A classifier trained on three
+    vehicles learns their three levels; copies at other gains teach it to rely on the spectrum's
+    shape and the other features as well.  On ``bench_terrain_random.py``'s default set (fixed
+    SVM, 12 folds) 1-6 dB raised held-out accuracy from 90.0 / 89.8 % to 90.9-92.6 % (held-out
+    vehicles / speeds), the segments' own accuracy falling beyond 4 dB; 3 dB was chosen there,
+    one copy as good as two or four and cheaper to train (the SVM's cost grows with the square
+    of its rows).  The fresh set: 87.1 / 83.9 % without, 89.3-90.2 / 89.7-90.4 % with one copy.
+    ``docs/benchmarks.md`` has the shipped chain's figures."""
+    if sd_db <= 0 or n <= 0:
+        return []
+    rng = np.random.default_rng(seed)
+    return [with_gain(X, s, rng.normal(0.0, sd_db, len(X))) for _ in range(n)]
+
+
 def axle_pairs(channels: list[str]) -> list[tuple[int, int]]:
     """(left, right) positions in ``channels`` of the axles with both wheels (``*_fl``/``*_fr``,
     ``*_rl``/``*_rr``)."""

@@ -28,4 +28,7 @@ class TrainSettings:
     coherence: bool = True  # left-right coherence features, when the channels hold an axle's two wheels
     # training copies of each segment as if driven this many times faster (features.mask_unresolved)
     speed_augment: list[float] = field(default_factory=lambda: [1.5, 2.5])
+    # training copies of each segment through an unknown gain of this sd [dB] (features.level_copies)
+    level_augment_db: float = 3.0
+    level_copies: int = 1
     change_m: float = DEFAULT_CHANGE_M  # stored in the model; 0: each segment on its own

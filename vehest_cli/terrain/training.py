@@ -10,7 +10,7 @@ from ..errors import ConfigError
 from ..io.ingest import read_channels
 from .classifier import label, scores, train
 from .continuity import road_chains, smooth
-from .features import FeatureSettings, axle_pairs, band_for, mask_unresolved
+from .features import FeatureSettings, axle_pairs, band_for, level_copies, mask_unresolved
 from .labels import check_counts, group_of, label_of, read_labels
 from ..predictors import SvmClassifier
 from .model import TerrainModel, probe_outputs, save_terrain_model, usable_hz
@@ -69,6 +69,8 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
 
     X, y, groups, speeds, settings, qc, per_log, road = collect(folder, cfg, ts, progress_logs)
     copies = [mask_unresolved(X, speeds, settings, f) for f in ts.speed_augment] if settings.coherence else []
+    speed_copies = len(copies)
+    copies += level_copies(X, settings, ts.level_augment_db, ts.level_copies)
     gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
                                           novelty_quantile=ts.novelty_quantile, copies=copies, threshold=ts.threshold)
     classes = [str(c) for c in search.classes_]
@@ -95,7 +97,8 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
                 "speed_range_mps": [float(speeds.min()), float(speeds.max())],
                 "best_params": {k: float(v) for k, v in search.best_params_.items()},
                 "cv_folds": len(search.cv), "cv_grouping": _grouping(groups, per_log),
-                "coherence": settings.coherence, "speed_augment": list(ts.speed_augment) if copies else [],
+                "coherence": settings.coherence, "speed_augment": list(ts.speed_augment) if speed_copies else [],
+                "level_augment_db": ts.level_augment_db if ts.level_copies else 0.0, "level_copies": ts.level_copies,
                 "notes": notes, "novelty_quantile": ts.novelty_quantile, "cv": scores(y, cv_labels), "cv_per_class_correct": per_class,
                 "change_m": ts.change_m, "cv_each_segment": scores(y, own_labels),
                 "cv_confusion": {"rows": classes, "columns": cols, "counts": cm.tolist()},
