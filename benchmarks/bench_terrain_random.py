@@ -212,8 +212,10 @@ def fit_predict(args):
     rx = np.concatenate([r[0] for r in roads])
     rc = np.concatenate([r[1] + 1_000_000 * i for i, r in enumerate(roads)])
     copies = [mask_unresolved(X, v, train[0]["settings"], f) for f in augment]
+    n_speed = len(copies)
     copies += level_copies(X, train[0]["settings"], level_db, n_level)
-    gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies, threshold=0.65)
+    gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies, threshold=0.65,
+                                       gate_copies=n_speed)
     cv_labels, _ = label(smooth(proba, rx, rc, change_m), search.classes_, 0.65, nov if novelty else None)
     m = mask_test(test)
     Xt = test["X"][m]

@@ -157,3 +157,23 @@ def test_a_gain_moves_the_features_as_with_gain_says_and_level_copies_draw_it_pe
     assert np.allclose(shift, shift[:, :1]) and 2.0 < shift[:, 0].std() < 4.0
     assert np.array_equal(copies[0][:, nb + 2:], X[:, nb + 2:])  # kurtosis, crest, coherence
     assert level_copies(X, S, 0.0) == [] and level_copies(X, S, 3.0, n=0) == []
+
+
+def test_the_novelty_gate_is_fitted_on_the_originals_and_the_copies_it_is_told():
+    """``train(copies=..., gate_copies=k)``: the SVM trains on every copy, the gate's class means
+    are those of the originals and the first k copies only (here a copy far away, which would
+    move every mean)."""
+    from vehest_cli.terrain.classifier import train
+
+    rng = np.random.default_rng(7)
+    centres = rng.normal(0, 3, (3, 6))
+    y = np.repeat(np.array(["a", "b", "c"], dtype=object), 40)
+    X = centres[np.repeat(np.arange(3), 40)] + rng.normal(0, 0.5, (120, 6))
+    far = X + 5.0
+    grid = {"svm__estimator__C": [10.0], "svm__estimator__gamma": [0.1]}
+    for k, rows in ((0, [X]), (1, [X, far])):
+        gated, *_ = train(X, y, np.arange(120) % 4, n_components=4, folds=4, grid=grid, copies=[far], gate_copies=k)
+        T = gated.pipeline[:-1].transform(np.vstack(rows))
+        yy = np.concatenate([y] * len(rows))
+        for (mu, _ci), c in zip(gated.gate_, gated.classes_):
+            np.testing.assert_allclose(mu, T[yy == c].mean(axis=0), atol=1e-9)

@@ -93,10 +93,15 @@ def _augmented_splits(splits, n: int, copies: int):
 
 def train(X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None, n_components: int = 10, folds: int = 5,
           grid: dict | None = None, progress=None, novelty_quantile: float | None = 0.999,
-          copies: list[np.ndarray] = (), threshold: float = 0.65):
+          copies: list[np.ndarray] = (), threshold: float = 0.65, gate_copies: int | None = None):
     """``(GatedClassifier on all data, GridSearchCV, cross-validated probabilities and novelty
     of the best settings)``.  ``copies``: augmented versions of ``X`` (row for row, e.g.
-    ``features.mask_unresolved``), trained on with their originals and never scored.  The grid
+    ``features.mask_unresolved``), trained on with their originals and never scored; the novelty
+    gate is fitted on the originals and the first ``gate_copies`` of them (``None``: all).  The
+    level copies (``features.level_copies``) teach the SVM that a class's level varies between
+    cars, but fitted into the gate they widened every class's Gaussian until the untrained grass
+    passed it (own simulator: 71 -> 39 % unknown; 76 % without them in the gate, the randomised
+    benchmark's accuracy unchanged).  The grid
     search scores what the model will be judged by: the share of segments labelled correctly
     with labels below ``threshold`` counted as unknown (plain accuracy preferred settings whose
     probabilities were too flat to pass the threshold on new vehicles)."""
@@ -127,15 +132,17 @@ def train(X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None, n_comp
     classes = list(search.classes_)
     proba = np.zeros((n, len(classes)))
     novelty = np.zeros(n)
+    gate_rows = n * (1 + (len(copies) if gate_copies is None else min(gate_copies, len(copies))))
     for tr, te in splits:  # the gate refitted per fold too: an honest estimate
-        fold = GatedClassifier(clone(best).fit(Xa[tr], ya[tr]), novelty_quantile).fit_gate(Xa[tr], ya[tr])
+        gt = tr[tr < gate_rows]
+        fold = GatedClassifier(clone(best).fit(Xa[tr], ya[tr]), novelty_quantile).fit_gate(Xa[gt], ya[gt])
         cols = [classes.index(c) for c in fold.classes_]
         proba[np.ix_(te, cols)] = fold.predict_proba(X[te])
         novelty[te] = fold.novelty(X[te])
         done[0] += 1
         if progress:
             progress(done[0], n_fits)
-    final = GatedClassifier(search.best_estimator_, novelty_quantile).fit_gate(Xa, ya)
+    final = GatedClassifier(search.best_estimator_, novelty_quantile).fit_gate(Xa[:gate_rows], ya[:gate_rows])
     return final, search, proba, novelty
 
 

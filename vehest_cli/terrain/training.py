@@ -72,7 +72,8 @@ def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_
     speed_copies = len(copies)
     copies += level_copies(X, settings, ts.level_augment_db, ts.level_copies)
     gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
-                                          novelty_quantile=ts.novelty_quantile, copies=copies, threshold=ts.threshold)
+                                          novelty_quantile=ts.novelty_quantile, copies=copies, threshold=ts.threshold,
+                                          gate_copies=speed_copies)
     classes = [str(c) for c in search.classes_]
     notes = []
     if ts.coherence and not settings.coherence:
