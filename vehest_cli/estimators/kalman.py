@@ -18,7 +18,8 @@ so ``m = K / p1`` and ``C = p2 m``.  Tuning: process noise on the states and par
 measurement noise ``r``, initial covariance and state (the paper counts at least 25 scalars;
 here the defaults are exposed and the rest derived).  EKF: filterpy's
 ``ExtendedKalmanFilter`` holds the state, with the Jacobians below and its update written out
-for the scalar measurement (``joseph_update``: the same arithmetic, 2-3x less time per sample);
+for the scalar measurement (``joseph_update``: the same arithmetic, 1.7x faster than filterpy's
+update and the whole EKF 1.4-1.5x, ``benchmarks/bench_sprung_speed.py``);
 UKF: ``UnscentedKalmanFilter`` with Merwe scaled sigma points.
 """
 
@@ -95,8 +96,8 @@ def joseph_update(x: np.ndarray, P: np.ndarray, y: float, r: float) -> tuple[np.
     ``h(x) = -p1 x1 - p2 x2``: filterpy's ``ExtendedKalmanFilter.update``, the same operations
     in the same order (``K = P H^T / S``, ``x + K (y - h(x))``, the Joseph form
     ``(I - K H) P (I - K H)^T + K r K^T``), without its per-call bookkeeping (a deepcopy of the
-    measurement, copies of the posterior, argument checks: two thirds of its time).  Checked
-    against filterpy in ``tests/test_estimators.py``."""
+    measurement, copies of the posterior, argument checks: 28 against 17 us a call here).
+    Checked against filterpy in ``tests/test_estimators.py``."""
     x1, x2, p1, p2 = x
     H = np.array([-p1, -p2, -x1, -x2])
     PHT = P @ H
