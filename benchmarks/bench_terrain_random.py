@@ -195,7 +195,7 @@ def fit_predict(args):
     test trip's road (and, for the cross-validation, along each training trip's)."""
     from vehest_cli.terrain.classifier import label, train as fit
     from vehest_cli.terrain.continuity import smooth
-    from vehest_cli.terrain.features import level_copies, mask_unresolved
+    from vehest_cli.terrain.training import training_copies
 
     train, test, held_out_speeds, novelty, augment, change_m, level_db, n_level = args
     # trained and cross-validated on labelled segments; a test trip's every segment is classified
@@ -211,9 +211,7 @@ def fit_predict(args):
     roads = [_road(t, mask_train(t)) for t in train]
     rx = np.concatenate([r[0] for r in roads])
     rc = np.concatenate([r[1] + 1_000_000 * i for i, r in enumerate(roads)])
-    copies = [mask_unresolved(X, v, train[0]["settings"], f) for f in augment]
-    n_speed = len(copies)
-    copies += level_copies(X, train[0]["settings"], level_db, n_level)
+    copies, n_speed = training_copies(X, v, train[0]["settings"], augment, level_db, n_level)
     gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies, threshold=0.65,
                                        gate_copies=n_speed)
     cv_labels, _ = label(smooth(proba, rx, rc, change_m), search.classes_, 0.65, nov if novelty else None)

@@ -64,13 +64,20 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
             np.array(road, float))
 
 
+def training_copies(X: np.ndarray, speeds: np.ndarray, settings: FeatureSettings, speed_augment, level_db: float,
+                    n_level: int) -> tuple[list[np.ndarray], int]:
+    """The augmented copies ``classifier.train`` trains on, and how many of them (the first) its
+    novelty gate is fitted on: the speed copies (``features.mask_unresolved``, with the coherence
+    features only), then the level copies (``features.level_copies``, kept out of the gate)."""
+    speed = [mask_unresolved(X, speeds, settings, f) for f in speed_augment] if settings.coherence else []
+    return speed + level_copies(X, settings, level_db, n_level), len(speed)
+
+
 def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_logs=None, progress_fit=None) -> dict:
     from dataclasses import replace
 
     X, y, groups, speeds, settings, qc, per_log, road = collect(folder, cfg, ts, progress_logs)
-    copies = [mask_unresolved(X, speeds, settings, f) for f in ts.speed_augment] if settings.coherence else []
-    speed_copies = len(copies)
-    copies += level_copies(X, settings, ts.level_augment_db, ts.level_copies)
+    copies, speed_copies = training_copies(X, speeds, settings, ts.speed_augment, ts.level_augment_db, ts.level_copies)
     gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
                                           novelty_quantile=ts.novelty_quantile, copies=copies, threshold=ts.threshold,
                                           gate_copies=speed_copies)
