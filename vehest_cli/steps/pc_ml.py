@@ -53,12 +53,12 @@ class PcMlStep(SprungStep):
         for their final point only (``PcMlEstimator.trace=False``: the same value, std and
         damping); the one kept is run again for its trace, with what the search said of it."""
         t, u, y, fs, exclude = x.t, x.u(st.order), x.y, x.fs_hz, x.exclude
-        made = {}  # id(result) -> (prior, p) of each candidate
+        made = {}  # id(result) -> (result, prior, p) of each candidate (the result held: its id stays its own)
 
         def run_on(pr):
             def run_p(p):
                 res = PcMlEstimator(x.geometry, pr, order=st.order, p=p, trace=False).run(t, u, y, fs, exclude)
-                made[id(res)] = (pr, p)
+                made[id(res)] = (res, pr, p)
                 return res
             return run_p
 
@@ -80,7 +80,7 @@ class PcMlStep(SprungStep):
             res = zoom(x, prior, st, run_on, res) if st.zoom else res
         if res is None or id(res) not in made:
             return res
-        pr, p = made[id(res)]
+        _, pr, p = made[id(res)]
         full = PcMlEstimator(x.geometry, pr, order=st.order, p=p).run(t, u, y, fs, exclude)
         if (full.value, full.std) != (res.value, res.std):  # the same sums: cannot differ
             raise RuntimeError(f"pc_ml: the traced run ({full.value}, {full.std}) differs from its candidate's "
