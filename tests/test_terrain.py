@@ -291,3 +291,35 @@ def test_training_without_the_continuity_prior_scores_each_segment_alone(tmp_pat
                            TrainSettings(exclude=["grass"], folds=3, change_m=0.0))
     assert report["cv"] == report["cv_each_segment"]
     assert load_terrain_model(tmp_path / "m").change_m == 0.0
+
+
+def test_level_augmentation_option_reaches_training_and_a_bad_value_is_refused(tmp_path, capsys, monkeypatch):
+    """``train-terrain --level-augment-db``: the value goes into the settings train-terrain trains
+    with (0: no level copy, and the gate sees the speed copies only either way); a negative one
+    is a usage error (exit 2) naming the option, before any log is read or folder written."""
+    from vehest_cli.terrain import training
+    from vehest_cli.terrain.features import mask_unresolved
+    from vehest_cli.terrain.settings import TrainSettings
+
+    from .conftest import run_cli
+
+    seen = []
+    monkeypatch.setattr(training, "train_terrain", lambda folder, cfg, out, ts, *a: seen.append(ts) or {"model": "m"})
+    for value in ("0", "4.5"):
+        code, _, err = run_cli(capsys, "train-terrain", REPO / "sample_logs" / "terrain", "-c", DEFAULT_CONFIG,
+                               "-o", tmp_path / "m", "--level-augment-db", value, "--json")
+        assert code == 0, err
+    assert [ts.level_augment_db for ts in seen] == [0.0, 4.5]
+    code, _, err = run_cli(capsys, "train-terrain", REPO / "sample_logs" / "terrain", "-c", DEFAULT_CONFIG,
+                           "-o", tmp_path / "bad", "--level-augment-db", "-1")
+    assert code == 2 and "level-augment-db" in err and "Traceback" not in err and not (tmp_path / "bad").exists()
+
+    s = FeatureSettings(segment_m=8.0, band_lo=0.25, band_hi=5.3, coherence=True)
+    X = np.random.default_rng(0).normal(size=(20, s.n_features))
+    v = np.full(20, 20.0)
+    ts = TrainSettings()
+    for db, n_expected in ((0.0, len(ts.speed_augment)), (3.0, len(ts.speed_augment) + 1)):
+        copies, gate = training.training_copies(X, v, s, ts.speed_augment, db, ts.level_copies)
+        assert len(copies) == n_expected and gate == len(ts.speed_augment)
+        for c, f in zip(copies, ts.speed_augment):
+            np.testing.assert_array_equal(c, mask_unresolved(X, v, s, f))
