@@ -95,6 +95,82 @@ def test_heave_and_wheel_hop_frequencies_match_the_linearised_model():
     assert 0.9 < freqs[heave_mode] < 2.0 and 9 < freqs[hop_mode] < 16  # a passenger car
 
 
+def _linear_7dof_state_space(v):
+    """The linear 7-DOF car (symmetric linear dampers, no anti-roll bar) in continuous time, built
+    here from the parameters: state ``[q, q']`` with ``q = [z, theta, phi, zu1..4]``, inputs the
+    four road heights and their rates, outputs the body's heave acceleration and the four
+    wheels' accelerations (gravity removed)."""
+    a, b, t = v.cg_to_front_m, v.cg_to_rear_m, v.track_m
+    T = np.zeros((4, 7))
+    T[:, 0], T[:, 1], T[:, 2], T[:, 3:] = 1, [a, a, -b, -b], [t / 2, -t / 2, t / 2, -t / 2], -np.eye(4)
+    k = np.array([v.spring_front_npm] * 2 + [v.spring_rear_npm] * 2)
+    c = np.array([v.damper_front_comp] * 2 + [v.damper_rear_comp] * 2)
+    K, C = T.T @ np.diag(k) @ T, T.T @ np.diag(c) @ T
+    K[3:, 3:] += np.eye(4) * v.tyre_stiffness_npm
+    C[3:, 3:] += np.eye(4) * v.tyre_damping_nspm
+    Mi = np.linalg.inv(np.diag([v.sprung_mass_kg, v.sprung_mass_kg * v.pitch_gyration_m ** 2,
+                                v.sprung_mass_kg * v.roll_gyration_m ** 2, v.unsprung_front_kg, v.unsprung_front_kg,
+                                v.unsprung_rear_kg, v.unsprung_rear_kg]))
+    road = np.zeros((7, 8))
+    road[3:, :4], road[3:, 4:] = np.eye(4) * v.tyre_stiffness_npm, np.eye(4) * v.tyre_damping_nspm
+    A = np.block([[np.zeros((7, 7)), np.eye(7)], [-Mi @ K, -Mi @ C]])
+    B = np.vstack([np.zeros((7, 8)), Mi @ road])
+    rows = [7, 10, 11, 12, 13]
+    return A, B, A[rows], B[rows]
+
+
+def test_the_ride_answers_the_road_as_the_continuous_car_does():
+    """At the default 1 kHz the integrated car's accelerations match the continuous-time linear
+    car's (scipy's exact first-order-hold solution of the state space built above) to within
+    0.5 % below 5 Hz (the ride band the sprung estimators see) and 2 % over the whole band.
+    Plain semi-implicit Euler, whose dampers see the half-step velocity, was off by 1.3 % (body)
+    and 3.2 % (wheel) below 5 Hz, enough to make the body answer its wheels like a car 1.2 %
+    lighter (``fullcar.py``'s docstring; the next test)."""
+    from vehest_cli.dsp.filters import lowpass
+
+    v = preset("altima", spring_progression=0.0, damper_front_comp=3100.0, damper_front_reb=3100.0,
+               damper_rear_comp=2600.0, damper_rear_reb=2600.0, damper_knee_mps=100.0, damper_high_ratio=1.0,
+               arb_front_npm=0.0, arb_rear_npm=0.0)
+    fs, n = 1000.0, 30_000
+    rng = np.random.default_rng(3)
+    b, a = signal.butter(2, [0.3, 30], "band", fs=fs)
+    road = np.column_stack([signal.lfilter(b, a, rng.standard_normal(n)) * 0.004 for _ in range(4)])
+    rate = np.gradient(road, 1 / fs, axis=0)
+    ride = simulate_ride(v, road, rate, fs)
+    _, ref, _ = signal.lsim(_linear_7dof_state_space(v), np.hstack([road, rate]), np.arange(n) / fs, interp=True)
+    got = np.column_stack([ride.accel_body, ride.accel_wheel]) - G
+    keep = slice(2000, None)  # past the start's transient
+    for j, name in enumerate(("body", "wheel FL", "wheel FR", "wheel RL", "wheel RR")):
+        whole = np.std((got[:, j] - ref[:, j])[keep]) / np.std(ref[keep, j])
+        low_ref, low_got = lowpass(ref[:, j], fs, 5.0), lowpass(got[:, j], fs, 5.0)
+        ride_band = np.std((low_got - low_ref)[keep]) / np.std(low_ref[keep])
+        assert ride_band < 0.005, (name, ride_band)
+        assert whole < 0.02, (name, whole)
+
+
+def test_a_linear_car_is_weighed_right_by_its_own_exact_model():
+    """The pitch-plane model is exact for a linear car with symmetric dampers, no anti-roll bar
+    and the accelerometer at the c.g.: exact ML given the dampers' split reads the simulated
+    car's sprung mass within 0.7 % at the physics rates the benchmarks use (it read 1.2-1.5 %
+    low with the half-step damper velocity), as on the model's own response to the same wheel
+    accelerations."""
+    from dataclasses import replace as _replace
+
+    from vehest_cli.estimators.exact_ml import ExactMlEstimator
+    from vehest_cli.models.base_excitation import Prior
+
+    from .test_springs import _linear_car_signals
+
+    v = preset("altima", spring_progression=0.0, damper_front_comp=3100.0, damper_front_reb=3100.0,
+               damper_rear_comp=2600.0, damper_rear_reb=2600.0, damper_knee_mps=100.0, damper_high_ratio=1.0,
+               arb_front_npm=0.0, arb_rear_npm=0.0)
+    for fs_phys in (500.0, 1000.0):
+        t, u, y, geo = _linear_car_signals(v, fs_phys=fs_phys)
+        geo = _replace(geo, damping_front_share=3100.0 / 5700.0)
+        res = ExactMlEstimator(geo, Prior(1400.0, 700.0, 6000.0, 5500.0), order=4).run(t, u, y, 100.0)
+        assert res.trace_value[-1] == pytest.approx(v.sprung_mass_kg, rel=0.007), fs_phys
+
+
 def test_free_decay_energy_balance():
     """Mechanical energy lost equals what the dampers and tyres dissipated."""
     v = preset("altima")

@@ -201,5 +201,5 @@ def test_the_pitch_models_weigh_right_when_told_how_the_dampers_split():
     for name, g in (("springs", geo), ("dampers", replace(geo, damping_front_share=share))):
         res = ExactMlEstimator(g, Prior(1400.0, 700.0, 6000.0, 5500.0), order=4).run(t, u, y, 100.0)
         err[name] = res.trace_value[-1] / v.sprung_mass_kg - 1
-    assert err["springs"] < -0.025  # the springs' split reads low
-    assert abs(err["dampers"]) < 0.025 and abs(err["dampers"]) < abs(err["springs"]) - 0.015
+    assert err["springs"] < -0.02  # the springs' split reads low
+    assert abs(err["dampers"]) < 0.01 and abs(err["dampers"]) < abs(err["springs"]) - 0.015

@@ -22,8 +22,9 @@ assumption) unless the vehicle's ``damping_front_share`` ``s`` gives the dampers
 (``C_f = s C``, ``C_r = (1 - s) C``), and the pitch inertia ``I_y = m r_y^2`` (configured
 radius of gyration), so the unknowns stay ``m`` and ``C``.  The split matters: on a linear
 full car whose dampers share 0.544 of the damping at the front against the springs' 0.569,
-exact ML read the mass 4.3 % low with the springs' split and 1.5 % low with the dampers'
-(``tests/test_springs.py``).  Front deflection ``z - a th``, rear ``z + b th``::
+exact ML reads the mass 2.6 % low with the springs' split and within 0.2 % with the dampers'
+(``tests/test_springs.py``; 4.3 and 1.5 % low before the simulator's dampers saw the velocity
+at the step instead of half a step earlier, ``sim/fullcar.py``).  Front deflection ``z - a th``, rear ``z + b th``::
 
     F   = -K z - (K_r b - K_f a) th - C z' - (C_r b - C_f a) th'
     M_y = (K_f a - K_r b) z - (K_f a^2 + K_r b^2) th + (C_f a - C_r b) z' - (C_f a^2 + C_r b^2) th'

@@ -28,8 +28,16 @@ the wheel lifts off (``r_i``: road height under the contact patch, averaged over
     m_u z_u,i'' = F_t,i - F_i - m_u g
 
 Integrated with semi-implicit (symplectic) Euler at the physics rate (1 kHz by default:
-the wheel-hop mode near 11 Hz has omega dt < 0.1).  Outputs are the accelerations an
-accelerometer would see (gravity included: +g at rest), rates, deflections and tyre forces.
+the wheel-hop mode near 11 Hz has omega dt < 0.1), which is the leapfrog scheme: positions at
+the steps ``t_k``, velocities at the half steps (the code's ``dz`` at step k is ``v(t_k - dt/2)``).
+The dampers and the tyre's damping need the velocity at ``t_k``, so they take the predictor
+``v(t_k) ~ v_{k-1/2} + a_{k-1} dt/2`` (error O(dt^2)).  Taking the half-step velocity itself
+delays every damping force by ``dt/2``, which acts on the body like a mass of ``-c dt/2``: the
+recorded body acceleration then answered the recorded wheel accelerations as a car 1.2-1.5 %
+lighter would (a linear car at 500 Hz-1 kHz, exact ML of the 4th-order model read -1.5 / -1.2 %
+against +0.2 % on the model's own response to the same wheel accelerations;
+``tests/test_fullcar.py``).  Outputs are the accelerations an accelerometer would see (gravity
+included: +g at rest) at ``t_k``, rates, deflections and tyre forces.
 """
 
 from __future__ import annotations
@@ -141,16 +149,22 @@ def simulate_ride(v: Vehicle, road: np.ndarray, road_rate: np.ndarray, fs_hz: fl
     ft = [0.0] * 4
     s = [0.0] * 4
     sd = [0.0] * 4
+    half = 0.5 * dt
+    ddz = ddth = ddph = 0.0  # the previous step's accelerations: the velocity predictor's
+    ddzu_prev = [0.0] * 4
 
     for step in range(n):
         r = roads[step]
         rr = rates[step]
         power = 0.0
+        # velocities at t_k (module docstring): the half-step ones plus half the last acceleration
+        vz, vth, vph = dz + half * ddz, dth + half * ddth, dph + half * ddph
         for i in range(4):
             zb = z + x[i] * th + y[i] * ph
-            dzb = dz + x[i] * dth + y[i] * dph
+            dzb = vz + x[i] * vth + y[i] * vph
+            vu = dzu[i] + half * ddzu_prev[i]
             si = zb - zu[i]
-            vi = dzb - dzu[i]
+            vi = dzb - vu
             s[i] = si
             sd[i] = vi
             if vi >= 0.0:
@@ -171,10 +185,10 @@ def simulate_ride(v: Vehicle, road: np.ndarray, road_rate: np.ndarray, fs_hz: fl
             power += fd * vi
             comp = ct0[i] + r[i] - zu[i]
             if comp > 0.0:
-                f = kt * comp + ct * (rr[i] - dzu[i])
+                f = kt * comp + ct * (rr[i] - vu)
                 if f < 0.0:
                     f = 0.0
-                power += ct * (rr[i] - dzu[i]) ** 2 if f > 0.0 else 0.0
+                power += ct * (rr[i] - vu) ** 2 if f > 0.0 else 0.0
             else:
                 f = 0.0
                 out_lift[step, i] = True
@@ -193,13 +207,14 @@ def simulate_ride(v: Vehicle, road: np.ndarray, road_rate: np.ndarray, fs_hz: fl
         abc = out_abc[step]
         for i in range(4):
             ddzu = (ft[i] - fb[i] - mu[i] * G) / mu[i]
+            ddzu_prev[i] = ddzu
             aw[i] = ddzu + G
             abc[i] = ddz + x[i] * ddth + y[i] * ddph + G
             dzu[i] += ddzu * dt
             zu[i] += dzu[i] * dt
         out_ab[step] = ddz + G
-        out_q[step] = dth
-        out_p[step] = dph
+        out_q[step] = dth + half * ddth  # the gyro's rates at t_k (the half-step ones kicked on)
+        out_p[step] = dph + half * ddph
         out_z[step] = z
         out_th[step] = th
         out_ph[step] = ph
