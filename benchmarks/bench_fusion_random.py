@@ -20,6 +20,13 @@ force model (``estimate_offset: false``), the baseline.
 Seeds 200-223 were the first run, with the powertrain exact; what it showed shaped the constant
 force, so the scored run uses seeds 300-329, drawn after the change.
 
+The interval's honesty: the default config states a 5 % torque gain (with the driveline
+efficiency), 10 % drag area, 20 % rolling resistance and rotating mass, wider than this world
+draws; so each trip runs a third time, the longitudinal step alone with the spreads this world
+draws them with stated in its ``uncertainty:`` (``WORLD_SPREADS``, a uniform +-a has sd a/sqrt 3),
+as a user who knows their torque signal's accuracy would state it; its coverage says whether the
+rest of the interval (noise, grade, the constant force) is honest.
+
 Four variants from the same estimates (the longitudinal step with its constant force estimated
 or the paper's fixed force model; the fusion selecting the better-supported input or averaging
 by inverse variance), fused by the fusion step's own code.  Per variant and method: mean, rms
@@ -42,6 +49,12 @@ REPO = Path(__file__).resolve().parents[1]
 CACHE = REPO / "benchmarks" / ".cache" / "fusion_random"
 FIRST_SEED = 300
 TERRAINS = ("smooth_asphalt", "rough_asphalt", "dirt_road", "gravel", "brick")
+SQRT3 = np.sqrt(3.0)
+# the spreads ``scenario`` draws the powertrain with, as the longitudinal step's 1-sigma
+# ``uncertainty``: torque gain +-4 % and driveline efficiency +-3 % multiply (the step's
+# torque_gain is their product's), drag area +-15 %, rolling resistance +-30 %, inertias +-20 %
+WORLD_SPREADS = {"torque_gain": float(np.hypot(0.04, 0.03) / SQRT3), "cda": 0.15 / SQRT3,
+                 "rolling_resistance": 0.30 / SQRT3, "rotating_mass": 0.20 / SQRT3}
 
 
 def scenario(seed: int) -> tuple[dict, dict]:
@@ -92,53 +105,96 @@ def build(seed: int) -> Path:
     return d
 
 
-def estimate(d: Path, offset: bool = True) -> dict:
-    """summary.json of ``vehest estimate`` on the trip; ``offset=False``: the longitudinal step
-    alone with the paper's fixed force model (the baseline's powertrain input)."""
+def estimate(d: Path, kind: str = "default") -> dict:
+    """summary.json of ``vehest estimate`` on the trip: ``default``, the default pipeline;
+    ``fixed``, the longitudinal step alone with the paper's fixed force model (the baseline's
+    powertrain input); ``stated``, the longitudinal step alone with ``WORLD_SPREADS`` stated."""
     from vehest_cli import yamlsafe
     from vehest_cli.config import config_from_dict
     from vehest_cli.jobs.estimate import estimate_trip
 
-    out = d / ("out" if offset else "out_fixed")
+    out = d / {"default": "out", "fixed": "out_fixed", "stated": "out_stated"}[kind]
     if (out / "summary.json").exists():
         return json.loads((out / "summary.json").read_text())
     raw = yamlsafe.load((REPO / "configs" / "default.yaml").read_text(), "default.yaml")
     raw["vehicle"] = json.loads((d / "spec.json").read_text())["spec"]
     raw["sources"]["dbc"] = [str(REPO / "configs" / p) for p in raw["sources"]["dbc"]]
-    if not offset:
+    if kind == "fixed":
         raw["pipeline"] = [{"longitudinal": {"estimate_offset": False}}]
+    elif kind == "stated":
+        raw["pipeline"] = [{"longitudinal": {"uncertainty": dict(WORLD_SPREADS)}}]
     raw.setdefault("outputs", {})["report"] = "none"
     cfg = config_from_dict(raw, source="bench_fusion_random")
     summ, _ = estimate_trip(d / "fusion.blf", cfg, [], out)
     return summ
 
 
-def refuse(summ: dict, longitudinal: dict | None, combine: str) -> dict:
+def refuse(summ: dict, longitudinal: dict | None, combine: str, sprung_model_rel_sd: float | None = None) -> dict:
     """The fusion step's mass section from the trip's sprung estimates (as the pipeline left
     them, flags included) and the given longitudinal estimate, with ``combine``: the step's own
-    code (``estimators/fusion.py``), so the variants share everything else."""
+    code (``estimators/fusion.py``), so the variants share everything else; ``sprung_model_rel_sd``:
+    the suspension input's extra relative sd (None: the shipped default)."""
     from vehest_cli.estimators.fusion import FusionSettings, fuse
 
     susp = next((x for x in summ["mass"]["methods"] if x["method"] == "suspension"), None)
     est = {k: v for k, v in summ["estimates"].items() if k != "longitudinal"}
     est["longitudinal"] = longitudinal
     unsprung = susp["total_kg"] - summ["estimates"][susp["estimator"]]["value_kg"] if susp else 0.0
-    return fuse(est, unsprung, FusionSettings(unsprung_sd_kg=10.0, z=2.58, combine=combine))
+    extra = {} if sprung_model_rel_sd is None else {"sprung_model_rel_sd": sprung_model_rel_sd}
+    return fuse(est, unsprung, FusionSettings(unsprung_sd_kg=10.0, z=2.58, combine=combine, **extra))
 
 
-VARIANTS = {  # name -> (longitudinal estimate: "offset" or "fixed", combine)
+SPRUNG_REL_SD = (0.0, 0.02, 0.03, 0.04, 0.05, 0.06)  # candidates for fusion.sprung_model_rel_sd
+
+
+def print_sprung_rel_sd(done, half: int) -> None:
+    """The fused rms (vehest defaults otherwise) for each candidate ``sprung_model_rel_sd`` on
+    the trips where both inputs gave a number, per half: the first half chooses it (the smallest
+    rms there), the second scores the choice."""
+    rms: dict = {}
+    for seed, summ, _fixed, _stated, truth, _ in done:
+        lon = summ["estimates"].get("longitudinal")
+        m0 = refuse(summ, lon, "select")
+        methods = {x["method"] for x in m0["methods"] if x["total_kg"] is not None}
+        if not {"suspension", "longitudinal"} <= methods:
+            continue
+        part = "first" if seed < half else "second"
+        for r in SPRUNG_REL_SD:
+            m = refuse(summ, lon, "select", r)
+            rms.setdefault((part, r), []).append(100 * (m["total_kg"] - truth) / truth)
+    if not rms:
+        return
+    best = min(SPRUNG_REL_SD, key=lambda r: np.sqrt(np.mean(np.square(rms.get(("first", r), [np.inf])))))
+    print("\nThe suspension input's extra relative sd (`fusion.sprung_model_rel_sd`), chosen on the first half "
+          f"(fused rms %, select; shipped {100 * _shipped_rel_sd():g} %, the first half's choice {100 * best:g} %):\n")
+    print("| half | trips | " + " | ".join(f"{100 * r:g} %" for r in SPRUNG_REL_SD) + " |")
+    print("|---|---:|" + "---:|" * len(SPRUNG_REL_SD))
+    for part in ("first", "second"):
+        n = len(rms.get((part, SPRUNG_REL_SD[0]), []))
+        print(f"| {part} | {n} | " + " | ".join(f"{np.sqrt(np.mean(np.square(rms[(part, r)]))):.2f}"
+                                              for r in SPRUNG_REL_SD) + " |")
+
+
+def _shipped_rel_sd() -> float:
+    from vehest_cli.estimators.fusion import FusionSettings
+
+    return FusionSettings().sprung_model_rel_sd
+
+
+VARIANTS = {  # name -> (longitudinal estimate: "offset", "stated" or "fixed", combine)
     "vehest defaults (constant force estimated, select)": ("offset", "select"),
     "constant force estimated, inverse-variance average": ("offset", "inverse_variance"),
+    "constant force estimated, the world's spreads stated, select": ("stated", "select"),
     "paper's fixed force model, select": ("fixed", "select"),
     "paper's fixed force model, inverse-variance average (the previous release)": ("fixed", "inverse_variance"),
 }
 
 
-def _one(seed: int) -> tuple[int, dict, dict, float, str]:
+def _one(seed: int) -> tuple[int, dict, dict, dict, float, str]:
     d = build(seed)
-    summ, fixed = estimate(d), estimate(d, offset=False)
+    summ, fixed, stated = estimate(d), estimate(d, "fixed"), estimate(d, "stated")
     truth = json.loads((d / "truth.json").read_text())["masses"]["total_kg"]
-    return seed, summ, fixed, truth, json.loads((d / "spec.json").read_text())["preset"]
+    return seed, summ, fixed, stated, truth, json.loads((d / "spec.json").read_text())["preset"]
 
 
 def _errors(m: dict, truth: float) -> dict:
@@ -150,11 +206,12 @@ def _errors(m: dict, truth: float) -> dict:
 
 def per_estimator(done) -> dict:
     """``name -> [(error %, std %)]`` of every estimate with a value (vehest's defaults; the
-    fixed-model longitudinal as ``longitudinal (fixed force model)``)."""
+    fixed-model longitudinal as ``longitudinal (fixed force model)``, the one with the world's
+    spreads as ``longitudinal (the world's spreads stated)``)."""
     out: dict = {}
-    for seed, summ, fixed, truth, _ in done:
+    for seed, summ, fixed, stated, truth, _ in done:
         masses = json.loads((CACHE / f"s{seed}" / "truth.json").read_text())["masses"]
-        for src, suffix in ((summ, ""), (fixed, " (fixed force model)")):
+        for src, suffix in ((summ, ""), (fixed, " (fixed force model)"), (stated, " (the world's spreads stated)")):
             for name, e in src["estimates"].items():
                 if e.get("value_kg") is None or e.get("std_kg") is None or (suffix and name != "longitudinal"):
                     continue
@@ -170,7 +227,7 @@ def print_floors(done, half: int) -> None:
     the shipped floor and with that one: ``MODEL_FLOOR`` in ``steps/sprung.py`` is the larger of
     this and the sprung benchmark's."""
     rows: dict = {}
-    for seed, summ, _fixed, _truth, _ in done:
+    for seed, summ, _fixed, _stated, _truth, _ in done:
         m_true = json.loads((CACHE / f"s{seed}" / "truth.json").read_text())["masses"]["sprung_kg"]
         for name, e in summ["estimates"].items():
             sp = e.get("springs") or {}
@@ -209,8 +266,9 @@ def main() -> None:
     half = FIRST_SEED + a.trips // 2
     per_trip, flagged = [], 0
     rows = {name: {"suspension": [], "longitudinal": [], "fused": []} for name in VARIANTS}
-    for seed, summ, fixed, truth, preset in done:
-        own = {"offset": summ["estimates"].get("longitudinal"), "fixed": fixed["estimates"].get("longitudinal")}
+    for seed, summ, fixed, stated, truth, preset in done:
+        own = {"offset": summ["estimates"].get("longitudinal"), "fixed": fixed["estimates"].get("longitudinal"),
+               "stated": stated["estimates"].get("longitudinal")}
         for name, (lon, combine) in VARIANTS.items():
             m = refuse(summ, own[lon], combine)
             err = _errors(m, truth)
@@ -251,13 +309,15 @@ def main() -> None:
               f"{'yes, by %.2f points' % worse[-1] if bad else 'no'} |")
     print("\nEvery estimator's own 95 % interval against the truth (sprung estimators against the true sprung "
           "mass):\n")
-    print("| estimator | trips with a number | mean error % | rms error % | mean 95 % half-width % | coverage |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("(rms z: the rms of error / std, 1 for an honest std; a finer measure than 30 trips' coverage)\n")
+    print("| estimator | trips with a number | mean error % | rms error % | mean 95 % half-width % | rms z | coverage |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for name, recs in per_estimator(done).items():
         e, sd = np.array(recs).T
         print(f"| {name} | {len(recs)} | {e.mean():+.2f} | {np.sqrt(np.mean(e ** 2)):.2f} | {np.mean(1.96 * sd):.2f} | "
-              f"{100 * np.mean(np.abs(e) <= 1.96 * sd):.0f} % |")
+              f"{np.sqrt(np.mean((e / sd) ** 2)):.2f} | {100 * np.mean(np.abs(e) <= 1.96 * sd):.0f} % |")
     print_floors(done, half)
+    print_sprung_rel_sd(done, half)
     both = [(seed, err) for seed, _, _, err in per_trip if "suspension" in err and "longitudinal" in err]
     print("\nOn the trips where both inputs gave a number (the fused value is the suspension's alone on the others):\n")
     print("| trips | n | suspension rms % | longitudinal rms % | " + " | ".join(f"fused rms %, {n}" for n in VARIANTS) + " |")
