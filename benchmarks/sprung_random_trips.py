@@ -10,8 +10,10 @@ and bias are drawn too.  Then the whole way a real log goes: the full car, the C
 ``vehest ingest``.
 
 What the estimator is told (``spec``): the datasheet, i.e. the drawn spring rates with a
-tolerance error (sd 3 %), the rated loads and the exponent; the geometry; the preset's prior.
-It is never told the dampers, tyres, unsprung masses or the cubic stiffening.
+tolerance error (sd 3 %) and that tolerance (``spring_rate_sd: 0.03``; before 2026-12-18 the
+config kept the 5 % default, which made every interval wider than this world's errors), the
+rated loads and the exponent; the geometry; the preset's prior.  It is never told the dampers,
+tyres, unsprung masses or the cubic stiffening.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ CACHE = REPO / "benchmarks" / ".cache" / "sprung_random"
 N_TRIPS = 36
 N_TUNE = 12  # seeds 0..11 measure the interval floors; 12.. are scored (held out)
 TERRAINS = ("rough_asphalt", "dirt_road", "gravel", "brick", "grass")
+RATE_TOLERANCE = 0.03  # the datasheet rates' 1-sigma error, drawn and stated
 
 
 def draw(seed: int) -> dict:
@@ -58,9 +61,10 @@ def draw(seed: int) -> dict:
                 "physics_hz": 1000, "seed": 5000 + seed,
                 "sensors": {"accel_noise": float(rng.uniform(0.02, 0.08)), "accel_bias": float(rng.uniform(0.05, 0.15)),
                             "can_delay_ms": [20, 10]}}
-    tol = rng.normal(0.0, 0.03, 2)
+    tol = rng.normal(0.0, RATE_TOLERANCE, 2)
     spec = {"preset": name, "spring_front_npm": kf * (1 + tol[0]), "spring_rear_npm": kr * (1 + tol[1]),
-            "spring_rated_load_front_n": wf0, "spring_rated_load_rear_n": wr0, "spring_load_exponent": exponent}
+            "spring_rated_load_front_n": wf0, "spring_rated_load_rear_n": wr0, "spring_load_exponent": exponent,
+            "spring_rate_sd": RATE_TOLERANCE}
     # the dampers' datasheet (drawn after everything above, which stays as it was): each axle's
     # low-speed slope, the mean of compression and rebound, with a 5 % tolerance error
     c_tol = rng.normal(0.0, 0.05, 2)
