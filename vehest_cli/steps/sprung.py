@@ -172,15 +172,16 @@ def scaled_fixed_point(vehicle, geo: RideGeometry, m_kg: float) -> float:
 # The relative error each estimator's own interval does not explain, ``sqrt(mean(e^2 / a^2 -
 # (s_fit / m)^2 - s_rate^2))`` with the fit's std ``s_fit``, the rate tolerance and the load
 # amplification ``a``, the larger of two tuning sets' (randomised vehicles, loads and springs, the
-# springs' law in the config): the 12 tuning trips of benchmarks/bench_sprung_random.py (2-minute
-# single-terrain runs) and the first 15 of benchmarks/bench_fusion_random.py (8-minute mixed
-# routes with grades, stops and turns).  Measured with PC-ML's zoom (2026-12-18): pc_ml 3.9 / 1.8 %,
-# pc_ml_pitch 0 / 0 (the zoom's answers are explained by their own intervals; 4.9 % before it),
-# rls 10.9 / 12.9 %, rtls 6.8 % (the sprung benchmark only), ekf 0 / 6.9 %.  Each is scored on the
-# other trips of its benchmark (docs/benchmarks.md).  2nd-order exact ML shares PC-ML's model, the
-# UKF the EKF's.
-MODEL_FLOOR = {"pc_ml": 0.039, "exact_ml": 0.039, "pc_ml_pitch": 0.0, "exact_ml_pitch": 0.0, "rls": 0.129,
-               "rtls": 0.068, "ekf": 0.069, "ukf": 0.069}
+# springs' law and the rates' 3 % tolerance in the config): the 12 tuning trips of
+# benchmarks/bench_sprung_random.py (2-minute single-terrain runs) and the first 15 of
+# benchmarks/bench_fusion_random.py (8-minute mixed routes with grades, stops and turns).
+# Measured 2026-12-18 (eleventh session: the simulator's dampers corrected, the tolerance stated;
+# before, the 5 % default tolerance had stood in for part of each floor): pc_ml 5.5 / 4.1 %,
+# pc_ml_pitch 0 / 3.4 %, exact_ml_pitch 0 % (the sprung benchmark only), rls 10.8 / 12.8 %,
+# rtls 8.4 % (the sprung benchmark only), ekf 3.0 / 7.3 %.  Each is scored on the other trips of
+# its benchmark (docs/benchmarks.md).  2nd-order exact ML shares PC-ML's model, the UKF the EKF's.
+MODEL_FLOOR = {"pc_ml": 0.055, "exact_ml": 0.055, "pc_ml_pitch": 0.034, "exact_ml_pitch": 0.0, "rls": 0.128,
+               "rtls": 0.084, "ekf": 0.073, "ukf": 0.073}
 
 
 RATE_TOLERANCE = 0.002  # the iteration stops when the wheel rates move less than this (relative)
