@@ -144,7 +144,7 @@ def refuse(summ: dict, longitudinal: dict | None, combine: str, sprung_model_rel
     return fuse(est, unsprung, FusionSettings(unsprung_sd_kg=10.0, z=2.58, combine=combine, **extra))
 
 
-SPRUNG_REL_SD = (0.0, 0.02, 0.03, 0.04, 0.05, 0.06)  # candidates for fusion.sprung_model_rel_sd
+SPRUNG_REL_SD = (0.0, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.10)  # candidates for fusion.sprung_model_rel_sd
 
 
 def print_sprung_rel_sd(done, half: int) -> None:

@@ -48,7 +48,7 @@ def test_fusion_weights_by_inverse_variance_when_asked_and_the_methods_agree():
 def test_fusion_flags_a_disagreement_and_keeps_the_better_supported_method():
     """Suspension 1164 +- 11 (its 5 kg and the unsprung 10 kg; no extra relative sd) against the
     powertrain's 1600 +- 30: not averaged; the smaller std's value alone, flagged.  With the
-    default 4 % the suspension's std is sqrt(5^2 + 40^2 + 10^2) = 41.5 kg: the powertrain's."""
+    default 5 % the suspension's std is sqrt(5^2 + 50^2 + 10^2) = 51.2 kg: the powertrain's."""
     fs0 = FusionSettings(sprung_model_rel_sd=0.0)
     m = fuse({"pc_ml_pitch": _est(1000.0, 5.0), "longitudinal": _est(1600.0, 30.0, "total_mass")}, 164.0, fs0)
     assert "methods_disagree" in m["flags"]
@@ -59,7 +59,7 @@ def test_fusion_flags_a_disagreement_and_keeps_the_better_supported_method():
     assert m["total_kg"] == 1600.0 and "methods_disagree" in m["flags"]
     m = fuse({"pc_ml_pitch": _est(1000.0, 5.0), "longitudinal": _est(1600.0, 30.0, "total_mass")}, 164.0)
     susp = next(x for x in m["methods"] if x["method"] == "suspension")
-    assert susp["std_kg"] == pytest.approx(np.sqrt(5.0 ** 2 + 40.0 ** 2 + 10.0 ** 2)) and m["total_kg"] == 1600.0
+    assert susp["std_kg"] == pytest.approx(np.sqrt(5.0 ** 2 + 50.0 ** 2 + 10.0 ** 2)) and m["total_kg"] == 1600.0
 
 
 def test_a_sprung_estimate_away_from_the_others_is_flagged_and_passed_over():
@@ -80,8 +80,8 @@ def test_fusion_adds_the_model_floor_to_a_sprung_estimate_and_passes_a_lone_meth
     m = fuse({"pc_ml": _est(1300.0, 5.0)}, 164.0, FusionSettings(sprung_model_rel_sd=0.03))
     assert m["total_kg"] == 1464.0
     assert m["std_kg"] == pytest.approx(np.sqrt(5 ** 2 + (0.03 * 1300) ** 2 + 10 ** 2))
-    m = fuse({"pc_ml": _est(1300.0, 5.0)}, 164.0)  # by default 4 % and the unsprung mass's 10 kg are added
-    assert m["std_kg"] == pytest.approx(np.sqrt(5 ** 2 + (0.04 * 1300) ** 2 + 10 ** 2))
+    m = fuse({"pc_ml": _est(1300.0, 5.0)}, 164.0)  # by default 5 % and the unsprung mass's 10 kg are added
+    assert m["std_kg"] == pytest.approx(np.sqrt(5 ** 2 + (0.05 * 1300) ** 2 + 10 ** 2))
     m = fuse({"pc_ml": _est(1300.0, 5.0)}, 164.0, FusionSettings(sprung_model_rel_sd=0.0))
     assert m["std_kg"] == pytest.approx(np.sqrt(5 ** 2 + 10 ** 2))
     assert fuse({}, 164.0)["flags"] == ["no_estimate"]

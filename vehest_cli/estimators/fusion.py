@@ -11,7 +11,7 @@ rank (``steps/``: 4th-order PC-ML, then 2nd-order PC-ML, exact ML, EKF, UKF, RTL
 Each method's variance is its own estimate's (a sprung estimate's already holds the spring
 rate's uncertainty and the estimator's model floor measured on randomised vehicles,
 ``steps/sprung.py``), plus the unsprung mass's configured uncertainty (``unsprung_sd_kg``,
-default 10 kg) and an extra relative sd ``sprung_model_rel_sd`` (default 4 %, below).  The two are tested for consistency,
+default 10 kg) and an extra relative sd ``sprung_model_rel_sd`` (default 5 %, below).  The two are tested for consistency,
 ``|m_1 - m_2| <= z sqrt(s_1^2 + s_2^2)`` with ``z`` = 2.58 (99 %); beyond it
 ``methods_disagree`` is flagged with both candidates.  Then, by ``combine``:
 
@@ -27,7 +27,16 @@ default 10 kg) and an extra relative sd ``sprung_model_rel_sd`` (default 4 %, be
   selection is 3.16 % rms over the 27 trips and 3.20 % on the held-out half, against the
   better input's 3.78 % and 3.27 % (the average: 3.21 % and 3.00 %).
 
-  **Why ``sprung_model_rel_sd`` is 4 %** (2026-12-18): once PC-ML pitch's own interval was
+  **Why ``sprung_model_rel_sd`` is 5 %** (2026-12-18, eleventh session; it was 4 %, below): the
+  benchmark's datasheet now states its rates' 3 % tolerance (the 5 % default had stood in for part
+  of the suspension's sd) and the model floors were measured again on the corrected simulator
+  (pc_ml_pitch 3.4 %).  Chosen again on the first half from 0-10 % by the benchmark's own table
+  (``bench_fusion_random.py``: fused 3.86, 3.86, 3.73, 3.78, **2.89**, 3.08, 3.08, 3.08 % for 0, 2,
+  3, 4, **5**, 6, 8, 10 % against the powertrain's 4.20 %), scored on the second: 3.16 % against
+  the better input's 3.27 %.  The choice is coarse: ``select`` switches whole trips, so the rms
+  jumps between neighbouring values.
+
+  How 4 % was chosen (2026-12-18, tenth session): once PC-ML pitch's own interval was
   calibrated (its model floor 4.9 % -> 0: 96-97 % coverage of the sprung mass on both
   randomised benchmarks), ``select`` preferred it on trips where its std was the smaller, yet
   the ride models read low on nearly every randomised vehicle (mean -3.9 % as a total mass;
@@ -65,7 +74,7 @@ LONG_ORDER = ("longitudinal_hybrid", "longitudinal")
 
 @dataclass(frozen=True)
 class FusionSettings:
-    sprung_model_rel_sd: float = 0.04  # the suspension input's shared bias as a total mass (module docstring)
+    sprung_model_rel_sd: float = 0.05  # the suspension input's shared bias as a total mass (module docstring)
     unsprung_sd_kg: float = 10.0
     z: float = 2.58
     combine: str = "select"  # or "inverse_variance" (the module's docstring)

@@ -2,7 +2,7 @@
 test (``estimators/fusion.py``).  The pipeline appends it last when the config does not place
 it; placed explicitly, it fuses what ran before it.
 
-    - fusion: {unsprung_sd_kg: 10, z: 2.58, sprung_model_rel_sd: 0.04, combine: select}
+    - fusion: {unsprung_sd_kg: 10, z: 2.58, sprung_model_rel_sd: 0.05, combine: select}
 """
 
 from __future__ import annotations
