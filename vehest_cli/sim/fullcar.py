@@ -36,7 +36,7 @@ delays every damping force by ``dt/2``, which acts on the body like a mass of ``
 recorded body acceleration then answered the recorded wheel accelerations as a car 1.2-1.5 %
 lighter would (a linear car at 500 Hz-1 kHz, exact ML of the 4th-order model read -1.5 / -1.2 %
 against +0.2 % on the model's own response to the same wheel accelerations;
-``tests/test_fullcar.py``).  Outputs are the accelerations an accelerometer would see (gravity
+``tests/test_simulator.py``).  Outputs are the accelerations an accelerometer would see (gravity
 included: +g at rest) at ``t_k``, rates, deflections and tyre forces.
 """
 
