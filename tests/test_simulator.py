@@ -45,14 +45,17 @@ def test_static_equilibrium_deflections():
     assert np.isclose(res.tyre_force[-1].sum(), v.total_mass_kg * G, rtol=2e-3)
 
 
-def _linear_modes(v):
-    """Undamped modes of the linearised 7-DOF car, built here from the parameters."""
+def _linear_matrices(v):
+    """``(M, K, C)`` of the linearised 7-DOF car, built here from the parameters: generalized
+    coordinates ``q = [z, theta, phi, zu1..4]``, springs, anti-roll bars and tyres in ``K``,
+    the dampers' compression slopes and the tyres' damping in ``C``."""
     a, b, t = v.cg_to_front_m, v.cg_to_rear_m, v.track_m
     x = np.array([a, a, -b, -b])
     y = np.array([t / 2, -t / 2, t / 2, -t / 2])
     k = np.array([v.spring_front_npm] * 2 + [v.spring_rear_npm] * 2)
+    c = np.array([v.damper_front_comp] * 2 + [v.damper_rear_comp] * 2)
     mu = np.array([v.unsprung_front_kg] * 2 + [v.unsprung_rear_kg] * 2)
-    # generalized coordinates q = [z, theta, phi, zu1..4]; corner extension s = T q
+    # corner extension s = T q
     T = np.zeros((4, 7))
     T[:, 0], T[:, 1], T[:, 2] = 1, x, y
     T[:, 3:] = -np.eye(4)
@@ -64,8 +67,16 @@ def _linear_modes(v):
         arb += ka * np.outer(d, d)
     K += T.T @ arb @ T
     K[3:, 3:] += np.eye(4) * v.tyre_stiffness_npm
+    C = T.T @ np.diag(c) @ T
+    C[3:, 3:] += np.eye(4) * v.tyre_damping_nspm
     M = np.diag([v.sprung_mass_kg, v.sprung_mass_kg * v.pitch_gyration_m ** 2,
                  v.sprung_mass_kg * v.roll_gyration_m ** 2, *mu])
+    return M, K, C
+
+
+def _linear_modes(v):
+    """Undamped modes of the linearised 7-DOF car, built here from the parameters."""
+    M, K, _ = _linear_matrices(v)
     w2, modes = linalg.eigh(K, M)
     return np.sqrt(w2) / (2 * np.pi), modes
 
@@ -96,21 +107,11 @@ def test_heave_and_wheel_hop_frequencies_match_the_linearised_model():
 
 
 def _linear_7dof_state_space(v):
-    """The linear 7-DOF car (symmetric linear dampers, no anti-roll bar) in continuous time, built
-    here from the parameters: state ``[q, q']`` with ``q = [z, theta, phi, zu1..4]``, inputs the
-    four road heights and their rates, outputs the body's heave acceleration and the four
-    wheels' accelerations (gravity removed)."""
-    a, b, t = v.cg_to_front_m, v.cg_to_rear_m, v.track_m
-    T = np.zeros((4, 7))
-    T[:, 0], T[:, 1], T[:, 2], T[:, 3:] = 1, [a, a, -b, -b], [t / 2, -t / 2, t / 2, -t / 2], -np.eye(4)
-    k = np.array([v.spring_front_npm] * 2 + [v.spring_rear_npm] * 2)
-    c = np.array([v.damper_front_comp] * 2 + [v.damper_rear_comp] * 2)
-    K, C = T.T @ np.diag(k) @ T, T.T @ np.diag(c) @ T
-    K[3:, 3:] += np.eye(4) * v.tyre_stiffness_npm
-    C[3:, 3:] += np.eye(4) * v.tyre_damping_nspm
-    Mi = np.linalg.inv(np.diag([v.sprung_mass_kg, v.sprung_mass_kg * v.pitch_gyration_m ** 2,
-                                v.sprung_mass_kg * v.roll_gyration_m ** 2, v.unsprung_front_kg, v.unsprung_front_kg,
-                                v.unsprung_rear_kg, v.unsprung_rear_kg]))
+    """The linear 7-DOF car (``_linear_matrices``; symmetric linear dampers) in continuous time:
+    state ``[q, q']``, inputs the four road heights and their rates, outputs the body's heave
+    acceleration and the four wheels' accelerations (gravity removed)."""
+    M, K, C = _linear_matrices(v)
+    Mi = np.linalg.inv(M)
     road = np.zeros((7, 8))
     road[3:, :4], road[3:, 4:] = np.eye(4) * v.tyre_stiffness_npm, np.eye(4) * v.tyre_damping_nspm
     A = np.block([[np.zeros((7, 7)), np.eye(7)], [-Mi @ K, -Mi @ C]])
