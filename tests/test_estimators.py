@@ -507,7 +507,7 @@ def test_pc_ml_jackknife_std_matches_the_spread_of_repeated_trials():
 
 
 def test_the_zoom_keeps_a_narrowed_answer_only_when_it_fits_better(monkeypatch):
-    """``zoom``: the order search again on ``m +- 20 %`` (inside the configured prior), re-centred
+    """``zoom``: the order search again on ``m +- 20 %`` (inside the configured mass range), re-centred
     on each better answer, kept only where the exact cost is lower; never a worse fit."""
     from vehest_cli.estimators.base import EstimateResult
     from vehest_cli.steps import pc_ml as step
@@ -568,6 +568,36 @@ def test_the_zoom_removes_the_truncation_error_of_a_wide_prior():
         assert abs(plain.value - m_true) > 0.01 * m_true  # the case the zoom is for
         assert zoomed.value == pytest.approx(m_true, rel=0.003)
         assert zoomed.details["pc_zoom"]["zoomed"]
+
+
+def test_a_damping_beyond_the_prior_is_followed_not_clipped():
+    """The light-truck preset's prior once stopped at 23,000 N s/m, below its own 25,500: data
+    from the 4-state model itself at a damping past the prior's top.  Exact ML's fine grid
+    follows its minimum past the edge and PC-ML's zoom may widen the damping beyond the prior
+    (the mass stays inside it), so both weigh the truth within 0.5 %; with the damping held
+    to the prior, the mass came out low or not at all."""
+    from vehest_cli.steps.pc_ml import PcMlOptions, PcMlStep
+    from vehest_cli.steps.sprung import SprungInputs
+
+    geo = RideGeometry(75_000.0, 110_000.0, 1.6, 3.45, pitch_gyration_m=1.5)
+    prior = Prior(2600.0, 1300.0, 12000.0, 10000.0)  # damping 2,000-22,000 N s/m
+    rng = np.random.default_rng(5)
+    n = 9000
+    sos = signal.butter(2, [0.5, 12], "band", fs=FS, output="sos")
+    zu = signal.sosfilt(sos, rng.standard_normal(n)) * 2
+    thu = signal.sosfilt(sos, rng.standard_normal(n)) * 0.4
+    m_true, c_true = 2300.0, 27000.0
+    A, B, C, D = fourth_order(geo, m_true, c_true)
+    _, y, _ = signal.dlsim(signal.cont2discrete((A, B, C, D), 1 / FS, method="foh"), np.column_stack([zu, thu]))
+    y = y[:, 0] + rng.normal(0, 0.01, n)
+    t = np.arange(n) / FS
+    exact = ExactMlEstimator(geo, prior, order=4).run(t, np.column_stack([zu, thu]), y, FS)
+    assert exact.value == pytest.approx(m_true, rel=0.005)
+    assert exact.final_extras["damping_nspm"] > 22_000.0
+    assert any("outside the prior" in note for note in exact.notes)
+    x = SprungInputs(t, zu, thu, y, FS, None, geo, prior, None)
+    zoomed = PcMlStep().estimate(x, prior, PcMlOptions(order=4, p="auto"))
+    assert zoomed.value == pytest.approx(m_true, rel=0.005)
 
 
 def test_the_order_search_runs_its_candidates_for_their_last_point_and_traces_the_one_kept(sim_trip, monkeypatch):

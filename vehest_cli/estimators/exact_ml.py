@@ -7,7 +7,11 @@ and run on the measured inputs - all grid points at once, one time step at a tim
 estimator stays recursive - and the squared output error is accumulated:
 ``J_k(m, C) = sum_{t<=k} (y_t - yhat_t(m, C))^2``.  The estimate at each report time is the
 grid argmin refined by a quadratic fit through its neighbours; a second pass on a finer grid
-around the first pass's answer gives the final value.  Standard deviation from the fitted
+around the first pass's answer gives the final value.  Where the fine grid's minimum lies on
+its edge it is moved there and run again (at most ``FINE_SHIFTS`` times), so a minimum beyond
+the prior's range is followed, not clipped: the damping is a nuisance the prior only guesses
+(the light-truck preset's prior stopped at 23,000 N s/m below its own 25,500, and exact ML gave
+no estimate on 4 of 13 randomised light trucks), and an answer outside the prior says so.  Standard deviation from the fitted
 curvature, ``var(m) = 2 sigma^2 / d2J/dm2`` with ``sigma^2 = J_min / (k - 2)``, or, when larger
 (coloured residuals make the curvature's several times too small), a delete-a-block jackknife
 over ``JACKKNIFE_BLOCKS`` contiguous blocks of the trip on the fine grid's costs.
@@ -22,6 +26,9 @@ import numpy as np
 from ..models.base_excitation import MODELS, RideGeometry
 from ..models.discretize import foh
 from .base import JACKKNIFE_BLOCKS, EstimateResult, Prior, TraceRecorder, jackknife_std, sprung_result
+
+
+FINE_SHIFTS = 4  # at most this many moves of the fine grid after a minimum on its edge
 
 
 def _discretize_many(mats, dt: float):
@@ -129,17 +136,30 @@ class ExactMlEstimator:
             tr_c.append(c)
             tr_sd.append(sd)
         notes = [f"grid {self.n_mass} x {self.n_damping}, model order {self.order}"]
-        if tr_m:  # second pass: a finer grid around the answer
+        if tr_m:  # second pass: a finer grid around the answer, moved on while its best lies on an edge
             dm, dc = masses[1] - masses[0], damps[1] - damps[0]
-            fm = np.linspace(tr_m[-1] - 2 * dm, tr_m[-1] + 2 * dm, 21)
-            fc = np.linspace(max(tr_c[-1] - 2 * dc, 1.0), tr_c[-1] + 2 * dc, 11)
-            parts: list = []
-            J, n_used, _, _, _ = self._costs(fm, fc, t, u, y, fs_hz, report=False, exclude=exclude,
-                                             blocks=JACKKNIFE_BLOCKS, block_costs=parts)
+            cm, cc = tr_m[-1], tr_c[-1]
+            for shift in range(FINE_SHIFTS + 1):
+                fm = np.linspace(cm - 2 * dm, cm + 2 * dm, 21)
+                fm = fm[fm > 0]
+                fc = np.linspace(max(cc - 2 * dc, 1.0), cc + 2 * dc, 11)
+                parts: list = []
+                J, n_used, _, _, _ = self._costs(fm, fc, t, u, y, fs_hz, report=False, exclude=exclude,
+                                                 blocks=JACKKNIFE_BLOCKS, block_costs=parts)
+                i, j = np.unravel_index(int(np.argmin(J)), (fm.size, fc.size))
+                on_edge = (i == fm.size - 1 or (i == 0 and fm[0] > dm) or j == fc.size - 1
+                           or (j == 0 and fc[0] > 1.0))
+                if not on_edge or shift == FINE_SHIFTS:
+                    break
+                cm, cc = float(fm[i]), float(fc[j])
             m, c, sd = _refine(J.reshape(fm.size, fc.size), fm, fc, n_used)
             leave = [_refine((J - Jb).reshape(fm.size, fc.size), fm, fc, n_used)[0] for Jb in parts]
             jk = jackknife_std(np.asarray(leave))
-            notes.append("refined on a 21 x 11 grid")
+            notes.append("refined on a 21 x 11 grid" + (f", moved {shift} time(s) after its minimum" if shift else ""))
+            if not masses[0] <= m <= masses[-1] or c > damps[-1]:
+                notes.append(f"the likelihood's best ({m:.0f} kg, {c:.0f} N s/m) lies outside the prior "
+                             f"({masses[0]:.0f}-{masses[-1]:.0f} kg, {damps[0]:.0f}-{damps[-1]:.0f} N s/m): "
+                             "widen vehicle.prior")
             if np.isfinite(jk) and np.isfinite(sd) and jk > sd:  # no curvature: the minimum is at the grid's edge
                 notes.append(f"std by a {JACKKNIFE_BLOCKS}-block jackknife: {jk:.1f} kg (the curvature says {sd:.1f})")
                 sd = jk

@@ -101,8 +101,10 @@ def zoom(x, prior, st, run_on, res):
     truncation order of 9 can still be far from the exact likelihood's answer: on the
     randomised light trucks of ``bench_sprung_random.py``'s tuning trips the 4th-order PC-ML read
     -7.5 to -12.7 % where exact ML read -0.5 to -4.6 %, its order search still moving at p=9.
-    The narrowed prior is ``m +- ZOOM_MASS m`` and ``C +- ZOOM_DAMPING C``, inside the
-    configured one; the order search runs on it as on the first (:func:`auto_order`), is
+    The narrowed prior is ``m +- ZOOM_MASS m``, inside the configured mass range, and
+    ``C +- ZOOM_DAMPING C``, which may reach past the configured damping range: the damping is a
+    nuisance the prior only guesses (the light-truck preset's stopped at 23,000 N s/m, below its
+    own 25,500, and a clipped damping pulled the mass low); the order search runs on it as on the first (:func:`auto_order`), is
     re-centred on its answer while that fits better and moved more than ``p_tolerance`` (at
     most ``ZOOM_ROUNDS`` times), and an answer is kept only when the exact model's cost there is
     lower than at the best before: the zoom cannot report an answer that fits the data worse."""
@@ -141,12 +143,12 @@ def zoom(x, prior, st, run_on, res):
 
 
 def _narrowed(prior, m: float, c: float):
-    """``m +- ZOOM_MASS m``, ``c +- ZOOM_DAMPING c`` intersected with ``prior``; ``None`` when
-    the intersection is empty or no narrower."""
+    """``m +- ZOOM_MASS m`` intersected with the prior's mass range and ``c +- ZOOM_DAMPING c``
+    (not clipped to the prior's damping range, :func:`zoom`); ``None`` when the mass range is
+    empty or no narrower."""
     lo_m = max(prior.mass_mean - prior.mass_spread, m * (1 - ZOOM_MASS))
     hi_m = min(prior.mass_mean + prior.mass_spread, m * (1 + ZOOM_MASS))
-    lo_c = max(prior.damping_mean - prior.damping_spread, c * (1 - ZOOM_DAMPING))
-    hi_c = min(prior.damping_mean + prior.damping_spread, c * (1 + ZOOM_DAMPING))
+    lo_c, hi_c = c * (1 - ZOOM_DAMPING), c * (1 + ZOOM_DAMPING)
     if hi_m <= lo_m or hi_c <= lo_c or lo_m <= 0 or lo_c <= 0 or hi_m - lo_m >= 2 * prior.mass_spread * 0.999:
         return None
     return Prior((lo_m + hi_m) / 2, (hi_m - lo_m) / 2, (lo_c + hi_c) / 2, (hi_c - lo_c) / 2)
