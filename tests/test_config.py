@@ -65,3 +65,24 @@ def test_a_misnamed_channel_is_pointed_at_the_channel_meant():
     assert suggestions("yaw")[0] == "yaw_rate"
     with pytest.raises(KeyError, match="did you mean speed"):
         canonical("vehicle_speed")
+
+
+@pytest.mark.parametrize("name", ["altima", "bmw325", "light_truck"])
+def test_each_presets_prior_holds_its_own_vehicle_with_room_to_spare(name):
+    """A preset's sprung prior must hold the vehicle it names (the simulator's preset of the
+    same name): its sprung mass up to 1.3x, and its four dampers' total +-20 % (the light
+    truck's prior once stopped at 23,000 N s/m below its own 25,500, and the pitch models read
+    it 3-10 % low with the damping held to the prior)."""
+    import numpy as np
+
+    from vehest_cli.sim.vehicle import preset
+    from vehest_cli.vehicles import VehicleConfig
+
+    v = preset(name)
+    prior = VehicleConfig(preset=name).prior
+    damping = 2 * np.mean([v.damper_front_comp, v.damper_front_reb]) + 2 * np.mean([v.damper_rear_comp,
+                                                                                   v.damper_rear_reb])
+    lo_m, hi_m = prior.mass_mean_kg - prior.mass_spread_kg, prior.mass_mean_kg + prior.mass_spread_kg
+    lo_c, hi_c = prior.damping_mean_nspm - prior.damping_spread_nspm, prior.damping_mean_nspm + prior.damping_spread_nspm
+    assert lo_m < 0.85 * v.sprung_mass_kg and 1.3 * v.sprung_mass_kg < hi_m
+    assert lo_c < 0.8 * damping and 1.2 * damping < hi_c

@@ -49,8 +49,8 @@ VEHICLE_PRESETS = {
                                "damper_nspm": 1_800.0, "tyre_npm": 200_000.0, "tyre_damping_nspm": 50.0}},
     "light_truck": {"spring_front_npm": 75_000.0, "spring_rear_npm": 110_000.0, "wheelbase_m": 3.45,
                     "cg_to_front_m": 1.6, "pitch_gyration_m": 1.5, "unsprung_mass_kg": 330.0,
-                    "prior": {"mass_mean_kg": 2600.0, "mass_spread_kg": 1300.0, "damping_mean_nspm": 12000.0,
-                              "damping_spread_nspm": 11000.0},
+                    "prior": {"mass_mean_kg": 2600.0, "mass_spread_kg": 1300.0, "damping_mean_nspm": 26000.0,
+                              "damping_spread_nspm": 18000.0},  # its four dampers 25,500 N s/m
                     **_SEDAN_POWERTRAIN, "wheel_radius_m": 0.36, "gear_ratios": [4.7, 2.6, 1.6, 1.15, 0.9, 0.75],
                     "final_drive": 3.9, "cda_m2": 1.9, "rolling_resistance": 0.012, "nominal_total_mass_kg": 2630.0,
                     "cg_height_m": 0.80,  # a loaded pickup's, typical
