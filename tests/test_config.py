@@ -86,3 +86,24 @@ def test_each_presets_prior_holds_its_own_vehicle_with_room_to_spare(name):
     lo_c, hi_c = prior.damping_mean_nspm - prior.damping_spread_nspm, prior.damping_mean_nspm + prior.damping_spread_nspm
     assert lo_m < 0.85 * v.sprung_mass_kg and 1.3 * v.sprung_mass_kg < hi_m
     assert lo_c < 0.8 * damping and 1.2 * damping < hi_c
+
+
+def test_a_vehicle_without_a_prior_gets_one_from_its_own_mass_and_springs():
+    """No ``prior:`` and no preset: the sprung mass prior is the nominal sprung mass +-50 %, and
+    the damping prior the damping of heave damping ratios 0.1-0.8 on the configured springs over
+    that mass range (``C = 2 zeta sqrt(K m)``), so a light truck's 25,500 N s/m lies inside; the
+    small car's default (500-11,500 N s/m) only when the config says nothing of the springs."""
+    from vehest_cli.models.base_excitation import DEFAULT_PRIOR
+    from vehest_cli.vehicles import VehicleConfig
+
+    truck = VehicleConfig(spring_front_npm=75_000.0, spring_rear_npm=110_000.0, wheelbase_m=3.45, cg_to_front_m=1.6,
+                          nominal_total_mass_kg=2630.0, unsprung_mass_kg=330.0).ride_prior()
+    assert (truck.mass_mean, truck.mass_spread) == pytest.approx((2300.0, 1150.0))
+    K = 2 * (75_000.0 + 110_000.0)
+    lo, hi = truck.damping_mean - truck.damping_spread, truck.damping_mean + truck.damping_spread
+    assert lo == pytest.approx(2 * 0.1 * (K * 1150.0) ** 0.5) and hi == pytest.approx(2 * 0.8 * (K * 3450.0) ** 0.5)
+    assert lo < 25_500.0 < hi
+    told = VehicleConfig(preset="light_truck", prior={"mass_mean_kg": 2000.0, "mass_spread_kg": 500.0,
+                                                      "damping_mean_nspm": 9000.0, "damping_spread_nspm": 1000.0})
+    assert told.ride_prior().damping_mean == 9000.0  # a prior given is the prior used
+    assert VehicleConfig().ride_prior() == DEFAULT_PRIOR

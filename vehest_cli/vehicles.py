@@ -21,7 +21,7 @@ from typing import Any
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
 from .errors import ConfigError
-from .models.base_excitation import DEFAULT_PRIOR, Prior, RideGeometry
+from .models.base_excitation import DEFAULT_PRIOR, Prior, RideGeometry, prior_for
 from .models.springs import SpringLaw, load_elasticity, wheel_rates
 
 _SEDAN_POWERTRAIN = {"wheel_radius_m": 0.315, "gear_ratios": [3.58, 2.02, 1.35, 1.03, 0.81, 0.67],
@@ -293,8 +293,18 @@ class VehicleConfig(_Strict):
         return pitch
 
     def ride_prior(self) -> Prior:
-        """The vehicle's prior, else the estimators' default (``models/base_excitation.py``)."""
-        return self.prior.prior() if self.prior is not None else DEFAULT_PRIOR
+        """The vehicle's prior (its own or its preset's), else one from what the config says:
+        the nominal sprung mass (``nominal_total_mass_kg`` less ``unsprung_mass_kg``) and the
+        springs (``models/base_excitation.py`` ``prior_for``)."""
+        if self.prior is not None:
+            return self.prior.prior()
+        sprung = None
+        if self.nominal_total_mass_kg and self.nominal_total_mass_kg > (self.unsprung_mass_kg or 0.0):
+            sprung = self.nominal_total_mass_kg - (self.unsprung_mass_kg or 0.0)
+        heave = None
+        if None not in (self.spring_front_npm, self.spring_rear_npm, self.wheelbase_m, self.cg_to_front_m):
+            heave = self.ride_geometry(sprung or DEFAULT_PRIOR.mass_mean).K
+        return prior_for(sprung, heave)
 
     def params(self) -> dict:
         """The values set (preset and overrides) as a plain dict, for the powertrain and

@@ -62,6 +62,23 @@ class Prior:
 
 
 DEFAULT_PRIOR = Prior()
+HEAVE_DAMPING_RATIOS = (0.1, 0.8)  # zeta = C / (2 sqrt(K m)): road vehicles' heave, 0.2-0.5 typical
+
+
+def prior_for(sprung_kg: float | None = None, heave_rate_npm: float | None = None) -> Prior:
+    """The prior of a vehicle whose config gives none: the nominal sprung mass +-50 % (else the
+    default's mass range), and the damping that heave damping ratios ``HEAVE_DAMPING_RATIOS`` give
+    on those springs over that mass range, ``C = 2 zeta sqrt(K m)`` with the total wheel rate
+    ``K`` (else the default's damping range).  The default (1400 +- 700 kg, 500-11,500 N s/m) is a
+    small car's: a sedan's four dampers already sum to about 11,000 N s/m and a light truck's to
+    25,000, and a damping beyond the prior held the mass low (``docs/benchmarks.md``)."""
+    m0 = float(sprung_kg) if sprung_kg and sprung_kg > 0 else DEFAULT_PRIOR.mass_mean
+    spread = 0.5 * m0 if sprung_kg and sprung_kg > 0 else DEFAULT_PRIOR.mass_spread
+    if not heave_rate_npm or heave_rate_npm <= 0:
+        return Prior(m0, spread, DEFAULT_PRIOR.damping_mean, DEFAULT_PRIOR.damping_spread)
+    lo = 2 * HEAVE_DAMPING_RATIOS[0] * (heave_rate_npm * (m0 - spread)) ** 0.5
+    hi = 2 * HEAVE_DAMPING_RATIOS[1] * (heave_rate_npm * (m0 + spread)) ** 0.5
+    return Prior(m0, spread, 0.5 * (lo + hi), 0.5 * (hi - lo))
 
 
 @dataclass(frozen=True)
