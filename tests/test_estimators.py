@@ -594,7 +594,7 @@ def test_a_damping_beyond_the_prior_is_followed_not_clipped():
     exact = ExactMlEstimator(geo, prior, order=4).run(t, np.column_stack([zu, thu]), y, FS)
     assert exact.value == pytest.approx(m_true, rel=0.005)
     assert exact.final_extras["damping_nspm"] > 22_000.0
-    assert any("outside the prior" in note for note in exact.notes)
+    assert any("beyond the prior" in note for note in exact.notes)
     x = SprungInputs(t, zu, thu, y, FS, None, geo, prior, None)
     zoomed = PcMlStep().estimate(x, prior, PcMlOptions(order=4, p="auto"))
     assert zoomed.value == pytest.approx(m_true, rel=0.005)

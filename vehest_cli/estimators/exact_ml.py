@@ -8,10 +8,11 @@ estimator stays recursive - and the squared output error is accumulated:
 ``J_k(m, C) = sum_{t<=k} (y_t - yhat_t(m, C))^2``.  The estimate at each report time is the
 grid argmin refined by a quadratic fit through its neighbours; a second pass on a finer grid
 around the first pass's answer gives the final value.  Where the fine grid's minimum lies on
-its edge it is moved there and run again (at most ``FINE_SHIFTS`` times), so a minimum beyond
+its edge it is moved there and run again (at most ``FINE_SHIFTS`` times), so a damping beyond
 the prior's range is followed, not clipped: the damping is a nuisance the prior only guesses
 (the light-truck preset's prior stopped at 23,000 N s/m below its own 25,500, and exact ML gave
-no estimate on 4 of 13 randomised light trucks), and an answer outside the prior says so.  Standard deviation from the fitted
+no estimate on 4 of 13 randomised light trucks), and a note says so.  The mass stays inside the
+prior: a minimum on the prior's mass edge gives no estimate, as before.  Standard deviation from the fitted
 curvature, ``var(m) = 2 sigma^2 / d2J/dm2`` with ``sigma^2 = J_min / (k - 2)``, or, when larger
 (coloured residuals make the curvature's several times too small), a delete-a-block jackknife
 over ``JACKKNIFE_BLOCKS`` contiguous blocks of the trip on the fine grid's costs.
@@ -139,16 +140,17 @@ class ExactMlEstimator:
         if tr_m:  # second pass: a finer grid around the answer, moved on while its best lies on an edge
             dm, dc = masses[1] - masses[0], damps[1] - damps[0]
             cm, cc = tr_m[-1], tr_c[-1]
+            lo_m, hi_m, tol = masses[0], masses[-1], 1e-9 * masses[-1]
             for shift in range(FINE_SHIFTS + 1):
                 fm = np.linspace(cm - 2 * dm, cm + 2 * dm, 21)
-                fm = fm[fm > 0]
+                fm = fm[(fm >= lo_m - tol) & (fm <= hi_m + tol)]  # the mass stays inside the prior
                 fc = np.linspace(max(cc - 2 * dc, 1.0), cc + 2 * dc, 11)
                 parts: list = []
                 J, n_used, _, _, _ = self._costs(fm, fc, t, u, y, fs_hz, report=False, exclude=exclude,
                                                  blocks=JACKKNIFE_BLOCKS, block_costs=parts)
                 i, j = np.unravel_index(int(np.argmin(J)), (fm.size, fc.size))
-                on_edge = (i == fm.size - 1 or (i == 0 and fm[0] > dm) or j == fc.size - 1
-                           or (j == 0 and fc[0] > 1.0))
+                on_edge = ((i == fm.size - 1 and fm[-1] < hi_m - tol) or (i == 0 and fm[0] > lo_m + tol)
+                           or j == fc.size - 1 or (j == 0 and fc[0] > 1.0))
                 if not on_edge or shift == FINE_SHIFTS:
                     break
                 cm, cc = float(fm[i]), float(fc[j])
@@ -156,10 +158,9 @@ class ExactMlEstimator:
             leave = [_refine((J - Jb).reshape(fm.size, fc.size), fm, fc, n_used)[0] for Jb in parts]
             jk = jackknife_std(np.asarray(leave))
             notes.append("refined on a 21 x 11 grid" + (f", moved {shift} time(s) after its minimum" if shift else ""))
-            if not masses[0] <= m <= masses[-1] or c > damps[-1]:
-                notes.append(f"the likelihood's best ({m:.0f} kg, {c:.0f} N s/m) lies outside the prior "
-                             f"({masses[0]:.0f}-{masses[-1]:.0f} kg, {damps[0]:.0f}-{damps[-1]:.0f} N s/m): "
-                             "widen vehicle.prior")
+            if c > damps[-1]:
+                notes.append(f"the likelihood's best damping ({c:.0f} N s/m) lies beyond the prior's "
+                             f"{damps[0]:.0f}-{damps[-1]:.0f} N s/m: widen vehicle.prior")
             if np.isfinite(jk) and np.isfinite(sd) and jk > sd:  # no curvature: the minimum is at the grid's edge
                 notes.append(f"std by a {JACKKNIFE_BLOCKS}-block jackknife: {jk:.1f} kg (the curvature says {sd:.1f})")
                 sd = jk
