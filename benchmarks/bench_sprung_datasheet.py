@@ -106,7 +106,8 @@ def main() -> None:
     print("|---|---|---:|---:|")
     groups = [(f"preset {p}", lambda r, p=p: r["preset"] == p) for p in sorted({r["preset"] for r in rows})]
     groups += [(f"terrain {t}", lambda r, t=t: r["terrain"] == t) for t in sorted({r["terrain"] for r in rows})]
-    groups += [("rate error < 3 %", lambda r: r["rate_err"] < 0.03), ("rate error >= 3 %", lambda r: r["rate_err"] >= 0.03)]
+    groups += [("rate error < 3 %", lambda r: r["rate_err"] < 0.03),
+               ("rate error >= 3 %", lambda r: r["rate_err"] >= 0.03)]
     for key in keys:
         for gname, sel in groups:
             cells = []

@@ -127,7 +127,8 @@ def run_randomised(case: tuple[int, str]) -> dict:
         step = int(FS_PHYS / FS)
         wheels = [lowpass(ride.accel_wheel[:, i] - G, FS_PHYS, 5.0)[::step] for i in range(4)]
         y = lowpass(ride.accel_body - G, FS_PHYS, 5.0)[::step]
-        geo = RideGeometry(kf, kr, v.cg_to_front_m, v.wheelbase_m, v.pitch_gyration_m, damping_front_share=cf / (cf + cr))
+        geo = RideGeometry(kf, kr, v.cg_to_front_m, v.wheelbase_m, v.pitch_gyration_m,
+                           damping_front_share=cf / (cf + cr))
         u = np.column_stack(unsprung_inputs(geo, *wheels))
         prior = Prior(v.sprung_mass_kg, 0.5 * v.sprung_mass_kg, 2 * (cf + cr), 1.9 * (cf + cr))
         res = ExactMlEstimator(geo, prior, order=4).run(np.arange(y.size) / FS, u, y, FS)

@@ -83,7 +83,8 @@ def test_each_presets_prior_holds_its_own_vehicle_with_room_to_spare(name):
     damping = 2 * np.mean([v.damper_front_comp, v.damper_front_reb]) + 2 * np.mean([v.damper_rear_comp,
                                                                                    v.damper_rear_reb])
     lo_m, hi_m = prior.mass_mean_kg - prior.mass_spread_kg, prior.mass_mean_kg + prior.mass_spread_kg
-    lo_c, hi_c = prior.damping_mean_nspm - prior.damping_spread_nspm, prior.damping_mean_nspm + prior.damping_spread_nspm
+    lo_c = prior.damping_mean_nspm - prior.damping_spread_nspm
+    hi_c = prior.damping_mean_nspm + prior.damping_spread_nspm
     assert lo_m < 0.85 * v.sprung_mass_kg and 1.3 * v.sprung_mass_kg < hi_m
     assert lo_c < 0.8 * damping and 1.2 * damping < hi_c
 

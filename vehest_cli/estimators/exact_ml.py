@@ -12,10 +12,11 @@ its edge it is moved there and run again (at most ``FINE_SHIFTS`` times), so a d
 the prior's range is followed, not clipped: the damping is a nuisance the prior only guesses
 (the light-truck preset's prior stopped at 23,000 N s/m below its own 25,500, and exact ML gave
 no estimate on 4 of 13 randomised light trucks), and a note says so.  The mass stays inside the
-prior: a minimum on the prior's mass edge gives no estimate, as before.  Standard deviation from the fitted
-curvature, ``var(m) = 2 sigma^2 / d2J/dm2`` with ``sigma^2 = J_min / (k - 2)``, or, when larger
-(coloured residuals make the curvature's several times too small), a delete-a-block jackknife
-over ``JACKKNIFE_BLOCKS`` contiguous blocks of the trip on the fine grid's costs.
+prior: a minimum on the prior's mass edge gives no estimate, as before.  Standard deviation
+from the fitted curvature, ``var(m) = 2 sigma^2 / d2J/dm2`` with ``sigma^2 = J_min / (k - 2)``,
+or, when larger (coloured residuals make the curvature's several times too small), a
+delete-a-block jackknife over ``JACKKNIFE_BLOCKS`` contiguous blocks of the trip on the fine
+grid's costs.
 """
 
 from __future__ import annotations

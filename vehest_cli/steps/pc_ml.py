@@ -104,8 +104,8 @@ def zoom(x, prior, st, run_on, res):
     The narrowed prior is ``m +- ZOOM_MASS m``, inside the configured mass range, and
     ``C +- ZOOM_DAMPING C``, which may reach past the configured damping range: the damping is a
     nuisance the prior only guesses (the light-truck preset's stopped at 23,000 N s/m, below its
-    own 25,500, and a clipped damping pulled the mass low); the order search runs on it as on the first (:func:`auto_order`), is
-    re-centred on its answer while that fits better and moved more than ``p_tolerance`` (at
+    own 25,500, and a clipped damping pulled the mass low); the order search runs on it as on
+    the first (:func:`auto_order`), is re-centred on its answer while that fits better and moved more than ``p_tolerance`` (at
     most ``ZOOM_ROUNDS`` times), and an answer is kept only when the exact model's cost there is
     lower than at the best before: the zoom cannot report an answer that fits the data worse."""
     if res is None or res.value is None:
