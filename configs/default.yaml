@@ -35,7 +35,7 @@ pipeline:                   # in order; without this section every step the chan
   - prefilter: {cutoff_hz: 5, zeta: 0.7, rate_hz: 100, bias_tau_s: 20}
   # optional: skipped (with a warning) on trips without suspension accelerometers
   - pc_ml: {order: 2, p: auto, optional: true}   # p raised 3, 5, 7, 9 until the estimate stops moving
-  - pc_ml: {order: 4, p: auto, optional: true}   # with pitch (pc_ml_pitch): 4.2 % worst on our Altima, sd 8.5 % on randomised vehicles
+  - pc_ml: {order: 4, p: auto, optional: true}   # with pitch (pc_ml_pitch): 3.0 % worst on our Altima, sd 5.5 % on randomised vehicles (1.7 % told their true rates)
   - rls: {w_radps: 9.0, optional: true}
   - ekf: {r_m2ps4: 0.2, optional: true}
   # total mass from longitudinal dynamics (speed, accel_x, wheel or engine torque); physical

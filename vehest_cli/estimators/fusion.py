@@ -27,6 +27,11 @@ default 10 kg) and an extra relative sd ``sprung_model_rel_sd`` (default 5 %, be
   selection is 3.16 % rms over the 27 trips and 3.20 % on the held-out half, against the
   better input's 3.78 % and 3.27 % (the average: 3.21 % and 3.00 %).
 
+  Checked again (2026-12-18, twelfth session) once the damping was no longer held inside the
+  prior and the floors were re-measured (pc_ml_pitch 2.2 %): the first half's table gives 4.68,
+  3.34, 3.19, 3.19, **2.88**, 3.16, 3.09, 3.09 %, so 5 % stays; the held-out half 3.08 % against
+  the better input's 3.27 %.
+
   **Why ``sprung_model_rel_sd`` is 5 %** (2026-12-18, eleventh session; it was 4 %, below): the
   benchmark's datasheet now states its rates' 3 % tolerance (the 5 % default had stood in for part
   of the suspension's sd) and the model floors were measured again on the corrected simulator

@@ -175,13 +175,14 @@ def scaled_fixed_point(vehicle, geo: RideGeometry, m_kg: float) -> float:
 # springs' law and the rates' 3 % tolerance in the config): the 12 tuning trips of
 # benchmarks/bench_sprung_random.py (2-minute single-terrain runs) and the first 15 of
 # benchmarks/bench_fusion_random.py (8-minute mixed routes with grades, stops and turns).
-# Measured 2026-12-18 (eleventh session: the simulator's dampers corrected, the tolerance stated;
-# before, the 5 % default tolerance had stood in for part of each floor): pc_ml 5.5 / 4.1 %,
-# pc_ml_pitch 0 / 3.4 %, exact_ml_pitch 0 % (the sprung benchmark only), rls 10.8 / 12.8 %,
-# rtls 8.4 % (the sprung benchmark only), ekf 3.0 / 7.3 %.  Each is scored on the other trips of
-# its benchmark (docs/benchmarks.md).  2nd-order exact ML shares PC-ML's model, the UKF the EKF's.
-MODEL_FLOOR = {"pc_ml": 0.055, "exact_ml": 0.055, "pc_ml_pitch": 0.034, "exact_ml_pitch": 0.0, "rls": 0.128,
-               "rtls": 0.084, "ekf": 0.073, "ukf": 0.073}
+# Measured 2026-12-18 (twelfth session: the damping no longer held inside the prior, and the
+# light truck's prior holding its own dampers): pc_ml 12.3 / 5.5 % (the 2nd-order model, without
+# pitch, reads the long-wheelbase light truck 16-69 % high once its damping is free), pc_ml_pitch
+# 0 / 2.2 %, exact_ml_pitch 0 % (the sprung benchmark only), rls 10.8 / 12.8 %, rtls 8.4 % (the
+# sprung benchmark only), ekf 3.7 / 6.5 %.  Each is scored on the other trips of its benchmark
+# (docs/benchmarks.md).  2nd-order exact ML shares PC-ML's model, the UKF the EKF's.
+MODEL_FLOOR = {"pc_ml": 0.123, "exact_ml": 0.123, "pc_ml_pitch": 0.022, "exact_ml_pitch": 0.0, "rls": 0.128,
+               "rtls": 0.084, "ekf": 0.065, "ukf": 0.065}
 
 
 RATE_TOLERANCE = 0.002  # the iteration stops when the wheel rates move less than this (relative)
