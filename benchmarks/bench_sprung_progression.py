@@ -37,13 +37,28 @@ CASES = [("altima", "rough_asphalt", 50.0), ("altima", "dirt_road", 40.0), ("alt
 SECONDS, FS_PHYS, FS = 120.0, 1000.0, 100.0
 
 
-def run_case(case: tuple[str, str, float]) -> list[dict]:
+def ride_inputs(v, x: np.ndarray, left: np.ndarray, right: np.ndarray, speed_mps: float):
+    """``(ride, wheel accelerations, body acceleration)``: the full car ``v`` over the two tracks
+    (heights at ``x``) at ``speed_mps`` for ``SECONDS``, the accelerations as the prefilter leaves
+    them (gravity off, the 5 Hz low-pass, decimated to ``FS``), no bus."""
     from vehest_cli.dsp.filters import lowpass
+    from vehest_cli.sim.fullcar import simulate_ride
+    from vehest_cli.sim.vehicle import G
+
+    xs = speed_mps * np.arange(int(SECONDS * FS_PHYS)) / FS_PHYS
+    road = np.column_stack([np.interp(xs + v.wheelbase_m, x, left), np.interp(xs + v.wheelbase_m, x, right),
+                            np.interp(xs, x, left), np.interp(xs, x, right)])
+    ride = simulate_ride(v, road, np.gradient(road, 1 / FS_PHYS, axis=0), FS_PHYS)
+    step = int(FS_PHYS / FS)
+    wheels = [lowpass(ride.accel_wheel[:, i] - G, FS_PHYS, 5.0)[::step] for i in range(4)]
+    return ride, wheels, lowpass(ride.accel_body - G, FS_PHYS, 5.0)[::step]
+
+
+def run_case(case: tuple[str, str, float]) -> list[dict]:
     from vehest_cli.estimators.exact_ml import ExactMlEstimator
     from vehest_cli.models.base_excitation import Prior, RideGeometry, unsprung_inputs
-    from vehest_cli.sim.fullcar import simulate_ride
     from vehest_cli.sim.road import terrain_profile
-    from vehest_cli.sim.vehicle import G, preset
+    from vehest_cli.sim.vehicle import preset
 
     name, terrain, speed_kmh = case
     base = preset(name)
@@ -58,13 +73,7 @@ def run_case(case: tuple[str, str, float]) -> list[dict]:
     rows = []
     for variant, over in (("linear", linear), ("cubic", {**linear, "spring_progression": base.spring_progression})):
         v = replace(base, **over)
-        xs = speed * np.arange(int(SECONDS * FS_PHYS)) / FS_PHYS
-        road = np.column_stack([np.interp(xs + v.wheelbase_m, x, left), np.interp(xs + v.wheelbase_m, x, right),
-                                np.interp(xs, x, left), np.interp(xs, x, right)])
-        ride = simulate_ride(v, road, np.gradient(road, 1 / FS_PHYS, axis=0), FS_PHYS)
-        step = int(FS_PHYS / FS)
-        wheels = [lowpass(ride.accel_wheel[:, i] - G, FS_PHYS, 5.0)[::step] for i in range(4)]
-        y = lowpass(ride.accel_body - G, FS_PHYS, 5.0)[::step]
+        ride, wheels, y = ride_inputs(v, x, left, right, speed)
         geo = RideGeometry(v.spring_front_npm, v.spring_rear_npm, v.cg_to_front_m, v.wheelbase_m, v.pitch_gyration_m,
                            damping_front_share=cf / (cf + cr))
         u = np.column_stack(unsprung_inputs(geo, *wheels))
@@ -89,12 +98,11 @@ def run_randomised(case: tuple[int, str]) -> dict:
     """One randomised trip's vehicle (``sprung_random_trips.draw``) on ``terrain``: exact ML pitch's
     error [%] as drawn and with each nonlinearity off (``SUSPECTS``)."""
     from benchmarks.sprung_random_trips import draw
-    from vehest_cli.dsp.filters import lowpass
     from vehest_cli.estimators.exact_ml import ExactMlEstimator
     from vehest_cli.models.base_excitation import Prior, RideGeometry, unsprung_inputs
-    from vehest_cli.sim.fullcar import simulate_ride, static_loads
+    from vehest_cli.sim.fullcar import static_loads
     from vehest_cli.sim.road import family_spec, terrain_profile
-    from vehest_cli.sim.vehicle import G, preset
+    from vehest_cli.sim.vehicle import preset
 
     seed, terrain = case
     d = draw(seed)
@@ -118,15 +126,9 @@ def run_randomised(case: tuple[int, str]) -> dict:
            "no blow-off": knee, "no anti-roll bars": arb,
            "all linear": dict(spring_progression=0.0, **law, **sym, **knee, **arb)}
     out = {"seed": seed, "preset": d["preset"], "terrain": terrain, "speed": speed * 3.6}
-    xs = speed * np.arange(int(SECONDS * FS_PHYS)) / FS_PHYS
     for name in SUSPECTS:
         v = replace(v0, **off[name])
-        road = np.column_stack([np.interp(xs + v.wheelbase_m, x, left), np.interp(xs + v.wheelbase_m, x, right),
-                                np.interp(xs, x, left), np.interp(xs, x, right)])
-        ride = simulate_ride(v, road, np.gradient(road, 1 / FS_PHYS, axis=0), FS_PHYS)
-        step = int(FS_PHYS / FS)
-        wheels = [lowpass(ride.accel_wheel[:, i] - G, FS_PHYS, 5.0)[::step] for i in range(4)]
-        y = lowpass(ride.accel_body - G, FS_PHYS, 5.0)[::step]
+        ride, wheels, y = ride_inputs(v, x, left, right, speed)
         geo = RideGeometry(kf, kr, v.cg_to_front_m, v.wheelbase_m, v.pitch_gyration_m,
                            damping_front_share=cf / (cf + cr))
         u = np.column_stack(unsprung_inputs(geo, *wheels))
