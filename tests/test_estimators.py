@@ -598,6 +598,7 @@ def test_a_damping_beyond_the_prior_is_followed_not_clipped():
     x = SprungInputs(t, zu, thu, y, FS, None, geo, prior, None)
     zoomed = PcMlStep().estimate(x, prior, PcMlOptions(order=4, p="auto"))
     assert zoomed.value == pytest.approx(m_true, rel=0.005)
+    assert any("beyond the prior" in note for note in zoomed.notes)
 
 
 def test_the_order_search_runs_its_candidates_for_their_last_point_and_traces_the_one_kept(sim_trip, monkeypatch):

@@ -137,6 +137,11 @@ def zoom(x, prior, st, run_on, res):
     note = (f"zoom: the first answer {first_m:.0f} kg, then on narrowed priors {steps}; kept "
             f"{best.value:.0f} kg, the best exact likelihood" if tried else "zoom: no narrowed prior to try")
     best.notes.append(note)
+    c_kept = best.final_extras.get("damping_nspm")
+    top = prior.damping_mean + prior.damping_spread
+    if c_kept is not None and c_kept > top:
+        best.notes.append(f"the damping kept ({c_kept:.0f} N s/m) lies beyond the prior's "
+                          f"{prior.damping_mean - prior.damping_spread:.0f}-{top:.0f} N s/m: widen vehicle.prior")
     best.details["pc_zoom"] = {"first_kg": first_m, "values_kg": [v for _, v, _ in tried],
                                "kept_kg": best.value, "zoomed": best is not res}
     return best
