@@ -12,7 +12,8 @@ on, and drives an 8-minute route for both methods: five terrains at 30-70 km/h, 
 it: a torque gain error of +-4 %, drag area +-15 %, rolling resistance +-30 %, driveline
 efficiency +-3 %, wheel and engine inertias +-20 % (uniform) and an IMU offset of +-0.05 m/s^2
 (bias and mounting pitch), none of them told to the config.  Cached in
-benchmarks/.cache/fusion_random.  Through the bus, a BLF and ``vehest estimate`` with
+benchmarks/.cache/fusion_random (the trips; the summaries only while the package's sources and
+the default config are unchanged, ``code_stamp``).  Through the bus, a BLF and ``vehest estimate`` with
 ``configs/default.yaml``'s channels and pipeline and the drawn vehicle; each trip twice: the
 longitudinal step with its constant force estimated (the default) and with the paper's fixed
 force model (``estimate_offset: false``), the baseline.
@@ -41,6 +42,7 @@ import argparse
 import json
 import shutil
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +116,8 @@ def estimate(d: Path, kind: str = "default") -> dict:
     from vehest_cli.jobs.estimate import estimate_trip
 
     out = d / {"default": "out", "fixed": "out_fixed", "stated": "out_stated"}[kind]
-    if (out / "summary.json").exists():
+    stamp = code_stamp()
+    if (out / "summary.json").exists() and (out / "code.txt").exists() and (out / "code.txt").read_text() == stamp:
         return json.loads((out / "summary.json").read_text())
     raw = yamlsafe.load((REPO / "configs" / "default.yaml").read_text(), "default.yaml")
     raw["vehicle"] = json.loads((d / "spec.json").read_text())["spec"]
@@ -126,7 +129,20 @@ def estimate(d: Path, kind: str = "default") -> dict:
     raw.setdefault("outputs", {})["report"] = "none"
     cfg = config_from_dict(raw, source="bench_fusion_random")
     summ, _ = estimate_trip(d / "fusion.blf", cfg, [], out)
+    (out / "code.txt").write_text(stamp)
     return summ
+
+
+@lru_cache(maxsize=1)
+def code_stamp() -> str:
+    """A digest of the package's sources and the default config: a cached summary made by other
+    code is estimated again, never reprinted as this code's."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in sorted([*(REPO / "vehest_cli").rglob("*.py"), REPO / "configs" / "default.yaml"]):
+        h.update(f.relative_to(REPO).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
 
 
 def refuse(summ: dict, longitudinal: dict | None, combine: str, sprung_model_rel_sd: float | None = None) -> dict:
