@@ -669,3 +669,25 @@ def test_the_ekf_update_is_filterpys_and_so_is_a_whole_run(sim_trip, monkeypatch
     ref = KalmanEstimator(GEO, "ekf").run(t, zu, y, FS)
     np.testing.assert_allclose(ours.trace_value, ref.trace_value, rtol=1e-9)
     assert ours.value == pytest.approx(ref.value, rel=1e-9) and ours.std == pytest.approx(ref.std, rel=1e-9)
+
+
+@pytest.mark.parametrize("spacing", [1.0, 2.5])
+def test_the_grid_minimum_is_the_joint_one_whatever_the_damping_spacing(spacing):
+    """Exact ML's grid refinement on a cost whose mass and damping correlate (an exact quadratic
+    bowl, its minimum between the grid points): the joint minimum, the same for a fine and a
+    coarse damping grid.  A parabola along the grid's damping column alone put the mass where the
+    nearest column lay (here 5 and 9 kg off)."""
+    from vehest_cli.estimators.exact_ml import _refine
+
+    m0, c0 = 1327.0, 11_730.0
+    masses = np.linspace(1200.0, 1400.0, 21)  # 10 kg cells
+    damps = np.linspace(9000.0, 15000.0, int(round(6000 / (200.0 * spacing))) + 1)
+
+    def cost(m, c):  # correlated: the valley runs along m/10 kg = -(c/200 N s/m) * 0.8
+        dm, dc = (m - m0) / 10.0, (c - c0) / 200.0
+        return 1.0 + dm * dm + 1.6 * dm * dc + dc * dc
+
+    J = cost(masses[:, None], damps[None, :])
+    m, c, sd = _refine(J, masses, damps, 10_000)
+    assert m == pytest.approx(m0, abs=1e-6) and c == pytest.approx(c0, abs=1e-3)
+    assert np.isfinite(sd)

@@ -6,8 +6,8 @@ For every ``(m, C)`` of a grid the model (2nd or 4th order) is discretised (firs
 and run on the measured inputs - all grid points at once, one time step at a time, so the
 estimator stays recursive - and the squared output error is accumulated:
 ``J_k(m, C) = sum_{t<=k} (y_t - yhat_t(m, C))^2``.  The estimate at each report time is the
-grid argmin refined by a quadratic fit through its neighbours; a second pass on a finer grid
-around the first pass's answer gives the final value.  Where the fine grid's minimum lies on
+joint minimum of the quadratic through the grid argmin's 3 x 3 neighbourhood (``_refine``); a
+second pass on a finer grid around the first pass's answer gives the final value.  Where the fine grid's minimum lies on
 its edge it is moved there and run again (at most ``FINE_SHIFTS`` times), so a damping beyond
 the prior's range is followed, not clipped: the damping is a nuisance the prior only guesses
 (the light-truck preset's prior stopped at 23,000 N s/m below its own 25,500, and exact ML gave
@@ -174,10 +174,17 @@ class ExactMlEstimator:
         return sprung_result(name, trace, excitation, self.min_excitation, self.max_relative_std, notes)
 
 def _refine(J: np.ndarray, masses: np.ndarray, damps: np.ndarray, n: int) -> tuple[float, float, float]:
+    """``(mass, damping, std)`` at the cost grid's minimum: the minimum of the quadratic through
+    the argmin's 3 x 3 neighbourhood (the joint one: mass and damping correlate, and a parabola
+    along the grid's damping column put the mass where that column happened to lie, which moved
+    the answer by up to a point with the damping grid's spacing), or along each axis where the
+    neighbourhood has no joint minimum or it lies more than two cells away; the std from the
+    curvature along the mass, ``2 sigma^2 / d2J/dm2``."""
     i, j = np.unravel_index(int(np.argmin(J)), J.shape)
     m, c = float(masses[i]), float(damps[j])
     sd = float("nan")
-    if 0 < i < masses.size - 1:
+    inner_m, inner_c = 0 < i < masses.size - 1, 0 < j < damps.size - 1
+    if inner_m:
         y0, y1, y2 = J[i - 1, j], J[i, j], J[i + 1, j]
         h = masses[1] - masses[0]
         curv = (y0 - 2 * y1 + y2) / h ** 2
@@ -185,8 +192,20 @@ def _refine(J: np.ndarray, masses: np.ndarray, damps: np.ndarray, n: int) -> tup
             m = float(masses[i] + 0.5 * h * (y0 - y2) / (y0 - 2 * y1 + y2))
             sigma2 = max(J[i, j], 0.0) / max(n - 2, 1)
             sd = float(np.sqrt(2 * sigma2 / curv))
-    if 0 < j < damps.size - 1:
+    if inner_c:
         y0, y1, y2 = J[i, j - 1], J[i, j], J[i, j + 1]
         if y0 - 2 * y1 + y2 > 0:
             c = float(damps[j] + 0.5 * (damps[1] - damps[0]) * (y0 - y2) / (y0 - 2 * y1 + y2))
+    if inner_m and inner_c:  # the joint minimum, in cell units from (i, j)
+        hmm = J[i - 1, j] - 2 * J[i, j] + J[i + 1, j]
+        hcc = J[i, j - 1] - 2 * J[i, j] + J[i, j + 1]
+        hmc = 0.25 * (J[i + 1, j + 1] - J[i + 1, j - 1] - J[i - 1, j + 1] + J[i - 1, j - 1])
+        gm, gc = 0.5 * (J[i + 1, j] - J[i - 1, j]), 0.5 * (J[i, j + 1] - J[i, j - 1])
+        det = hmm * hcc - hmc * hmc
+        if hmm > 0 and det > 0:
+            step_m = -(hcc * gm - hmc * gc) / det
+            step_c = -(hmm * gc - hmc * gm) / det
+            if abs(step_m) <= 2.0 and abs(step_c) <= 2.0:
+                m = float(masses[i] + step_m * (masses[1] - masses[0]))
+                c = float(damps[j] + step_c * (damps[1] - damps[0]))
     return m, c, sd
