@@ -178,10 +178,12 @@ def scaled_fixed_point(vehicle, geo: RideGeometry, m_kg: float) -> float:
 # Measured 2026-12-18 (twelfth session: the damping no longer held inside the prior, and the
 # light truck's prior holding its own dampers): pc_ml 12.3 / 5.5 % (the 2nd-order model, without
 # pitch, reads the long-wheelbase light truck 16-69 % high once its damping is free), pc_ml_pitch
-# 0 / 2.2 %, exact_ml_pitch 0 % (the sprung benchmark only), rls 10.8 / 12.8 %, rtls 8.4 % (the
-# sprung benchmark only), ekf 3.7 / 6.5 %.  Each is scored on the other trips of its benchmark
-# (docs/benchmarks.md).  2nd-order exact ML shares PC-ML's model, the UKF the EKF's.
-MODEL_FLOOR = {"pc_ml": 0.123, "exact_ml": 0.123, "pc_ml_pitch": 0.022, "exact_ml_pitch": 0.0, "rls": 0.128,
+# 0 / 2.2 %, rls 10.8 / 12.8 %, rtls 8.4 % (the sprung benchmark only), ekf 3.7 / 6.5 %.  Each is
+# scored on the other trips of its benchmark (docs/benchmarks.md).  Exact ML shares PC-ML's floor
+# of the same order (the same likelihood; since its grid's joint minimum, the 4th-order answers
+# agree within 0.1 point on average, and exact ML pitch, not in the fusion pipeline, had only the
+# sprung benchmark's 0 and covered 88 % held out with it), the UKF the EKF's.
+MODEL_FLOOR = {"pc_ml": 0.123, "exact_ml": 0.123, "pc_ml_pitch": 0.022, "exact_ml_pitch": 0.022, "rls": 0.128,
                "rtls": 0.084, "ekf": 0.065, "ukf": 0.065}
 
 
