@@ -21,17 +21,14 @@ first and last rows (its run is the slow part).
 
 from __future__ import annotations
 
-import argparse
 import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.sprung_random_trips import N_TRIPS  # noqa: E402
+from benchmarks.sprung_random_trips import run_all  # noqa: E402
 
 VARIANTS = ("datasheet", "true rates", "true rates and split")
 EXACT = {"exact_ml": {"order": 4}}
@@ -84,14 +81,8 @@ def summary(rows: list[dict]) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--trips", type=int, default=N_TRIPS)
-    ap.add_argument("--workers", type=int, default=2)
-    a = ap.parse_args()
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(a.workers) as pool:
-        rows = [r for part in pool.map(run_trip, range(a.trips)) for r in part]
-    print(f"{a.trips} randomised trips, {time.perf_counter() - t0:.0f} s on {a.workers} workers\n")
+    rows, seconds, a = run_all(run_trip)
+    print(f"{a.trips} randomised trips, {seconds:.0f} s on {a.workers} workers\n")
     print("| estimator | config told | trips | estimated | error mean % | sd % | rms % | worst % | 95 % coverage |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     keys = list(dict.fromkeys(r["estimator"] for r in rows))

@@ -21,17 +21,15 @@ does not explain, ``sqrt(mean(e^2 - s^2))``), whose effect on the held-out cover
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.sprung_random_trips import N_TRIPS, N_TUNE  # noqa: E402
+from benchmarks.sprung_random_trips import N_TUNE, run_all  # noqa: E402
 
 ESTIMATORS = [{"pc_ml": {"p": "auto"}}, {"pc_ml": {"order": 4, "p": "auto"}}, {"exact_ml": {"order": 4}},
               {"rls": {}}, {"rtls": {}}, {"ekf": {}}]
@@ -122,15 +120,9 @@ def _fmt(s: dict) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--trips", type=int, default=N_TRIPS)
-    ap.add_argument("--workers", type=int, default=2)
-    a = ap.parse_args()
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(a.workers) as pool:
-        rows = [r for part in pool.map(run_trip, range(a.trips)) for r in part]
+    rows, seconds, a = run_all(run_trip)
     print(f"{a.trips} randomised trips ({N_TUNE} tuning, {a.trips - N_TUNE} held out), "
-          f"{time.perf_counter() - t0:.0f} s on {a.workers} workers")
+          f"{seconds:.0f} s on {a.workers} workers")
     secs = {v: np.mean([r["seconds"] for r in rows if r["variant"] == v]) for v in ("linear", "law")}
     print(f"pipeline time per trip: linear {secs['linear']:.1f} s, law {secs['law']:.1f} s "
           f"(ratio {secs['law'] / secs['linear']:.2f})\n")

@@ -97,3 +97,21 @@ def trip(seed: int):
                 f.unlink()  # the table is what the benchmark reads
     truth = json.loads(next(p for p in d.glob("*.json") if "truth" in p.name).read_text())
     return read_trip(table), truth, drawn
+
+
+def run_all(run_trip) -> tuple[list[dict], float, object]:
+    """The benchmarks' common ``main`` opening: ``--trips`` (default all) and ``--workers`` (2)
+    from the command line, ``run_trip(seed)`` (a list of rows) over the seeds on a process pool;
+    ``(rows, seconds, arguments)``."""
+    import argparse
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--trips", type=int, default=N_TRIPS)
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args()
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(a.workers) as pool:
+        rows = [r for part in pool.map(run_trip, range(a.trips)) for r in part]
+    return rows, time.perf_counter() - t0, a
