@@ -691,3 +691,22 @@ def test_the_grid_minimum_is_the_joint_one_whatever_the_damping_spacing(spacing)
     m, c, sd = _refine(J, masses, damps, 10_000)
     assert m == pytest.approx(m0, abs=1e-6) and c == pytest.approx(c0, abs=1e-3)
     assert np.isfinite(sd)
+
+
+def test_exact_ml_keeps_the_mass_inside_the_prior_while_the_damping_may_leave_it():
+    """Only the damping follows the fine grid's minimum past the prior: data from the 4-state
+    model at a mass beyond the prior's top gives no estimate (a mass on the prior's edge has no
+    curvature), never a number outside the configured range."""
+    geo = RideGeometry(75_000.0, 110_000.0, 1.6, 3.45, pitch_gyration_m=1.5)
+    prior = Prior(1600.0, 400.0, 26000.0, 18000.0)  # 1200-2000 kg
+    rng = np.random.default_rng(6)
+    n = 9000
+    sos = signal.butter(2, [0.5, 12], "band", fs=FS, output="sos")
+    zu = signal.sosfilt(sos, rng.standard_normal(n)) * 2
+    thu = signal.sosfilt(sos, rng.standard_normal(n)) * 0.4
+    A, B, C, D = fourth_order(geo, 2600.0, 25000.0)
+    _, y, _ = signal.dlsim(signal.cont2discrete((A, B, C, D), 1 / FS, method="foh"), np.column_stack([zu, thu]))
+    res = ExactMlEstimator(geo, prior, order=4).run(np.arange(n) / FS, np.column_stack([zu, thu]),
+                                                    y[:, 0] + rng.normal(0, 0.01, n), FS)
+    assert res.value is None and res.insufficient_excitation
+    assert res.trace_value[-1] <= 2000.0 + 1e-6
