@@ -8,7 +8,8 @@ Train (``vehest train-terrain``'s code) on ``benchmarks/terrain_trips.py``'s tra
 correct among labelled), per terrain and per speed, the untrained terrain's share called
 ``unknown``; with and without impulse removal.  Speed: classification (reading the log at
 500 Hz included) against the trip's duration, with the same run's floor for the read (walking
-the BLF and inflating it with zlib, nothing else), and training on ``sample_logs/terrain``.
+the BLF and inflating it with zlib, nothing else); the same with the accelerometers read in the
+trip table's pass, as ``vehest estimate`` does (``Step.reads``); training on ``sample_logs/terrain``.
 ``--speed-only``: the speed alone (the 19-minute trip, a model trained on the sample set).
 """
 
@@ -127,6 +128,27 @@ def speed_table(cfg, model_dir: Path) -> None:
           f"({best_read:.2f} s) {dur / (best_cls + best_read):.0f}x")
     floor = inflate_floor_s(long_log)
     print(f"Read floor in the same run (walk + zlib inflate only): {floor:.2f} s; the read is {best_read / floor:.2f}x it")
+    extra = same_pass_cost_s(long_log, cfg, model)
+    print(f"In vehest estimate the accelerometers are read in the trip table's pass (Step.reads): +{extra:.3f} s over "
+          f"the table alone (median of 7 alternating pairs), so the chain with its read is "
+          f"{dur / (best_cls + extra):.0f}x real time")
+
+
+def same_pass_cost_s(log: Path, cfg, model) -> float:
+    """What reading the model's channels in the trip table's pass adds to that pass: the
+    median over alternating pairs of (table and accelerometers) minus (table alone)."""
+    from vehest_cli.io.ingest import ingest_log, ingest_with_reads
+
+    reads = [(list(model.channels), model.rate_hz)]
+    ingest_with_reads(log, cfg, reads)  # warm
+    diffs = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        ingest_log(log, cfg)
+        t1 = time.perf_counter()
+        ingest_with_reads(log, cfg, reads)
+        diffs.append(time.perf_counter() - t1 - (t1 - t0))
+    return max(float(np.median(diffs)), 0.0)
 
 
 def main() -> None:

@@ -142,9 +142,8 @@ def _trip_and_reader(trip_or_df, config, dbc):
     """``(trip table, config, reader, local path)`` for a path or a DataFrame."""
     import pandas as pd
 
-    from .io.ingest import read_channels
     from .io.sources import LogSource
-    from .jobs.estimate import load_trip
+    from .jobs.estimate import load_trip_and_reader
 
     if isinstance(trip_or_df, pd.DataFrame):
         trip = _trip_from_frame(trip_or_df)
@@ -155,8 +154,8 @@ def _trip_and_reader(trip_or_df, config, dbc):
     src = LogSource(trip_or_df)
     cfg = _config(config, trip_or_df)
     extra = _dbc(dbc)
-    trip = load_trip(src, cfg, extra)
-    return trip, cfg, (lambda ch, rate: read_channels(src, cfg, ch, rate, extra)), src.local
+    trip, reader = load_trip_and_reader(src, cfg, extra)
+    return trip, cfg, reader, src.local
 
 
 @dataclass

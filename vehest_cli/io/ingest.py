@@ -345,6 +345,34 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
                all_signals: bool | None = None) -> TripTable:
     """Read ``path`` (a local path, an fsspec URL or a binary file object) and return its
     TripTable (see the module docstring for the columns)."""
+    return ingest_with_reads(path, config, (), extra_dbc, progress, all_signals)[0]
+
+
+def read_key(channels, rate_hz: float) -> tuple:
+    """How a read of ``channels`` at ``rate_hz`` is named in ``ingest_with_reads``' answer."""
+    return tuple(dict.fromkeys([*channels, "speed"])), float(rate_hz)
+
+
+def narrowed(cfg: Config, channels, rate_hz: float) -> Config:
+    """The config that reads ``channels`` and ``speed`` only (each required), at ``rate_hz``."""
+    wanted = list(dict.fromkeys([*channels, "speed"]))
+    missing = [c for c in wanted if c not in cfg.channels]
+    if missing:
+        raise MissingChannelError(f"the config maps no {' or '.join(missing)}; add it under channels:")
+    return cfg.model_copy(update={
+        "channels": {c: cfg.channels[c].model_copy(update={"required": True}) for c in wanted},
+        "resample": cfg.resample.model_copy(update={"rate_hz": rate_hz})})
+
+
+def ingest_with_reads(path: Source, config: Config, reads=(), extra_dbc: list[Path] = (),
+                      progress: Progress | None = None, all_signals: bool | None = None
+                      ) -> tuple[TripTable, dict[tuple, TripTable]]:
+    """``ingest_log``, and in the same pass over the file the tables ``read_channels`` would
+    give for each ``(channels, rate_hz)`` of ``reads`` (what a pipeline step will read again at
+    another rate, e.g. the terrain step's accelerometers at 500 Hz): the frames are inflated and
+    decoded once and each table gets its own aligners.  Answer: ``(table, {read_key: table})``;
+    a read the config cannot serve (an unmapped channel, no sample) is left out, and the
+    step's own read then reads the log again and says why."""
     path = LogSource(path)
     if all_signals is None:
         all_signals = not config.channels
@@ -352,12 +380,45 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
             m.signal for m in config.channels.values()):
         raise ConfigError("channels map DBC signals but no DBC is given: add sources.dbc to the config or pass --dbc")
     builder = TripBuilder(config, all_signals)
-    content = read_log(path, config, extra_dbc, progress, sink=builder.can_sink, on_start=builder.start,
-                       all_fields=all_signals)
+    sides: dict[tuple, TripBuilder] = {}
+    if not all_signals and path.suffix != ".parquet":
+        for channels, rate_hz in reads:
+            try:
+                sides[read_key(channels, rate_hz)] = TripBuilder(narrowed(config, channels, rate_hz), False)
+            except MissingChannelError:
+                continue
+    builders = [builder, *sides.values()]
+
+    def sink(*frames, **where) -> None:
+        for b in builders:
+            b.can_sink(*frames, **where)
+
+    def start(t0_ns: int) -> None:
+        for b in builders:
+            b.start(t0_ns)
+
+    content = read_log(path, config, extra_dbc, progress, sink=sink if sides else builder.can_sink,
+                       on_start=start, all_fields=all_signals)
     rep = content.report
     d = content.decoder
     if d is not None and rep.data_frames and d.frames_decoded == 0 and not content.topics:
         raise ConfigError(no_match_message(path, d))  # frames there, none the DBC knows: not damage
+    digest = sha256_of(path)
+    trip = _table(path, config, builder, content, all_signals, digest)
+    tables = {}
+    for key, side in sides.items():
+        try:
+            tables[key] = _table(path, side.config, side, content, False, digest)
+        except (ConfigError, LogFormatError, MissingChannelError):
+            continue  # the step's own read says why
+    return trip, tables
+
+
+def _table(path: LogSource, config: Config, builder: TripBuilder, content, all_signals: bool,
+           digest: str) -> TripTable:
+    """The TripTable of one builder once the log is read (its columns, checked, and metadata)."""
+    rep = content.report
+    d = content.decoder
     columns, stats, n = {}, {}, 0
     builder.mdf_catalog = getattr(content.reader, "mdf_catalog", {})
     if builder.grid is not None:
@@ -384,7 +445,7 @@ def ingest_log(path: Source, config: Config, extra_dbc: list[Path] = (), progres
                 if sig.choices:
                     choices[f"{plan.name}.{sig.name}"] = {str(k): v for k, v in sig.choices.items()}
     meta = {
-        "source": str(path), "sha256": sha256_of(path), "format": rep.format,
+        "source": str(path), "sha256": digest, "format": rep.format,
         "start_ns": int(t0),
         "start_utc": datetime.fromtimestamp(t0 / 1e9, tz=timezone.utc).isoformat() if t0 > 10**17 else None,
         "duration_s": float(table["t"][-1]) if n else 0.0,
@@ -405,17 +466,10 @@ def read_channels(path: Source, cfg: Config, channels: list[str], rate_hz: float
     ``speed`` only, aligned at ``rate_hz`` (a parquet trip table: as it is).  What a step asks
     ``context.read`` for (the terrain step reads the wheel accelerometers at 500 Hz)."""
     path = LogSource(path)
-    wanted = list(dict.fromkeys([*channels, "speed"]))
     if path.suffix == ".parquet":
         trip = read_trip(path.local or str(path))
     else:
-        missing = [c for c in wanted if c not in cfg.channels]
-        if missing:
-            raise MissingChannelError(f"the config maps no {' or '.join(missing)}; add it under channels:")
-        narrow = cfg.model_copy(update={
-            "channels": {c: cfg.channels[c].model_copy(update={"required": True}) for c in wanted},
-            "resample": cfg.resample.model_copy(update={"rate_hz": rate_hz})})
-        trip = ingest_log(path, narrow, list(extra_dbc))
+        trip = ingest_log(path, narrowed(cfg, channels, rate_hz), list(extra_dbc))
     return channels_of(trip, channels, path.name)
 
 

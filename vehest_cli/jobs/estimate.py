@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Config
-from ..io.ingest import ingest_log, read_channels
+from ..io.ingest import channels_of, ingest_with_reads, read_channels, read_key
 from ..io.sources import LogSource, Source
 from ..io.tripfile import read_trip
-from ..pipeline import run_config
+from ..pipeline import parse_pipeline, run_config
 from ..report.html import ReportInputError, read_truth_file, truth_terrain_file
 from ..report.outputs import rounded, summary, write_outputs
 from ..report.quality import data_quality, overview
@@ -24,10 +24,34 @@ NO_ESTIMATOR = ("no estimator could run on this trip (each step's reason is in t
 
 
 def load_trip(path: Source, cfg: Config, extra_dbc: list[Path], progress=None):
+    return load_trip_and_reader(path, cfg, extra_dbc, progress, reads=False)[0]
+
+
+def planned_reads(cfg: Config) -> list[tuple[list[str], float]]:
+    """What the config's ``pipeline:`` steps say they will read again (``Step.reads``), before
+    the trip is read; none for the default pipeline, which depends on the trip's channels."""
+    if cfg.pipeline is None:
+        return []
+    return [r for ps in parse_pipeline(cfg) for r in ps.step.reads(ps.options)]
+
+
+def load_trip_and_reader(path: Source, cfg: Config, extra_dbc: list[Path], progress=None, reads: bool = True):
+    """``(trip table, reader)``: the log read once, with what the pipeline's steps will read
+    again at another rate (``planned_reads``) read in the same pass; ``reader(channels,
+    rate_hz)`` hands each such table over once, and reads the log again for anything else."""
     src = LogSource(path)
     if src.suffix == ".parquet":
-        return read_trip(src.local or str(src))
-    return ingest_log(src, cfg, extra_dbc, progress)
+        trip, ready = read_trip(src.local or str(src)), {}
+    else:
+        trip, ready = ingest_with_reads(src, cfg, planned_reads(cfg) if reads else (), extra_dbc, progress)
+
+    def reader(channels: list[str], rate_hz: float):
+        table = ready.pop(read_key(channels, rate_hz), None)  # handed over once: its memory goes with it
+        if table is not None:
+            return channels_of(table, channels, src.name)
+        return read_channels(src, cfg, channels, rate_hz, extra_dbc)
+
+    return trip, reader
 
 
 def _truth_path(log: Path) -> Path | None:
@@ -113,11 +137,10 @@ def estimate_trip(path: Source, cfg: Config, extra_dbc: list[Path], out_dir: Pat
     ``path``: a local path, an fsspec URL or a binary file object; ``source_name``: what to
     call the log in the outputs (default: the path or URL)."""
     path = LogSource(path)
-    trip = load_trip(path, cfg, extra_dbc, progress)
+    trip, reader = load_trip_and_reader(path, cfg, extra_dbc, progress)
     if source_name:
         trip.meta["source"] = source_name
-    run = run_estimate(trip, cfg, lambda channels, rate_hz: read_channels(path, cfg, channels, rate_hz, extra_dbc),
-                       path.local, status)
+    run = run_estimate(trip, cfg, reader, path.local, status)
     if status is not None:
         status("writing the report and traces")
     return run.summary, run.write(out_dir, cfg.outputs.trace_decimation, cfg.outputs.report)

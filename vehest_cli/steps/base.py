@@ -9,6 +9,8 @@ A step is one object in the ``STEPS`` registry (``steps/__init__.py``), under th
   ``StepUnavailable``: skipped with a warning when ``optional: true``, an error otherwise);
 * ``default(channels)``: its options in the default pipeline (no ``pipeline:`` section) on a
   trip with these channels, or none;
+* ``reads(options)``: the ``(channels, rate_hz)`` it will ask ``context.read`` for, when it can
+  tell before the trip is read (the job then reads them in the same pass as the trip table);
 * ``run(trip, options, context) -> StepResult``.
 
 ``pipeline.run_pipeline`` runs the steps in YAML order, handles ``optional`` in one place and
@@ -127,6 +129,13 @@ class Step:
 
     def label(self, options: StepOptions) -> str:
         return self.name
+
+    def reads(self, options: StepOptions) -> list[tuple[list[str], float]]:
+        """The ``(channels, rate_hz)`` this step will pass to ``context.read``, when it can say
+        so before the trip is read; the job reads them in the same pass over the log as the
+        trip table.  A guess that misses costs memory only: ``context.read`` then reads the
+        log again."""
+        return []
 
     def default(self, channels) -> StepOptions | None:
         """Options for the default pipeline (no ``pipeline:`` section) on a trip with

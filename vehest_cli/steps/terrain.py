@@ -6,7 +6,8 @@
 The trip table is usually 100 Hz, which resolves road wavelengths only down to about 3 m at
 30 m/s; the terrain chain needs the accelerometer near its sensor rate (0.5-7 cycles/m at 30
 m/s is 15-175 Hz).  So the step asks ``context.read`` for just the accelerometers and the
-speed at ``rate_hz`` (default: the model's); a trip table given as parquet is used as it is,
+speed at ``rate_hz`` (default: the model's; ``vehest estimate`` reads them in the same pass
+over the log as the trip table, ``Step.reads``); a trip table given as parquet is used as it is,
 and segments faster than its rate supports are ``unknown`` with the reason.
 """
 
@@ -18,6 +19,7 @@ from pydantic import Field
 
 from ..artifacts import ArtifactError
 from ..errors import MissingChannelError
+from ..terrain.model import model_reads
 from ..terrain.run import TerrainResult, classify_columns, load_for_vehicle
 from .base import Step, StepOptions, StepResult, StepUnavailable
 
@@ -38,6 +40,15 @@ class TerrainStep(Step):
 
     def needs(self, options) -> tuple[str, ...]:
         return ("speed",)
+
+    def reads(self, options: TerrainOptions) -> list[tuple[list[str], float]]:
+        """The model's accelerometers (or ``channels``) at its rate (or ``rate_hz``), from
+        model.json alone; nothing when it cannot be read (``run`` then says why)."""
+        try:
+            channels, rate_hz = model_reads(Path(options.model))
+        except ArtifactError:
+            return []
+        return [(list(options.channels or channels), float(options.rate_hz or rate_hz))]
 
     def run(self, trip, st: TerrainOptions, context) -> StepResult:
         try:

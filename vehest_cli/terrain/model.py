@@ -133,14 +133,27 @@ def check_meta(meta: dict) -> None:
                 raise ValueError("rate_hz: must be > 0")
 
 
-def load_terrain_model(path: Path, qc: QuarterCar | None = None) -> TerrainModel:
-    """The model folder at ``path``: model.json checked first (``check_meta``), then its
-    classifier loaded."""
+def _checked_meta(path: Path) -> tuple[Path, dict]:
+    """model.json's path and its contents, checked (``check_meta``)."""
     mj, meta = read_meta(path, SCHEMA, WHAT)
     try:
         check_meta(meta)
     except ValueError as exc:
         raise ArtifactError(f"{WHAT}: {mj}: {exc}; retrain with vehest train-terrain") from None
+    return mj, meta
+
+
+def model_reads(path: Path) -> tuple[list[str], float]:
+    """``(channels, rate_hz)`` the model at ``path`` reads, from its checked model.json alone
+    (``ArtifactError`` when it is unusable)."""
+    _, meta = _checked_meta(path)
+    return list(meta.get("channels", ["accel_z_fl"])), float(meta.get("rate_hz", 500.0))
+
+
+def load_terrain_model(path: Path, qc: QuarterCar | None = None) -> TerrainModel:
+    """The model folder at ``path``: model.json checked first (``check_meta``), then its
+    classifier loaded."""
+    mj, meta = _checked_meta(path)
     try:
         est = SvmClassifier(meta["classes"], load_arrays(mj, meta, WHAT, RETRAIN))
     except ArraysError as exc:
