@@ -393,6 +393,25 @@ def test_a_bracket_resonance_passes_low_frequencies_and_rings_at_its_own():
         assert amp == pytest.approx(gain, rel=0.05)
 
 
+
+def test_the_accelerometers_low_pass_is_a_butterworth_at_its_corner():
+    """``sensors.accel_lowpass_hz`` (the sensor's DLPF) against the digital 2nd-order
+    Butterworth's analytic magnitude ``1 / sqrt(1 + (tan(pi f / fs) / tan(pi fc / fs))^4)``
+    (the bilinear transform's frequency warping): unity at 5 Hz, 1/sqrt(2) at the corner,
+    about a fifth at twice it; off by default."""
+    from vehest_cli.sim.scenario import Sensors, _mounted
+
+    fs, fc = 2000.0, 200.0
+    t = np.arange(0, 4.0, 1 / fs)
+    s = Sensors(accel_lowpass_hz=fc)
+    for f in (5.0, fc, 2 * fc):
+        y = _mounted(np.sin(2 * np.pi * f * t), s, fs)
+        amp = np.sqrt(2 * np.mean(y[len(t) // 2:] ** 2))
+        warped = np.tan(np.pi * f / fs) / np.tan(np.pi * fc / fs)
+        assert amp == pytest.approx(1 / np.sqrt(1 + warped ** 4), rel=0.01)
+    x = np.sin(2 * np.pi * 300.0 * t)
+    assert np.array_equal(_mounted(x, Sensors(), fs), x)
+
 def test_an_imu_offset_shifts_the_longitudinal_reading_by_exactly_itself():
     """``sensors.imu_bias_mps2``: the same seed with and without the offset gives the IMU's
     ``AccX`` apart by the offset on every sample (the noise draws are the same), its truth

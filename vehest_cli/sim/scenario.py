@@ -94,6 +94,7 @@ class Sensors(_Strict):
     body_accel_x_m: float = Field(0.0, ge=-3, le=3)  # the body accelerometer this far ahead of the c.g.
     mount_resonance_hz: float = Field(0.0, ge=0, le=2000)  # wheel accelerometers' bracket resonance (0: rigid)
     mount_q: float = Field(8.0, gt=0.5, le=50)
+    accel_lowpass_hz: float = Field(0.0, ge=0, le=5000)  # wheel accelerometers' own low-pass (a MEMS DLPF; 0: none)
     imu_bias_mps2: float = Field(0.0, ge=-1, le=1)  # the IMU's longitudinal offset (bias, mounting pitch)
 
 
@@ -123,21 +124,28 @@ class Scenario(_Strict):
 
 # fields added after the sample logs were made: left out of the truth at their defaults, so a
 # scenario that does not use them gives the same truth.json as before
-LATER_SENSOR_FIELDS = {"body_accel_x_m": 0.0, "mount_resonance_hz": 0.0, "mount_q": 8.0, "imu_bias_mps2": 0.0}
+LATER_SENSOR_FIELDS = {"body_accel_x_m": 0.0, "mount_resonance_hz": 0.0, "mount_q": 8.0, "imu_bias_mps2": 0.0,
+                       "accel_lowpass_hz": 0.0}
 LATER_TRIP_FIELDS = {"terrain_families": False}
 
 
 def _mounted(accel: np.ndarray, s: Sensors, fs: float) -> np.ndarray:
     """What an accelerometer on a bracket with a resonance ``f0`` and quality ``Q`` reports:
     ``H(s) = w0^2 / (s^2 + w0 s / Q + w0^2)`` (bilinear transform at the physics rate, ``w0``
-    prewarped)."""
-    if not s.mount_resonance_hz:
-        return accel
-    from scipy.signal import bilinear, lfilter
+    prewarped); then, with ``accel_lowpass_hz``, the sensor's own digital low-pass (a MEMS
+    accelerometer's DLPF, which keeps what lies above half its output rate from aliasing when
+    the bus samples it): a 2nd-order Butterworth at that corner, causal, at the physics rate."""
+    from scipy.signal import bilinear, butter, lfilter
 
-    w0 = 2 * fs * np.tan(np.pi * min(s.mount_resonance_hz, 0.45 * fs) / fs)  # prewarped: the peak stays at f0
-    b, a = bilinear([w0 * w0], [1.0, w0 / s.mount_q, w0 * w0], fs)
-    return lfilter(b, a, accel - accel[0]) + accel[0]
+    out = accel
+    if s.mount_resonance_hz:
+        w0 = 2 * fs * np.tan(np.pi * min(s.mount_resonance_hz, 0.45 * fs) / fs)  # prewarped: the peak stays at f0
+        b, a = bilinear([w0 * w0], [1.0, w0 / s.mount_q, w0 * w0], fs)
+        out = lfilter(b, a, out - out[0]) + out[0]
+    if s.accel_lowpass_hz:
+        b, a = butter(2, min(s.accel_lowpass_hz, 0.45 * fs) / (fs / 2))
+        out = lfilter(b, a, out - out[0]) + out[0]
+    return out
 
 
 def _dump(model: BaseModel, later: dict) -> dict:
