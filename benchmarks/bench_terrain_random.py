@@ -3,6 +3,7 @@ realisations and speeds, on terrain families, against the paper's plain pipeline
 
     python benchmarks/bench_terrain_random.py            # the set the features were chosen on
     python benchmarks/bench_terrain_random.py --fresh    # new vehicles and roads, never looked at
+    python benchmarks/bench_terrain_random.py --variant ideal   # the same with part of the chain ideal
 
 Trips (cached in benchmarks/.cache/terrain_random): 4 vehicles (Altima and BMW 325 presets,
 each with spring, damper, tyre and masses drawn +-20 %, half of them with the wheel
@@ -36,6 +37,11 @@ should predict.
 The coherence bands, the augmentation factors and the level augmentation's 3 dB were chosen
 looking at the default set's held-out scores; ``--fresh`` draws four other vehicles and three other road realisations
 (other seeds), which no choice was made on.
+
+``--variant``: the same draws with one part of the measurement chain taken out, in its own
+cache: ``ideal_sensors`` (no noise, no bias, rigid mounts), ``linear_dampers`` (symmetric,
+no knee), ``ideal`` (both), ``dlpf`` (each wheel accelerometer low-passed at 200 Hz, as a
+MEMS sensor's digital filter does, before the bus samples it at 500 Hz).
 """
 
 from __future__ import annotations
@@ -53,7 +59,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 REPO = Path(__file__).resolve().parents[1]
 FRESH = "--fresh" in sys.argv
-CACHE = REPO / "benchmarks" / ".cache" / ("terrain_random_fresh" if FRESH else "terrain_random")
+# --variant NAME: the same vehicles and roads with part of the measurement chain made ideal
+# (a diagnosis of where the accuracy goes, bench_terrain_ceiling.py being the road side alone)
+VARIANTS = ("ideal_sensors", "linear_dampers", "ideal", "dlpf")
+VARIANT = sys.argv[sys.argv.index("--variant") + 1] if "--variant" in sys.argv else None
+if VARIANT is not None and VARIANT not in VARIANTS:
+    sys.exit(f"--variant: one of {', '.join(VARIANTS)}")
+CACHE = REPO / "benchmarks" / ".cache" / ("terrain_random" + ("_fresh" if FRESH else "")
+                                          + (f"_{VARIANT}" if VARIANT else ""))
 SEED_OFFSET = 50 if FRESH else 0  # vehicle and road draws of the fresh set
 TRAINED = ("smooth_asphalt", "rough_asphalt", "gravel", "brick", "dirt_road")
 UNTRAINED = "grass"
@@ -76,6 +89,15 @@ def vehicle(v: int) -> dict:
     sensors = {"accel_noise": float(rng.uniform(0.02, 0.1)), "accel_bias": 0.1}
     if v >= VEHICLES // 2:
         sensors.update(mount_resonance_hz=float(rng.uniform(150, 400)), mount_q=float(rng.uniform(4, 12)))
+    if VARIANT in ("linear_dampers", "ideal"):  # symmetric, no blow-off knee
+        for axle in ("front", "rear"):
+            over[f"damper_{axle}_comp"] = over[f"damper_{axle}_reb"] = 0.5 * (over[f"damper_{axle}_comp"]
+                                                                              + over[f"damper_{axle}_reb"])
+        over["damper_high_ratio"] = 1.0
+    if VARIANT in ("ideal_sensors", "ideal"):  # no noise, no bias, rigid mounts
+        sensors = {"accel_noise": 0.0, "accel_bias": 0.0}
+    if VARIANT == "dlpf":  # every wheel accelerometer with a 200 Hz low-pass before the bus samples it at 500 Hz
+        sensors["accel_lowpass_hz"] = 200.0
     return {"preset": name, "sprung_mass_kg": base.sprung_mass_kg * float(rng.uniform(0.85, 1.2)), "overrides": over,
             "sensors": sensors}
 
@@ -265,7 +287,7 @@ def main() -> None:
                 if settings["change_m"]:  # the same classifier, each segment on its own (no continuity prior)
                     results[(f"{pname}, each segment", proto)] = (truth, np.concatenate([o[4] for o in out]), speed, veh)
                     cv_pred[(f"{pname}, each segment", proto)] = float("nan")
-    print(f"{'fresh set' if FRESH else 'default set'}; training and scoring: {time.perf_counter() - t2:.0f} s\n")
+    print(f"{'fresh set' if FRESH else 'default set'}{f', variant {VARIANT}' if VARIANT else ''}; training and scoring: {time.perf_counter() - t2:.0f} s\n")
     print("| pipeline | protocol | segments | correct | unknown | of labelled correct | grass unknown | worst class "
           "| training's grouped CV |")
     print("|---|---|---:|---:|---:|---:|---:|---|---:|")
