@@ -35,7 +35,8 @@ def _with_imu(cfg):
 
 
 @pytest.mark.parametrize("log, rate_hz", [("demo_drive.blf", 500.0), ("demo_drive.blf", 250.0),
-                                          ("demo_drive.mcap", 500.0), ("ride/mixed_ride.blf", 500.0)])
+                                          ("demo_drive.mcap", 500.0), ("ride/mixed_ride.blf", 500.0),
+                                          ("damaged/demo_drive_truncated.blf", 500.0)])
 def test_a_read_in_the_same_pass_is_the_separate_read_exactly(log, rate_hz):
     cfg = load_config(DEFAULT_CONFIG)
     path = REPO / "sample_logs" / log
@@ -64,6 +65,27 @@ def test_a_read_the_config_cannot_serve_is_left_to_the_step():
     _same_columns(trip.columns, ingest_log(path, cfg).columns)
     with pytest.raises(MissingChannelError, match="wheel_torque"):  # what the step's own read then says
         read_channels(path, cfg, ["wheel_torque"], 500.0)
+
+
+def test_a_read_ahead_that_fails_never_fails_the_trip(monkeypatch):
+    """Whatever error the table read ahead meets (here a timestamp error from its aligners
+    only), the trip is read as without it and no table is offered."""
+    from vehest_cli.errors import TimestampError
+    from vehest_cli.io import ingest
+
+    cfg = load_config(DEFAULT_CONFIG)
+    path = REPO / "sample_logs" / "demo_drive.blf"
+    real = ingest.TripBuilder.finish
+
+    def finish(self):
+        if self.config.resample.rate_hz == 500.0:
+            raise TimestampError("no samples to align")
+        return real(self)
+
+    monkeypatch.setattr(ingest.TripBuilder, "finish", finish)
+    trip, tables = ingest_with_reads(path, cfg, [(WHEELS, 500.0)])
+    assert tables == {}
+    _same_columns(trip.columns, ingest_log(path, cfg).columns)
 
 
 def test_every_step_says_what_it_reads_again_as_a_list():

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..channels import CANONICAL, UNITS, unit_conversion
-from ..errors import ConfigError, LogFormatError, MissingChannelError
+from ..errors import ConfigError, LogFormatError, MissingChannelError, VehestError
 from .align import ChannelSpec, Grid, GroupAligner, assemble
 from .read import Progress, decoder_stats, read_log
 from .sources import LogSource, Source, sha256_of
@@ -409,8 +409,8 @@ def ingest_with_reads(path: Source, config: Config, reads=(), extra_dbc: list[Pa
     for key, side in sides.items():
         try:
             tables[key] = _table(path, side.config, side, content, False, digest)
-        except (ConfigError, LogFormatError, MissingChannelError):
-            continue  # the step's own read says why
+        except VehestError:
+            continue  # a read made ahead never fails the trip: the step's own read says why
     return trip, tables
 
 
