@@ -389,9 +389,9 @@ def ingest_with_reads(path: Source, config: Config, reads=(), extra_dbc: list[Pa
                 continue
     builders = [builder, *sides.values()]
 
-    def sink(*frames, **where) -> None:
+    def sink(*frames) -> None:
         for b in builders:
-            b.can_sink(*frames, **where)
+            b.can_sink(*frames)
 
     def start(t0_ns: int) -> None:
         for b in builders:
