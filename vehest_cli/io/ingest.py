@@ -355,7 +355,7 @@ def read_key(channels, rate_hz: float) -> tuple:
 
 def narrowed(cfg: Config, channels, rate_hz: float) -> Config:
     """The config that reads ``channels`` and ``speed`` only (each required), at ``rate_hz``."""
-    wanted = list(dict.fromkeys([*channels, "speed"]))
+    wanted = list(read_key(channels, rate_hz)[0])
     missing = [c for c in wanted if c not in cfg.channels]
     if missing:
         raise MissingChannelError(f"the config maps no {' or '.join(missing)}; add it under channels:")
