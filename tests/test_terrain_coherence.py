@@ -50,6 +50,51 @@ def test_a_band_the_speed_does_not_resolve_reads_zero_and_augmentation_equals_dr
         assert np.allclose(Xm[:, first:], coherence_batch(Z, Z, v * factor, S))
 
 
+def _split_tracks(n_seg: int, rng, f0_cpm: float, samples: int = 400, dx: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Two tracks with the same spectral lines below ``f0_cpm`` and independent ones above."""
+    nu = np.fft.rfftfreq(samples, dx)
+    shape = (n_seg, nu.size)
+    common = rng.standard_normal(shape) + 1j * rng.standard_normal(shape)
+    other = rng.standard_normal(shape) + 1j * rng.standard_normal(shape)
+    amp = 1.0 / np.maximum(nu, 0.1)  # a red road
+    left = common * amp
+    right = np.where(nu[None, :] < f0_cpm, common, other) * amp
+    return np.fft.irfft(left, samples, axis=1), np.fft.irfft(right, samples, axis=1)
+
+
+def test_layout_2_uses_a_band_above_the_fixed_one_as_far_as_the_speed_resolves_it():
+    """Tracks coherent up to 6.5 cycles/m and independent above: in layout 2's 5.3-7.5 band a
+    segment whose speed resolves only up to 6.3 cycles/m reads the coherent lines alone (1),
+    one that resolves it all reads a mixture (well under 1); layout 1's 5.3-10.6 band reads 0 at
+    that speed (unresolved)."""
+    rng = np.random.default_rng(4)
+    L, R = _split_tracks(60, rng, 6.5)
+    s2 = FeatureSettings(segment_m=8.0, band_lo=0.25, band_hi=5.3, coherence=True, coherence_layout=2)
+    bands = coherence_bands(s2)
+    k = next(i for i, (lo, _hi) in enumerate(bands) if abs(lo - 5.3) < 1e-9)
+    assert bands[k][1] == pytest.approx(5.3 * np.sqrt(2)) and bands[k - 1] == pytest.approx((5.3 / np.sqrt(2), 5.3))
+    fast = np.full(60, s2.usable_hz / 6.3)
+    slow = np.full(60, 5.0)
+    assert np.allclose(coherence_batch(L, R, fast, s2)[:, k], 1.0)
+    mixed = coherence_batch(L, R, slow, s2)[:, k]
+    assert np.all(mixed < 0.9) and np.mean(mixed) > 0.2
+    # every band inside the fixed one is used at any speed; one whose lower edge the speed does not
+    # resolve by PARTIAL reads 0, layout 1's whole-band rule at that speed too
+    too_fast = coherence_batch(L, R, np.full(60, s2.usable_hz / 5.5), s2)
+    assert np.allclose(too_fast[:, k], 0.0) and np.all(too_fast[:, :k] != 0.0)
+    s1 = FeatureSettings(segment_m=8.0, band_lo=0.25, band_hi=5.3, coherence=True)
+    k1 = next(i for i, (lo, _hi) in enumerate(coherence_bands(s1)) if abs(lo - 5.3) < 1e-9)
+    assert np.allclose(coherence_batch(L, R, fast, s1)[:, k1], 0.0)
+    # the speed copies zero exactly the bands the faster speed leaves unused
+    first = bins_for(s2) + len(STAT_NAMES)
+    X = np.column_stack([rng.standard_normal((60, first)), coherence_batch(L, R, slow, s2)])
+    for factor in (1.5, 2.5, 6.0):
+        Xm = mask_unresolved(X, slow, s2, factor)
+        faster = coherence_batch(L, R, slow * factor, s2)
+        assert np.array_equal(Xm[:, first:] == 0, faster == 0)
+        assert np.array_equal(Xm[:, :first], X[:, :first])
+
+
 def test_the_simulators_brick_joints_are_coherent_and_its_asphalt_cracks_are_not():
     """The physical claim the features rest on, on roads the simulator draws: joints run across
     the lane, cracks and random roughness do not."""

@@ -40,6 +40,8 @@ def test_the_shipped_model_loads():
     (lambda m: m.update(change_m=float("inf")), "change_m"),
     (lambda m: m.update(classes=[]), "classes"),
     (lambda m: m["features"].update(n_bins=10**9), "features.n_bins"),
+    (lambda m: m["features"].update(coherence_layout=3), "features.coherence_layout"),
+    (lambda m: m["features"].update(coherence_layout=1.5), "features.coherence_layout"),
     (lambda m: m.update(channels="accel_z_fl"), "channels"),
 ])
 def test_a_wrong_model_json_is_refused_naming_the_key(tmp_path, change, key):

@@ -31,6 +31,20 @@ segment's speed does not resolve reads 0 (no coherence), and training shows the 
 copies of its segments as if driven faster (``mask_unresolved``) so that it does not learn to
 expect a band only slow driving resolves.  On the randomised benchmark
 (``benchmarks/bench_terrain_random.py``) this raised held-out accuracy from 79 to about 87 %.
+
+**Layout 2** (``coherence_layout``, train-terrain's default): above 16.5 m/s a 500 Hz
+accelerometer does not resolve layout 1's band 5.3-10.6 cycles/m as a whole, so fast segments
+lost the one feature that tells brick from rough asphalt: on the families' *true* profiles,
+features and classifier trained and tested at 25 m/s, 75.6 % of segments were right and brick
+43 % (93.5 % at 15 m/s; ``benchmarks/bench_terrain_ceiling.py``'s setting).  Brick's joints
+and asphalt's cracks differ in coherence from about 4 cycles/m up (a separation of 1.6 standard
+deviations at 4.9 cycles/m, 3.7 at 7, 5.6 at 10 on the simulator's families), so layout 2
+gives the fixed band's top half-octave a band of its own, splits the bands above it into
+half-octaves, and uses each as far as the segment's speed resolves it (the lines up to
+``usable_hz / v``, when that is at least ``PARTIAL`` times the band's lower edge).  A speed
+copy (``mask_unresolved``) zeroes the bands the faster speed leaves unused and keeps the
+others' values, computed over the lines the real speed resolved: for a band that speed would
+use only in part, an approximation.
 """
 
 from __future__ import annotations
@@ -58,6 +72,8 @@ class FeatureSettings:
     highpass_hz: float = 0.5
     usable_fraction: float = 0.35
     coherence: bool = False  # left-right coherence features (module docstring); models before 0.3 lack it
+    coherence_layout: int = 1  # 1: five bands, each used only where fully resolved; 2: half-octave bands at the
+    # top, each used as far as the segment's speed resolves it (module docstring); a model.json without it: 1
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -78,18 +94,45 @@ SEGMENT_BLOCK = 128  # segments whose features are computed together (their arra
 
 
 def coherence_bands(s: FeatureSettings) -> list[tuple[float, float]]:
-    """The coherence bands [cycles/m]: the fixed band in three log-spaced parts, then up to two
-    octaves above it (as far as the grid's Nyquist frequency allows)."""
+    """The coherence bands [cycles/m].  Layout 1: the fixed band in three log-spaced parts, then
+    up to two octaves above it.  Layout 2: the same three parts with the top half-octave of the
+    fixed band on its own, then half-octave bands up to two octaves above it.  Both stop at the
+    grid's Nyquist frequency."""
     edges = np.geomspace(s.band_lo, s.band_hi, 4)
+    if s.coherence_layout == 2:
+        edges = np.r_[edges[:-1], s.band_hi / np.sqrt(2), s.band_hi] if edges[2] < s.band_hi / np.sqrt(2) \
+            else edges
     bands = [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:])]
+    step, n_up, least = (np.sqrt(2), 4, 1.1) if s.coherence_layout == 2 else (2.0, 2, 1.2)
     lo = s.band_hi
-    for _ in range(2):
-        hi = min(2 * lo, NYQUIST_CPM * 0.96)
-        if hi < 1.2 * lo:
+    for _ in range(n_up):
+        hi = min(step * lo, NYQUIST_CPM * 0.96)
+        if hi < least * lo:
             break
         bands.append((lo, hi))
         lo = hi
     return bands
+
+
+PARTIAL = 1.15  # layout 2: a band above the fixed one is used when the speed resolves this much of its lower edge
+
+
+def resolved_limit(s: FeatureSettings, speeds: np.ndarray) -> np.ndarray:
+    """The highest spatial frequency [cycles/m] each segment's speed resolves, ``usable_hz / v``."""
+    return s.usable_hz / np.maximum(np.asarray(speeds, float), 1e-9)
+
+
+def band_used(s: FeatureSettings, speeds: np.ndarray) -> np.ndarray:
+    """(segments, bands): whether each coherence band is used at each segment's speed.  Layout 1:
+    a band's upper edge resolved; layout 2: ``PARTIAL`` times its lower edge (the bands inside the
+    fixed one always are)."""
+    lim = resolved_limit(s, speeds)[:, None]
+    bands = coherence_bands(s)
+    lo = np.array([a for a, _b in bands])[None, :]
+    hi = np.array([b for _a, b in bands])[None, :]
+    if s.coherence_layout == 2:
+        return (lim >= np.minimum(PARTIAL * lo, hi)) | (hi <= s.band_hi * (1 + 1e-9))
+    return lim >= hi
 
 
 def bins_for(s: FeatureSettings) -> int:
@@ -208,12 +251,13 @@ def coherence_batch(ZL: np.ndarray, ZR: np.ndarray, speeds: np.ndarray, s: Featu
     (``_pre``: both wheels' ``_spectra``, when the caller has them)."""
     (nu, _zl, A), (_nu, _zr, B) = _pre if _pre is not None else (_spectra(ZL, s.dx), _spectra(ZR, s.dx))
     M = _band_matrix(nu, s)
-    cross = (A.real * B.real + A.imag * B.imag) @ M  # Re sum L R*
-    power = np.sqrt((_power(A) @ M) * (_power(B) @ M))
-    rho = cross / np.maximum(power, 1e-300)
-    hi = np.array([h for _lo, h in coherence_bands(s)])
-    resolved = (s.usable_hz / np.maximum(np.asarray(speeds, float), 1e-9))[:, None] >= hi[None, :]
-    return np.where(resolved & (M.sum(axis=0) > 0)[None, :], rho, 0.0)
+    cross = A.real * B.real + A.imag * B.imag  # Re L R*, per line
+    pa, pb = _power(A), _power(B)
+    if s.coherence_layout == 2:  # each segment's lines up to what its speed resolves
+        seen = (nu[None, :] <= resolved_limit(s, speeds)[:, None]) | (nu[None, :] <= s.band_hi)
+        cross, pa, pb = cross * seen, pa * seen, pb * seen
+    rho = (cross @ M) / np.maximum(np.sqrt((pa @ M) * (pb @ M)), 1e-300)
+    return np.where(band_used(s, speeds) & (M.sum(axis=0) > 0)[None, :], rho, 0.0)
 
 
 def mask_unresolved(X: np.ndarray, speeds: np.ndarray, s: FeatureSettings, factor: float) -> np.ndarray:
@@ -223,9 +267,9 @@ def mask_unresolved(X: np.ndarray, speeds: np.ndarray, s: FeatureSettings, facto
     if not s.coherence:
         return X
     first = bins_for(s) + len(STAT_NAMES)
-    v = np.asarray(speeds, float) * factor
-    for k, (_lo, hi) in enumerate(coherence_bands(s)):
-        X[s.usable_hz / np.maximum(v, 1e-9) < hi, first + k] = 0.0
+    used = band_used(s, np.asarray(speeds, float) * factor)
+    k = used.shape[1]
+    X[:, first:first + k] = np.where(used, X[:, first:first + k], 0.0)
     return X
 
 

@@ -66,7 +66,8 @@ def save_terrain_model(out_dir: Path, model: TerrainModel, training: dict, probe
 
 # bounds on what a model.json may ask for (a hostile one could ask for gigabytes)
 TOP_LIMITS = {"rate_hz": (1.0, 20_000.0), "threshold": (0.0, 1.0), "change_m": (0.0, 1e7)}
-FEATURE_LIMITS = {"n_bins": (1, 256), "segment_m": (0.5, 200.0), "dx": (0.001, 1.0), "overlap": (0.0, 0.95)}
+FEATURE_LIMITS = {"n_bins": (1, 256), "coherence_layout": (1, 2), "segment_m": (0.5, 200.0), "dx": (0.001, 1.0),
+                  "overlap": (0.0, 0.95)}
 
 
 def _number(v, where: str, lo=None, hi=None, integer=False) -> None:
@@ -76,7 +77,8 @@ def _number(v, where: str, lo=None, hi=None, integer=False) -> None:
         raise ValueError(f"{where}: {v!r} outside {lo:g}-{hi:g}")
 
 
-LATER_FEATURES = ("coherence",)  # feature settings added after models were first shipped (default when absent)
+# feature settings added after models were first shipped (default when absent)
+LATER_FEATURES = ("coherence", "coherence_layout")
 
 
 def _settings(raw, cls, where: str, required: bool, limits: dict | None = None, later=()) -> None:

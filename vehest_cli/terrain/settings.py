@@ -26,6 +26,7 @@ class TrainSettings:
     novelty_quantile: float | None = 0.999
     exclude: list[str] = field(default_factory=list)
     coherence: bool = True  # left-right coherence features, when the channels hold an axle's two wheels
+    coherence_layout: int = 2  # features.coherence_bands: 2 uses each band above the fixed one as far as the speed resolves
     # training copies of each segment as if driven this many times faster (features.mask_unresolved)
     speed_augment: list[float] = field(default_factory=lambda: [1.5, 2.5])
     # training copies of each segment through an unknown gain of this sd [dB] (features.level_copies)

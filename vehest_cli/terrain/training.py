@@ -32,7 +32,8 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
         if settings is None:
             lo, hi = band_for(usable_hz(rate, source, 0.35), ts.max_speed_mps, ts.segment_m)
             settings = FeatureSettings(ts.segment_m, ts.overlap, 0.02, ts.n_bins, lo, hi, ts.min_speed_mps,
-                                       ts.max_speed_mps, coherence=ts.coherence and bool(axle_pairs(ts.channels)))
+                                       ts.max_speed_mps, coherence=ts.coherence and bool(axle_pairs(ts.channels)),
+                                       coherence_layout=ts.coherence_layout)
         tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channels)
         k, used, kept = 0, 0, []
         for at, (t0, t1, x0, x1, v, reason) in enumerate(tt.info):
