@@ -2,6 +2,12 @@
 the *true* road profiles: no vehicle, no accelerometer, no inverse quarter car.
 
     python benchmarks/bench_terrain_ceiling.py [--patches 12]
+    python benchmarks/bench_terrain_ceiling.py --last --speed 25 --layout 1   # one row, all at 25 m/s
+
+``--speed``: every patch driven at that speed (by default 15 m/s), which decides the coherence
+bands a segment has (``features.band_used``): a 500 Hz accelerometer resolves less of the road's
+short waves the faster the car goes.  ``--layout``: the coherence layout (default the shipped
+one), ``--last``: only the last row.
 
 Each of three road-realisation seeds draws ``--patches`` 140 m patches of each trained terrain
 from its family (``sim/road.py`` ``family_spec``, as the randomised benchmark's trips do); the
@@ -52,18 +58,22 @@ def patch(terrain: str, rng, contact_m: float, mixed: bool) -> tuple[np.ndarray,
     return left, right
 
 
-def segments(left: np.ndarray, right: np.ndarray, fs) -> np.ndarray:
+def segments(left: np.ndarray, right: np.ndarray, fs, speed_mps: float) -> np.ndarray:
     """The shipped features of every 8 m segment of a patch (both tracks, their coherence)."""
     from vehest_cli.terrain.features import trip_segments
     from vehest_cli.terrain.spatial import SpatialProfile
 
     x = np.arange(left.size) * DX
-    v = np.full(left.size, 15.0)  # the speed only enters through the high-pass, off here
-    X, _ = trip_segments(SpatialProfile(x, left, x / 15.0, v, DX), fs, zs=[left, right], pairs=[(0, 1)])
+    # the speed decides which coherence bands are used (the high-pass is off here)
+    v = np.full(left.size, speed_mps)
+    X, _ = trip_segments(SpatialProfile(x, left, x / speed_mps, v, DX), fs, zs=[left, right], pairs=[(0, 1)])
     return X
 
 
-def run(n_patches: int, contact_m: float, mixed: bool, copies: bool) -> dict:
+def run(n_patches: int, contact_m: float, mixed: bool, copies: bool, speed_mps: float | None = None,
+        layout: int | None = None) -> dict:
+    """``speed_mps``: every patch driven at it (its copies too); default 15 m/s, the copies drawn for
+    ``SPEEDS`` in turn.  ``layout``: the coherence layout (default the shipped one)."""
     from vehest_cli.terrain.classifier import label, train
     from vehest_cli.terrain.continuity import smooth
     from vehest_cli.terrain.features import FeatureSettings, band_for
@@ -73,13 +83,14 @@ def run(n_patches: int, contact_m: float, mixed: bool, copies: bool) -> dict:
 
     ts = TrainSettings()
     lo, hi = band_for(usable_hz(500.0, 500.0, 0.35), ts.max_speed_mps, ts.segment_m)
-    fs = FeatureSettings(ts.segment_m, 0.0, DX, 12, lo, hi, 2.0, ts.max_speed_mps, highpass_hz=1e-3, coherence=True)
+    fs = FeatureSettings(ts.segment_m, 0.0, DX, 12, lo, hi, 2.0, ts.max_speed_mps, highpass_hz=1e-3, coherence=True,
+                         coherence_layout=ts.coherence_layout if layout is None else layout)
     data = []  # (seed, class, patch index, X)
     for seed in range(SEEDS):
         rng = np.random.default_rng(1000 + seed)
         for k in range(n_patches):
             for c in TRAINED:
-                data.append((seed, c, k, segments(*patch(c, rng, contact_m, mixed), fs)))
+                data.append((seed, c, k, segments(*patch(c, rng, contact_m, mixed), fs, speed_mps or 15.0)))
     each, prior, whole = [], [], []
     for held in range(SEEDS):
         tr = [d for d in data if d[0] != held]
@@ -88,7 +99,7 @@ def run(n_patches: int, contact_m: float, mixed: bool, copies: bool) -> dict:
         g = np.concatenate([[d[0]] * len(d[3]) for d in tr])
         extra, n_speed = [], None
         if copies:
-            v = np.concatenate([[SPEEDS[d[2] % len(SPEEDS)]] * len(d[3]) for d in tr])
+            v = np.concatenate([[speed_mps or SPEEDS[d[2] % len(SPEEDS)]] * len(d[3]) for d in tr])
             extra, n_speed = training_copies(X, v, fs, ts.speed_augment, ts.level_augment_db, ts.level_copies)
         gated, _search, _p, _n = train(X, y, g, 10, 5, novelty_quantile=None, threshold=0.65, copies=extra,
                                        gate_copies=n_speed)
@@ -112,17 +123,25 @@ def run(n_patches: int, contact_m: float, mixed: bool, copies: bool) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--patches", type=int, default=12, help="patches per class and seed")
+    ap.add_argument("--speed", type=float, help="drive every patch at this speed [m/s] (default 15 m/s, the copies "
+                    "as in training; the speed decides which coherence bands a segment has)")
+    ap.add_argument("--layout", type=int, choices=(1, 2), help="coherence layout (default the shipped one)")
+    ap.add_argument("--last", action="store_true", help="only the last row (the road side as the trips have it)")
     a = ap.parse_args()
     rows = [("true profiles", 0.0, False, False),
             (f"+ contact patch {CONTACT_PATCH_M} m", CONTACT_PATCH_M, False, False),
             ("+ mixed patches", CONTACT_PATCH_M, True, False),
             ("+ training copies (speed, level), as shipped", CONTACT_PATCH_M, True, True)]
-    print(f"{a.patches} patches of {PATCH_LENGTH_M:g} m per class and seed, {SEEDS} seeds, each held out in turn\n")
+    from vehest_cli.terrain.settings import TrainSettings
+
+    layout = a.layout or TrainSettings().coherence_layout
+    print(f"{a.patches} patches of {PATCH_LENGTH_M:g} m per class and seed, {SEEDS} seeds, each held out in turn; "
+          f"{f'every patch at {a.speed:g} m/s' if a.speed else '15 m/s'}, coherence layout {layout}\n")
     print("| road side | each segment | worst class | with the continuity prior | worst class | whole patch |")
     print("|---|---:|---|---:|---|---:|")
-    for name, contact, mixed, copies in rows:
+    for name, contact, mixed, copies in rows[-1:] if a.last else rows:
         t0 = time.perf_counter()
-        r = run(a.patches, contact, mixed, copies)
+        r = run(a.patches, contact, mixed, copies, a.speed, a.layout)
         cells = []
         for key in ("each", "prior"):
             total, per = r[key]

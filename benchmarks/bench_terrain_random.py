@@ -4,6 +4,7 @@ realisations and speeds, on terrain families, against the paper's plain pipeline
     python benchmarks/bench_terrain_random.py            # the set the features were chosen on
     python benchmarks/bench_terrain_random.py --fresh    # new vehicles and roads, never looked at
     python benchmarks/bench_terrain_random.py --variant ideal   # the same with part of the chain ideal
+    python benchmarks/bench_terrain_random.py --shipped-only    # without the paper's pipeline (diagnosis only)
 
 Trips (cached in benchmarks/.cache/terrain_random): 4 vehicles (Altima and BMW 325 presets,
 each with spring, damper, tyre and masses drawn +-20 %, half of them with the wheel
@@ -163,7 +164,8 @@ def features(name: str, settings: dict) -> dict:
     (log, rs), = rows.items()
     cols, rate, source = read_channels(d / log, cfg, settings["channels"], 500.0)
     lo, hi = band_for(usable_hz(rate, source, 0.35), 33.0, settings["segment_m"])
-    fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0, coherence=settings["coherence"])
+    fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0, coherence=settings["coherence"],
+                         coherence_layout=settings.get("coherence_layout", 1))
     tt = analyse(cols, rate, quarter_car(told), fs, ImpulseSettings(enabled=True), settings["channels"])
     speeds = json.loads((d / "speeds.json").read_text())
     X, y, v, held, x, x_end, pos = [], [], [], [], [], [], []
@@ -190,7 +192,7 @@ def _shipped():
 
     ts = TrainSettings()
     return {"channels": ts.channels, "segment_m": ts.segment_m, "novelty": ts.novelty_quantile,
-            "coherence": ts.coherence, "augment": ts.speed_augment, "change_m": ts.change_m,
+            "coherence": ts.coherence, "coherence_layout": ts.coherence_layout, "augment": ts.speed_augment, "change_m": ts.change_m,
             "level_db": ts.level_augment_db, "level_copies": ts.level_copies}
 
 
@@ -199,6 +201,8 @@ PIPELINES = {
     "paper plain": {"channels": ["accel_z_fl"], "segment_m": 4.0, "novelty": None, "coherence": False, "augment": [],
                     "change_m": 0.0, "level_db": 0.0, "level_copies": 0},
 }
+if "--shipped-only" in sys.argv:  # a diagnosis run: the paper's pipeline left out (its figures need the full run)
+    del PIPELINES["paper plain"]
 
 
 def _road(t: dict, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -298,6 +302,17 @@ def main() -> None:
         print(f"| {pname} | {proto} | {s['n']} | {100 * s['correct']:.1f} % | {100 * s['unknown']:.1f} % | "
               f"{100 * s['of_labelled']:.1f} % | {100 * s['grass_unknown']:.0f} % | {worst} {100 * per[worst]:.0f} % | "
               + ("- |" if np.isnan(cv_pred[(pname, proto)]) else f"{100 * cv_pred[(pname, proto)]:.1f} % |"))
+    print("\nwhat the trained classes are taken for (share of each class's segments; the three largest per row)\n")
+    print("| pipeline | protocol | " + " | ".join(TRAINED) + " |")
+    print("|---|---|" + "---|" * len(TRAINED))
+    for (pname, proto), (truth, pred, _, _) in results.items():
+        cells = []
+        for c in TRAINED:
+            wrong = pred[(truth == c) & (pred != c)]
+            names, counts = np.unique(wrong, return_counts=True)
+            top = sorted(zip(counts, names), reverse=True)[:3]
+            cells.append(", ".join(f"{n} {100 * k / max((truth == c).sum(), 1):.0f} %" for k, n in top) or "-")
+        print(f"| {pname} | {proto} | " + " | ".join(cells) + " |")
     for proto in ("held-out vehicle+realisation", "held-out speeds"):
         cols = [k for k in results if k[1] == proto]
         print(f"\n{proto}: correct per class, per speed and per vehicle\n")
