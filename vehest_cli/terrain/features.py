@@ -36,7 +36,7 @@ expect a band only slow driving resolves.  On the randomised benchmark
 accelerometer does not resolve layout 1's band 5.3-10.6 cycles/m as a whole, so fast segments
 lost the one feature that tells brick from rough asphalt: on the families' *true* profiles,
 features and classifier trained and tested at 25 m/s, 75.6 % of segments were right and brick
-43 % (93.5 % at 15 m/s; ``benchmarks/bench_terrain_ceiling.py``'s setting).  Brick's joints
+43 % (87.6 % at 15 m/s; ``benchmarks/bench_terrain_ceiling.py --speed``).  Brick's joints
 and asphalt's cracks differ in coherence from about 4 cycles/m up (a separation of 1.6 standard
 deviations at 4.9 cycles/m, 3.7 at 7, 5.6 at 10 on the simulator's families), so layout 2
 gives the fixed band's top half-octave a band of its own, splits the bands above it into
@@ -44,7 +44,9 @@ half-octaves, and uses each as far as the segment's speed resolves it (the lines
 ``usable_hz / v``, when that is at least ``PARTIAL`` times the band's lower edge).  A speed
 copy (``mask_unresolved``) zeroes the bands the faster speed leaves unused and keeps the
 others' values, computed over the lines the real speed resolved: for a band that speed would
-use only in part, an approximation.
+use only in part, an approximation.  On the ceiling at 25 m/s layout 2 gives 83.7 % (92.8 %
+with the continuity prior) where layout 1 gave 75.6 % (79.0 %); on the randomised benchmark
+held-out accuracy rose from 90.5 to 93.7 % (fresh set: 88.6 to 93.5 %; docs/benchmarks.md).
 """
 
 from __future__ import annotations
