@@ -193,13 +193,13 @@ def _shipped():
     ts = TrainSettings()
     return {"channels": ts.channels, "segment_m": ts.segment_m, "novelty": ts.novelty_quantile,
             "coherence": ts.coherence, "coherence_layout": ts.coherence_layout, "augment": ts.speed_augment, "change_m": ts.change_m,
-            "level_db": ts.level_augment_db, "level_copies": ts.level_copies}
+            "level_db": ts.level_augment_db, "level_copies": ts.level_copies, "n_components": ts.n_components}
 
 
 PIPELINES = {
     "shipped chain": _shipped(),
     "paper plain": {"channels": ["accel_z_fl"], "segment_m": 4.0, "novelty": None, "coherence": False, "augment": [],
-                    "change_m": 0.0, "level_db": 0.0, "level_copies": 0},
+                    "change_m": 0.0, "level_db": 0.0, "level_copies": 0, "n_components": 10},
 }
 if "--shipped-only" in sys.argv:  # a diagnosis run: the paper's pipeline left out (its figures need the full run)
     del PIPELINES["paper plain"]
@@ -223,7 +223,7 @@ def fit_predict(args):
     from vehest_cli.terrain.continuity import smooth
     from vehest_cli.terrain.training import training_copies
 
-    train, test, held_out_speeds, novelty, augment, change_m, level_db, n_level = args
+    train, test, held_out_speeds, novelty, augment, change_m, level_db, n_level, n_components = args
     # trained and cross-validated on labelled segments; a test trip's every segment is classified
     def mask_train(t):
         m = (t["y"] != "") & (t["y"] != UNTRAINED)
@@ -238,7 +238,7 @@ def fit_predict(args):
     rx = np.concatenate([r[0] for r in roads])
     rc = np.concatenate([r[1] + 1_000_000 * i for i, r in enumerate(roads)])
     copies, n_speed = training_copies(X, v, train[0]["settings"], augment, level_db, n_level)
-    gated, search, proba, nov = fit(X, y, g, 10, 5, novelty_quantile=novelty, copies=copies, threshold=0.65,
+    gated, search, proba, nov = fit(X, y, g, n_components, 5, novelty_quantile=novelty, copies=copies, threshold=0.65,
                                        gate_copies=n_speed)
     cv_labels, _ = label(smooth(proba, rx, rc, change_m), search.classes_, 0.65, nov if novelty else None)
     m = mask_test(test)
@@ -281,7 +281,7 @@ def main() -> None:
             for proto in ("held-out vehicle+realisation", "held-out speeds"):
                 jobs = [([F[f"v{a}_r{b}"] for a, b in pairs if a != v and b != r], F[f"v{v}_r{r}"],
                          proto == "held-out speeds", settings["novelty"], settings["augment"], settings["change_m"],
-                         settings["level_db"], settings["level_copies"])
+                         settings["level_db"], settings["level_copies"], settings["n_components"])
                         for v, r in pairs]
                 out = list(pool.map(fit_predict, jobs))
                 truth, speed, veh = (np.concatenate(x) for x in ([o[0] for o in out], [o[2] for o in out],
