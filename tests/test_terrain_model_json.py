@@ -52,3 +52,17 @@ def test_a_wrong_model_json_is_refused_naming_the_key(tmp_path, change, key):
 def test_a_quarter_car_with_a_zero_mass_is_refused(tmp_path):
     with pytest.raises(ArtifactError, match="quarter_car.unsprung_kg"):
         load_terrain_model(_variant(tmp_path, lambda m: m["quarter_car"].update(unsprung_kg=0.0)))
+
+
+def test_a_model_json_without_the_coherence_layout_is_read_as_layout_1(tmp_path):
+    """Models written before layout 2 have no ``coherence_layout``: they are read as layout 1
+    (five bands), so the shipped layout-2 model's 24-feature classifier with the key taken out
+    no longer matches its settings, and says so."""
+    from vehest_cli.terrain.features import FeatureSettings
+
+    meta = json.loads((MODEL / "model.json").read_text())
+    assert meta["features"]["coherence_layout"] == 2
+    stripped = {k: v for k, v in meta["features"].items() if k != "coherence_layout"}
+    assert FeatureSettings(**stripped).n_features == FeatureSettings(**meta["features"]).n_features - 3
+    with pytest.raises(ArtifactError, match="the classifier takes 24 features, the feature settings give 21"):
+        load_terrain_model(_variant(tmp_path, lambda m: m["features"].pop("coherence_layout")))
