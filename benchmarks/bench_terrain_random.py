@@ -192,7 +192,8 @@ def _shipped():
 
     ts = TrainSettings()
     return {"channels": ts.channels, "segment_m": ts.segment_m, "novelty": ts.novelty_quantile,
-            "coherence": ts.coherence, "coherence_layout": ts.coherence_layout, "augment": ts.speed_augment, "change_m": ts.change_m,
+            "coherence": ts.coherence, "coherence_layout": ts.coherence_layout, "augment": ts.speed_augment,
+            "change_m": ts.change_m,
             "level_db": ts.level_augment_db, "level_copies": ts.level_copies, "n_components": ts.n_components}
 
 

@@ -50,7 +50,8 @@ def test_a_band_the_speed_does_not_resolve_reads_zero_and_augmentation_equals_dr
         assert np.allclose(Xm[:, first:], coherence_batch(Z, Z, v * factor, S))
 
 
-def _split_tracks(n_seg: int, rng, f0_cpm: float, samples: int = 400, dx: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+def _split_tracks(n_seg: int, rng, f0_cpm: float, samples: int = 400,
+                  dx: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
     """Two tracks with the same spectral lines below ``f0_cpm`` and independent ones above."""
     nu = np.fft.rfftfreq(samples, dx)
     shape = (n_seg, nu.size)
