@@ -223,3 +223,34 @@ def test_the_novelty_gate_is_fitted_on_the_originals_and_the_copies_it_is_told()
         yy = np.concatenate([y] * len(rows))
         for (mu, _ci), c in zip(gated.gate_, gated.classes_):
             np.testing.assert_allclose(mu, T[yy == c].mean(axis=0), atol=1e-9)
+
+
+def test_the_speed_copies_are_the_coherence_of_the_same_spectra_at_the_faster_speed():
+    """``trip_segments(coherence_at=...)`` gives each factor the coherence the segment's own
+    tracks have at that many times its speed (against ``coherence_batch`` on the same segments),
+    and training's copies take those columns instead of the feature-vector approximation."""
+    from vehest_cli.terrain.features import segment_bounds, trip_segments
+    from vehest_cli.terrain.spatial import SpatialProfile
+    from vehest_cli.terrain.training import training_copies
+
+    rng = np.random.default_rng(5)
+    s2 = FeatureSettings(segment_m=8.0, band_lo=0.25, band_hi=5.3, coherence=True, coherence_layout=2)
+    L, R = (np.concatenate(t) for t in _split_tracks(30, rng, 6.5))
+    x = np.arange(L.size) * s2.dx
+    speed = np.repeat(rng.uniform(4.0, 30.0, 30), 400)  # one speed per 8 m segment
+    at = {1.5: None, 2.5: None}
+    X, info = trip_segments(SpatialProfile(x, L, x / 10.0, speed, s2.dx), s2, zs=[L, R], pairs=[(0, 1)],
+                            coherence_at=at)
+    ok = [i for i, row in enumerate(info) if not row[5]]
+    bounds = np.array(segment_bounds(L.size, s2))[ok]
+    v = speed[bounds[:, 0]]
+    ZL = np.array([L[a:b] for a, b in bounds])
+    ZR = np.array([R[a:b] for a, b in bounds])
+    first = bins_for(s2) + len(STAT_NAMES)
+    assert np.allclose(X[:, first:], coherence_batch(ZL, ZR, v, s2))
+    for f in at:
+        assert np.allclose(at[f], coherence_batch(ZL, ZR, v * f, s2))
+    copies, n_speed = training_copies(X, v, s2, [1.5, 2.5], 0.0, 0, at)
+    assert n_speed == 2
+    for f, c in zip((1.5, 2.5), copies):
+        assert np.array_equal(c[:, :first], X[:, :first]) and np.array_equal(c[:, first:], at[f])

@@ -28,7 +28,7 @@ bands split the fixed band; two more lie above it (``band_hi`` to ``2 band_hi`` 
 ``4 band_hi``, at most 25 cycles/m), where brick joints are, and are used only at speeds
 that resolve them (``usable_hz / v``, with ``usable_hz = band_hi x max_speed_mps``); a band a
 segment's speed does not resolve reads 0 (no coherence), and training shows the classifier
-copies of its segments as if driven faster (``mask_unresolved``) so that it does not learn to
+copies of its segments as if driven faster (layout 1: ``mask_unresolved``) so that it does not learn to
 expect a band only slow driving resolves.  On the randomised benchmark
 (``benchmarks/bench_terrain_random.py``) this raised held-out accuracy from 79 to about 87 %.
 
@@ -42,11 +42,14 @@ deviations at 4.9 cycles/m, 3.7 at 7, 5.6 at 10 on the simulator's families), so
 gives the fixed band's top half-octave a band of its own, splits the bands above it into
 half-octaves, and uses each as far as the segment's speed resolves it (the lines up to
 ``usable_hz / v``, when that is at least ``PARTIAL`` times the band's lower edge).  A speed
-copy (``mask_unresolved``) zeroes the bands the faster speed leaves unused and keeps the
-others' values, computed over the lines the real speed resolved: for a band that speed would
-use only in part, an approximation.  On the ceiling at 25 m/s layout 2 gives 83.7 % (92.8 %
-with the continuity prior) where layout 1 gave 75.6 % (79.0 %); on the randomised benchmark
-held-out accuracy rose from 90.5 to 93.7 % (fresh set: 88.6 to 93.5 %; docs/benchmarks.md).
+copy is computed from the segment's own spectra at the faster speed (``trip_segments``
+``coherence_at``: the lines that speed resolves); ``mask_unresolved``, which has only the
+feature vector, zeroes the bands the faster speed leaves unused and keeps the others' values
+(for a band that speed would use only in part, an approximation; the ceiling benchmark's
+copies).  On the ceiling at 25 m/s layout 2 gives 83.7 % (92.8 % with the continuity prior)
+where layout 1 gave 75.6 % (79.0 %); on the randomised benchmark
+held-out accuracy rose from 90.5 to 93.5 % and at held-out speeds from 91.4 to 92.8 % (fresh
+set: 88.6 to 93.3 % and 86.1 to 93.3 %; docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -324,7 +327,8 @@ def features(z: np.ndarray, speed: float, s: FeatureSettings) -> np.ndarray:
 
 
 def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, index: np.ndarray | None = None,
-                  zs: list[np.ndarray] | None = None, pairs: list[tuple[int, int]] = (), mapper=None):
+                  zs: list[np.ndarray] | None = None, pairs: list[tuple[int, int]] = (), mapper=None,
+                  coherence_at: dict | None = None):
     """``(X, info)`` for every classifiable segment of a spatial profile; ``z``/``index``: the
     impulse-free profile and where its samples were in ``profile`` (default: as is); ``zs``:
     several wheels' impulse-free profiles on that axis instead of ``z`` (features averaged over
@@ -332,7 +336,9 @@ def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, inde
     their (left, right) axles for the coherence features; ``mapper``: a ``map`` to compute
     the blocks of segments with (``trip.analyse`` passes a thread pool's: the FFTs release the GIL).
     ``info`` rows: ``(t_start, t_end, x_start_m, x_end_m, speed, reason)`` with reason ``""``
-    for a classified segment, or why not (``gap``, ``speed``)."""
+    for a classified segment, or why not (``gap``, ``speed``).  ``coherence_at``: a dict whose
+    keys are speed factors; each is given the coherence columns of the classified segments as
+    if driven that many times faster (training's speed copies, from the same spectra)."""
     zs = list(zs) if zs is not None else [profile.z if z is None else z]
     index = np.arange(zs[0].size) if index is None else index
     if s.coherence and not pairs:
@@ -356,23 +362,31 @@ def trip_segments(profile, s: FeatureSettings, z: np.ndarray | None = None, inde
     info = list(zip(profile.t[ia].tolist(), profile.t[ib].tolist(), profile.x[ia].tolist(), profile.x[ib].tolist(),
                     v.tolist(), reason.tolist()))
     sel = reason == ""
+    factors = list(coherence_at) if coherence_at is not None and s.coherence else []
     if not sel.any():
+        for f in factors:
+            coherence_at[f] = np.zeros((0, len(coherence_bands(s))))
         return np.zeros((0, s.n_features)), info
     take = starts[sel][:, None] + np.arange(length)[None, :]
     v = v[sel]
     mapper = mapper or (lambda fn, items: [fn(i) for i in items])
 
-    def block(rows: slice) -> np.ndarray:
-        """The features of segments ``rows``: per wheel once the segments' spectra, shared by the
-        features and the coherence.  Every step is row by row, so blocks of segments (their
-        arrays in cache) give what the whole set does."""
+    def coherence(vb: np.ndarray, spectra) -> np.ndarray:
+        return np.mean([coherence_batch(None, None, vb, s, _pre=(spectra[i], spectra[j])) for i, j in pairs], axis=0)
+
+    def block(rows: slice) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The features of segments ``rows`` (and their coherence at each factor's speed): per
+        wheel once the segments' spectra, shared by the features and the coherence.  Every step
+        is row by row, so blocks of segments (their arrays in cache) give what the whole set does."""
         tk, vb = take[rows], v[rows]
         spectra = [_spectra(z_[tk], s.dx) for z_ in zs]
         gain = _highpass_gain(spectra[0][0], vb, s)  # depends on the speeds only: the same for every wheel
         Xb = np.mean([features_batch(None, vb, s, _pre=(sp, gain)) for sp in spectra], axis=0)
         if s.coherence:
-            C = np.mean([coherence_batch(None, None, vb, s, _pre=(spectra[i], spectra[j])) for i, j in pairs], axis=0)
-            Xb = np.column_stack([Xb, C])
-        return Xb
+            Xb = np.column_stack([Xb, coherence(vb, spectra)])
+        return Xb, [coherence(vb * f, spectra) for f in factors]
 
-    return np.vstack(mapper(block, [slice(a, a + SEGMENT_BLOCK) for a in range(0, v.size, SEGMENT_BLOCK)])), info
+    out = mapper(block, [slice(a, a + SEGMENT_BLOCK) for a in range(0, v.size, SEGMENT_BLOCK)])
+    for k, f in enumerate(factors):
+        coherence_at[f] = np.vstack([o[1][k] for o in out])
+    return np.vstack([o[0] for o in out]), info

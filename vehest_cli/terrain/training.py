@@ -10,7 +10,7 @@ from ..errors import ConfigError
 from ..io.ingest import read_channels
 from .classifier import label, scores, train
 from .continuity import road_chains, smooth
-from .features import FeatureSettings, axle_pairs, band_for, level_copies, mask_unresolved
+from .features import FeatureSettings, axle_pairs, band_for, coherence_bands, level_copies, mask_unresolved
 from .labels import check_counts, group_of, label_of, read_labels
 from ..predictors import SvmClassifier
 from .model import TerrainModel, probe_outputs, save_terrain_model, usable_hz
@@ -19,13 +19,17 @@ from .trip import ImpulseSettings, analyse, quarter_car
 
 
 def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
-    """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats, road)``;
+    """Segments of every labelled log: ``(X, y, groups, speeds, band, quarter car, stats, road,
+    faster)``;
     ``groups``: each segment's cross-validation group (labels.csv's ``group``, else its log);
     ``road``: (segments, 2) of each segment's start [m] and its chain along the road (a new one
-    with each log, and after a segment not trained on: the continuity prior's runs)."""
+    with each log, and after a segment not trained on: the continuity prior's runs); ``faster``:
+    speed factor -> the segments' coherence columns as if driven that much faster (the speed
+    copies; empty without coherence)."""
     rows = read_labels(folder)
     qc = quarter_car(cfg.vehicle)
     X, y, groups, speeds, per_log, road = [], [], [], [], [], []
+    faster: dict[float, list] = {float(f): [] for f in ts.speed_augment}
     settings = None
     for i, (name, rs) in enumerate(sorted(rows.items())):
         cols, rate, source = read_channels(Path(folder) / name, cfg, ts.channels, ts.rate_hz)
@@ -34,7 +38,8 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
             settings = FeatureSettings(ts.segment_m, ts.overlap, 0.02, ts.n_bins, lo, hi, ts.min_speed_mps,
                                        ts.max_speed_mps, coherence=ts.coherence and bool(axle_pairs(ts.channels)),
                                        coherence_layout=ts.coherence_layout)
-        tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channels)
+        tt = analyse(cols, rate, qc, settings, ImpulseSettings(enabled=ts.impulses), ts.channels,
+                     copy_factors=list(faster) if settings.coherence else ())
         k, used, kept = 0, 0, []
         for at, (t0, t1, x0, x1, v, reason) in enumerate(tt.info):
             if reason:
@@ -43,6 +48,9 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
             lab = label_of(rs, t0, t1) if r is not None else label_of(rs, x0, x1)
             if lab is not None and lab not in ts.exclude:
                 X.append(tt.X[k])
+                for f, rows_f in faster.items():
+                    if f in tt.coherence_at:
+                        rows_f.append(tt.coherence_at[f][k])
                 y.append(lab)
                 groups.append(group_of(name, rs))
                 speeds.append(v)
@@ -62,23 +70,34 @@ def collect(folder: Path, cfg, ts: TrainSettings, progress=None):
     kept = {f: [r for r in rs if r.label not in ts.exclude] for f, rs in rows.items()}
     check_counts(y, kept, ts.min_segments)
     return (np.array(X), np.array(y, dtype=object), np.array(groups), np.array(speeds), settings, qc, per_log,
-            np.array(road, float))
+            np.array(road, float), {f: np.array(c) for f, c in faster.items() if len(c) == len(X)})
 
 
 def training_copies(X: np.ndarray, speeds: np.ndarray, settings: FeatureSettings, speed_augment, level_db: float,
-                    n_level: int) -> tuple[list[np.ndarray], int]:
+                    n_level: int, faster: dict | None = None) -> tuple[list[np.ndarray], int]:
     """The augmented copies ``classifier.train`` trains on, and how many of them (the first) its
-    novelty gate is fitted on: the speed copies (``features.mask_unresolved``, with the coherence
-    features only), then the level copies (``features.level_copies``, kept out of the gate)."""
-    speed = [mask_unresolved(X, speeds, settings, f) for f in speed_augment] if settings.coherence else []
+    novelty gate is fitted on: the speed copies (the coherence columns as if driven faster:
+    ``faster[f]`` when given, computed from the segments' spectra by ``collect``, else
+    ``features.mask_unresolved``'s approximation from the feature vector), then the level copies
+    (``features.level_copies``, kept out of the gate)."""
+    faster = faster or {}
+    first = X.shape[1] - (len(coherence_bands(settings)) if settings.coherence else 0)
+
+    def copy(f: float) -> np.ndarray:
+        if float(f) in faster:
+            return np.column_stack([X[:, :first], faster[float(f)]])
+        return mask_unresolved(X, speeds, settings, f)
+
+    speed = [copy(f) for f in speed_augment] if settings.coherence else []
     return speed + level_copies(X, settings, level_db, n_level), len(speed)
 
 
 def train_terrain(folder: Path, cfg, out_dir: Path, ts: TrainSettings, progress_logs=None, progress_fit=None) -> dict:
     from dataclasses import replace
 
-    X, y, groups, speeds, settings, qc, per_log, road = collect(folder, cfg, ts, progress_logs)
-    copies, speed_copies = training_copies(X, speeds, settings, ts.speed_augment, ts.level_augment_db, ts.level_copies)
+    X, y, groups, speeds, settings, qc, per_log, road, faster = collect(folder, cfg, ts, progress_logs)
+    copies, speed_copies = training_copies(X, speeds, settings, ts.speed_augment, ts.level_augment_db, ts.level_copies,
+                                           faster)
     gated, search, proba, novelty = train(X, y, groups, ts.n_components, ts.folds, progress=progress_fit,
                                           novelty_quantile=ts.novelty_quantile, copies=copies, threshold=ts.threshold,
                                           gate_copies=speed_copies)

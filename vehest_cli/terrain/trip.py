@@ -3,7 +3,7 @@ spatial profile -> impulses -> segment features (no classifier, no I/O)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,6 +30,8 @@ class TripTerrain:
     impulses: list[Impulse]
     X: np.ndarray
     info: list[tuple]  # (t_start, t_end, x_start_m, x_end_m, speed, reason)
+    # speed factor -> the coherence columns of X's rows as if driven that much faster (training's copies)
+    coherence_at: dict = field(default_factory=dict)
 
 
 def quarter_car(vehicle) -> QuarterCar:
@@ -53,12 +55,13 @@ def _map(fn, items):
 
 
 def analyse(cols: dict, fs_hz: float, qc: QuarterCar, fs: FeatureSettings, imp: ImpulseSettings,
-            channel: str | list[str] = "accel_z_fl") -> TripTerrain:
+            channel: str | list[str] = "accel_z_fl", copy_factors=()) -> TripTerrain:
     """Profile, impulses and segment features of one trip.  With several wheel channels the
     wheels share one distance axis: impulses are cut where any wheel has one, and each
     segment's features are the mean over the wheels (left and right tracks are independent
     realisations of the same terrain, so the mean halves the spectral estimate's variance),
-    plus, when ``fs.coherence``, the left-right coherence of each axle (``features``)."""
+    plus, when ``fs.coherence``, the left-right coherence of each axle (``features``), and with
+    ``copy_factors`` that coherence as if driven so many times faster (``TripTerrain.coherence_at``)."""
     chans = [channel] if isinstance(channel, str) else list(channel)
     missing = [c for c in (*chans, "speed") if c not in cols]
     if missing:
@@ -90,5 +93,6 @@ def analyse(cols: dict, fs_hz: float, qc: QuarterCar, fs: FeatureSettings, imp: 
                  if e.peak_to_peak_m >= imp.min_event_m]
         cut = [remove(z, mask) for z in zs]
         zs, index = [c[0] for c in cut], cut[0][1]
-    X, info = trip_segments(prof, fs, index=index, zs=zs, pairs=axle_pairs(chans), mapper=_map)
-    return TripTerrain(prof, found, X, info)
+    at = {float(f): None for f in copy_factors}
+    X, info = trip_segments(prof, fs, index=index, zs=zs, pairs=axle_pairs(chans), mapper=_map, coherence_at=at)
+    return TripTerrain(prof, found, X, info, {f: c for f, c in at.items() if c is not None})
