@@ -7,7 +7,9 @@ the *true* road profiles: no vehicle, no accelerometer, no inverse quarter car.
 ``--speed``: every patch driven at that speed (by default 15 m/s), which decides the coherence
 bands a segment has (``features.band_used``): a 500 Hz accelerometer resolves less of the road's
 short waves the faster the car goes.  ``--layout``: the coherence layout (default the shipped
-one), ``--last``: only the last row.
+one), ``--last``: only the last row.  The speed copies here are ``features.mask_unresolved``'s
+(from the feature vector: the copies' speeds are not the features' own by default), not
+train-terrain's, which are computed from each segment's spectra at the faster speed.
 
 Each of three road-realisation seeds draws ``--patches`` 140 m patches of each trained terrain
 from its family (``sim/road.py`` ``family_spec``, as the randomised benchmark's trips do); the

@@ -166,9 +166,11 @@ def features(name: str, settings: dict) -> dict:
     lo, hi = band_for(usable_hz(rate, source, 0.35), 33.0, settings["segment_m"])
     fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0, coherence=settings["coherence"],
                          coherence_layout=settings.get("coherence_layout", 1))
-    tt = analyse(cols, rate, quarter_car(told), fs, ImpulseSettings(enabled=True), settings["channels"])
+    tt = analyse(cols, rate, quarter_car(told), fs, ImpulseSettings(enabled=True), settings["channels"],
+                 copy_factors=settings["augment"] if fs.coherence else ())
     speeds = json.loads((d / "speeds.json").read_text())
     X, y, v, held, x, x_end, pos = [], [], [], [], [], [], []
+    faster = {f: [] for f in tt.coherence_at}  # the speed copies' coherence, as train-terrain makes it
     k = 0
     for at, (t0, t1, x0, x1, vel, reason) in enumerate(tt.info):
         if reason:
@@ -176,6 +178,8 @@ def features(name: str, settings: dict) -> dict:
         lab = label_of(rs, t0, t1)
         seg = next((i for i, r_ in enumerate(rs) if r_.start <= t0 < r_.end), len(rs) - 1)
         X.append(tt.X[k])
+        for f, rows_f in faster.items():
+            rows_f.append(tt.coherence_at[f][k])
         y.append("" if lab is None else lab)
         v.append(vel)
         held.append(speeds[seg] in HELD_SPEEDS)
@@ -184,7 +188,8 @@ def features(name: str, settings: dict) -> dict:
         pos.append(at)
         k += 1
     return {"X": np.array(X), "y": np.array(y, dtype=object), "speed": np.array(v), "held": np.array(held),
-            "x": np.array(x), "x_end": np.array(x_end), "at": np.array(pos), "settings": fs, "vehicle": int(name[1:].split("_")[0])}
+            "x": np.array(x), "x_end": np.array(x_end), "at": np.array(pos), "settings": fs,
+            "vehicle": int(name[1:].split("_")[0]), "faster": {f: np.array(c) for f, c in faster.items()}}
 
 
 def _shipped():
@@ -238,7 +243,8 @@ def fit_predict(args):
     roads = [_road(t, mask_train(t)) for t in train]
     rx = np.concatenate([r[0] for r in roads])
     rc = np.concatenate([r[1] + 1_000_000 * i for i, r in enumerate(roads)])
-    copies, n_speed = training_copies(X, v, train[0]["settings"], augment, level_db, n_level)
+    faster = {f: np.concatenate([t["faster"][f][mask_train(t)] for t in train]) for f in train[0]["faster"]}
+    copies, n_speed = training_copies(X, v, train[0]["settings"], augment, level_db, n_level, faster)
     gated, search, proba, nov = fit(X, y, g, n_components, 5, novelty_quantile=novelty, copies=copies, threshold=0.65,
                                        gate_copies=n_speed)
     cv_labels, _ = label(smooth(proba, rx, rc, change_m), search.classes_, 0.65, nov if novelty else None)
