@@ -265,16 +265,20 @@ def coherence_batch(ZL: np.ndarray, ZR: np.ndarray, speeds: np.ndarray, s: Featu
     return np.where(band_used(s, speeds) & (M.sum(axis=0) > 0)[None, :], rho, 0.0)
 
 
+def coherence_columns(s: FeatureSettings) -> slice:
+    """Where a feature vector holds its coherence bands (after the bins and the statistics)."""
+    first = bins_for(s) + len(STAT_NAMES)
+    return slice(first, first + (len(coherence_bands(s)) if s.coherence else 0))
+
+
 def mask_unresolved(X: np.ndarray, speeds: np.ndarray, s: FeatureSettings, factor: float) -> np.ndarray:
     """``X`` as if each segment had been driven ``factor`` times faster: the coherence bands that
     speed would not resolve read 0 (training's speed augmentation); other features unchanged."""
     X = np.array(X, float, copy=True)
     if not s.coherence:
         return X
-    first = bins_for(s) + len(STAT_NAMES)
-    used = band_used(s, np.asarray(speeds, float) * factor)
-    k = used.shape[1]
-    X[:, first:first + k] = np.where(used, X[:, first:first + k], 0.0)
+    cols = coherence_columns(s)
+    X[:, cols] = np.where(band_used(s, np.asarray(speeds, float) * factor), X[:, cols], 0.0)
     return X
 
 

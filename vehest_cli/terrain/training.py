@@ -10,7 +10,7 @@ from ..errors import ConfigError
 from ..io.ingest import read_channels
 from .classifier import label, scores, train
 from .continuity import road_chains, smooth
-from .features import FeatureSettings, axle_pairs, band_for, coherence_bands, level_copies, mask_unresolved
+from .features import FeatureSettings, axle_pairs, band_for, coherence_columns, level_copies, mask_unresolved
 from .labels import check_counts, group_of, label_of, read_labels
 from ..predictors import SvmClassifier
 from .model import TerrainModel, probe_outputs, save_terrain_model, usable_hz
@@ -81,12 +81,13 @@ def training_copies(X: np.ndarray, speeds: np.ndarray, settings: FeatureSettings
     ``features.mask_unresolved``'s approximation from the feature vector), then the level copies
     (``features.level_copies``, kept out of the gate)."""
     faster = faster or {}
-    first = X.shape[1] - (len(coherence_bands(settings)) if settings.coherence else 0)
 
     def copy(f: float) -> np.ndarray:
-        if float(f) in faster:
-            return np.column_stack([X[:, :first], faster[float(f)]])
-        return mask_unresolved(X, speeds, settings, f)
+        if float(f) not in faster:
+            return mask_unresolved(X, speeds, settings, f)
+        out = np.array(X, float, copy=True)
+        out[:, coherence_columns(settings)] = faster[float(f)]
+        return out
 
     speed = [copy(f) for f in speed_augment] if settings.coherence else []
     return speed + level_copies(X, settings, level_db, n_level), len(speed)
