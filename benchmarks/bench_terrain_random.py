@@ -5,6 +5,7 @@ realisations and speeds, on terrain families, against the paper's plain pipeline
     python benchmarks/bench_terrain_random.py --fresh    # new vehicles and roads, never looked at
     python benchmarks/bench_terrain_random.py --variant ideal   # the same with part of the chain ideal
     python benchmarks/bench_terrain_random.py --shipped-only    # without the paper's pipeline (diagnosis only)
+    python benchmarks/bench_terrain_random.py --shipped-only --told-own   # the inverse told each car's own quarter car
 
 Trips (cached in benchmarks/.cache/terrain_random): 4 vehicles (Altima and BMW 325 presets,
 each with spring, damper, tyre and masses drawn +-20 %, half of them with the wheel
@@ -68,6 +69,9 @@ if VARIANT is not None and VARIANT not in VARIANTS:
     sys.exit(f"--variant: one of {', '.join(VARIANTS)}")
 CACHE = REPO / "benchmarks" / ".cache" / ("terrain_random" + ("_fresh" if FRESH else "")
                                           + (f"_{VARIANT}" if VARIANT else ""))
+# --told-own: the inverse told each trip's own quarter car instead of the preset's (a diagnosis of
+# what a per-trip calibration of the quarter car could gain at most)
+TOLD_OWN = "--told-own" in sys.argv
 SEED_OFFSET = 50 if FRESH else 0  # vehicle and road draws of the fresh set
 TRAINED = ("smooth_asphalt", "rough_asphalt", "gravel", "brick", "dirt_road")
 UNTRAINED = "grass"
@@ -101,6 +105,25 @@ def vehicle(v: int) -> dict:
         sensors["accel_lowpass_hz"] = 200.0
     return {"preset": name, "sprung_mass_kg": base.sprung_mass_kg * float(rng.uniform(0.85, 1.2)), "overrides": over,
             "sensors": sensors}
+
+
+def own_quarter_car(qc, scen: dict):
+    """The preset's quarter car scaled by the vehicle's drawn ratios (front and rear averaged)."""
+    from dataclasses import replace
+
+    from vehest_cli.sim.vehicle import preset
+
+    base, over = preset(scen["preset"]), scen["overrides"]
+
+    def ratio(*keys):
+        return float(np.mean([over[k] / getattr(base, k) for k in keys]))
+
+    return replace(qc, sprung_kg=qc.sprung_kg * scen["sprung_mass_kg"] / base.sprung_mass_kg,
+                   unsprung_kg=qc.unsprung_kg * ratio("unsprung_front_kg", "unsprung_rear_kg"),
+                   spring_npm=qc.spring_npm * ratio("spring_front_npm", "spring_rear_npm"),
+                   damper_nspm=qc.damper_nspm * ratio("damper_front_comp", "damper_front_reb", "damper_rear_comp",
+                                                      "damper_rear_reb"),
+                   tyre_npm=qc.tyre_npm * ratio("tyre_stiffness_npm"))
 
 
 def scenario(v: int, r: int) -> dict:
@@ -158,7 +181,8 @@ def features(name: str, settings: dict) -> dict:
     import yaml
 
     d = CACHE / name
-    told = VehicleConfig(preset=yaml.safe_load((d / "s.yaml").read_text())["vehicle"]["preset"])
+    scen = yaml.safe_load((d / "s.yaml").read_text())["vehicle"]
+    told = VehicleConfig(preset=scen["preset"])
     cfg = load_config(REPO / "configs" / "default.yaml")
     rows = read_labels(d)
     (log, rs), = rows.items()
@@ -166,7 +190,10 @@ def features(name: str, settings: dict) -> dict:
     lo, hi = band_for(usable_hz(rate, source, 0.35), 33.0, settings["segment_m"])
     fs = FeatureSettings(settings["segment_m"], 0.0, 0.02, 12, lo, hi, 2.0, 33.0, coherence=settings["coherence"],
                          coherence_layout=settings.get("coherence_layout", 1))
-    tt = analyse(cols, rate, quarter_car(told), fs, ImpulseSettings(enabled=True), settings["channels"],
+    qc = quarter_car(told)
+    if TOLD_OWN:  # diagnosis: the inverse told this vehicle's own quarter car (the preset's scaled by its draws)
+        qc = own_quarter_car(qc, scen)
+    tt = analyse(cols, rate, qc, fs, ImpulseSettings(enabled=True), settings["channels"],
                  copy_factors=settings["augment"] if fs.coherence else ())
     speeds = json.loads((d / "speeds.json").read_text())
     X, y, v, held, x, x_end, pos = [], [], [], [], [], [], []
@@ -253,8 +280,8 @@ def fit_predict(args):
     P, nt = gated.predict_proba(Xt), (gated.novelty(Xt) if novelty else None)
     own, _ = label(P, gated.classes_, 0.65, nt)
     tx, tc = _road(test, m)
-    labels, _ = label(smooth(P, tx, tc, change_m), gated.classes_, 0.65, nt)
-    return test["y"][m], labels, test["speed"][m], float(np.mean(cv_labels == y)), own
+    labels, best = label(smooth(P, tx, tc, change_m), gated.classes_, 0.65, nt)
+    return test["y"][m], labels, test["speed"][m], float(np.mean(cv_labels == y)), own, best, nt
 
 
 def score(truth, pred) -> dict:
@@ -281,7 +308,7 @@ def main() -> None:
     t2 = time.perf_counter()
     print(f"{len(names)} trips ({VEHICLES} vehicles x {SEEDS} road realisations) built in {t1 - t0:.0f} s, "
           f"features in {t2 - t1:.0f} s\n")
-    results, cv_pred = {}, {}
+    results, cv_pred, sweeps = {}, {}, {}
     with ProcessPoolExecutor(2) as pool:
         for pname, settings in PIPELINES.items():
             F = feats[pname]
@@ -294,6 +321,8 @@ def main() -> None:
                 truth, speed, veh = (np.concatenate(x) for x in ([o[0] for o in out], [o[2] for o in out],
                                                                   [np.full(o[0].size, v) for o, (v, _r) in zip(out, pairs)]))
                 results[(pname, proto)] = (truth, np.concatenate([o[1] for o in out]), speed, veh)
+                sweeps[(pname, proto)] = (np.concatenate([o[5] for o in out]),
+                                          None if out[0][6] is None else np.concatenate([o[6] for o in out]))
                 cv_pred[(pname, proto)] = float(np.mean([o[3] for o in out]))
                 if settings["change_m"]:  # the same classifier, each segment on its own (no continuity prior)
                     results[(f"{pname}, each segment", proto)] = (truth, np.concatenate([o[4] for o in out]), speed, veh)
@@ -320,6 +349,22 @@ def main() -> None:
             top = sorted(zip(counts, names), reverse=True)[:3]
             cells.append(", ".join(f"{n} {100 * k / max((truth == c).sum(), 1):.0f} %" for k, n in top) or "-")
         print(f"| {pname} | {proto} | " + " | ".join(cells) + " |")
+    print("\nif the gates were stricter (diagnosis: the best probability after the prior below a threshold, "
+          "or the novelty distance above a fraction of the gate's, made unknown): correct / unknown / "
+          "of labelled correct / grass unknown\n")
+    thresholds, gates = (0.65, 0.8, 0.9, 0.95, 0.98), (1.0, 0.8, 0.6)
+    print("| pipeline | protocol | novelty gate | " + " | ".join(f"p >= {th:g}" for th in thresholds) + " |")
+    print("|---|---|---|" + "---|" * len(thresholds))
+    for key, (best, nov) in sweeps.items():
+        truth, pred = results[key][:2]
+        for gate in (gates if nov is not None else (None,)):
+            cells = []
+            for th in thresholds:
+                strict = np.where((best < th) | ((nov > gate) if nov is not None else False), "unknown", pred)
+                sc = score(truth, strict)
+                cells.append(f"{100 * sc['correct']:.1f} / {100 * sc['unknown']:.1f} / {100 * sc['of_labelled']:.1f} "
+                             f"/ {100 * sc['grass_unknown']:.0f}")
+            print(f"| {key[0]} | {key[1]} | {'-' if gate is None else f'{gate:g}'} | " + " | ".join(cells) + " |")
     for proto in ("held-out vehicle+realisation", "held-out speeds"):
         cols = [k for k in results if k[1] == proto]
         print(f"\n{proto}: correct per class, per speed and per vehicle\n")
@@ -331,6 +376,10 @@ def main() -> None:
                    for sp in speeds]
         groups += [(f"vehicle {v}", lambda t, s, v_, v=v: (v_ == v) & (t != UNTRAINED) & (t != ""))
                    for v in range(VEHICLES)]
+        # each class at each patch speed (the route's nominal speeds; a segment's own speed rounded to the nearest)
+        nominal = np.array(HELD_SPEEDS if proto == "held-out speeds" else sorted(TRAIN_SPEEDS + HELD_SPEEDS))
+        groups += [(f"{c} at {sp:g} m/s", lambda t, s, v, c=c, sp=sp: (t == c) & (
+            nominal[np.argmin(np.abs(s[:, None] - nominal[None, :]), axis=1)] == sp)) for c in TRAINED for sp in nominal]
         for gname, sel in groups:
             cells = []
             for truth, pred, sp, veh in (results[k] for k in cols):
