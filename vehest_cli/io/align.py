@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -43,13 +44,18 @@ PROCESS_ROWS = 65_536  # rows a group collects before it emits grid values (smal
 # the aligning overlaps the read; 262,144 left most of a 1 M-frame log to the end, 0.23 s)
 
 
+@lru_cache(maxsize=32)
 def lowpass_fir(fs_hz: float, cutoff_hz: float, ratio: float) -> np.ndarray:
-    """Kaiser-windowed sinc low-pass taps (odd length ``2*ceil(10*ratio)+1``, unit DC gain)."""
+    """Kaiser-windowed sinc low-pass taps (odd length ``2*ceil(10*ratio)+1``, unit DC gain).
+    Cached (read-only): every channel of every processed chunk asks for the same few (0.08 s
+    of a 5 M-frame ingest when computed each time)."""
     half = int(np.ceil(10 * ratio))
     k = np.arange(-half, half + 1)
     wc = 2 * cutoff_hz / fs_hz
     h = wc * np.sinc(wc * k) * np.kaiser(k.size, 8.0)
-    return h / h.sum()
+    h = h / h.sum()
+    h.setflags(write=False)
+    return h
 
 
 @dataclass
@@ -84,7 +90,7 @@ class ChannelSpec:
 @dataclass
 class _ChannelState:
     spec: ChannelSpec
-    column: np.ndarray = field(default_factory=lambda: np.empty(0))  # grid values, grown in place
+    chunks: list = field(default_factory=list)  # grid values 0..filled-1 in order, joined once by finish
     filled: int = 0  # grid points 0..filled-1 written (NaN where no data)
     k_done: int | None = None
     rate_hz: float = 0.0
@@ -99,24 +105,34 @@ class _ChannelState:
     before_start: int = 0
 
     def put(self, k0: int, values: np.ndarray) -> None:
-        """Write grid values ``k0..``; grows the column by 1.25x so memory stays near the output."""
-        end = k0 + values.size
-        if end > self.column.size:
-            grown = np.empty(max(end, int(self.column.size * 1.25) + 4096))
-            grown[: self.filled] = self.column[: self.filled]
-            self.column = grown
+        """Write grid values ``k0..`` (NaN over any points skipped before ``k0``).  The aligner
+        writes in order, so the values are kept as chunks and joined once at the end: one copy
+        of the column where growing it in place copied it about four times over (issue 18)."""
+        values = np.asarray(values, np.float64)
+        if k0 < self.filled:  # a rewrite of points already written: join, then overwrite in place
+            col = self._joined()
+            end = min(self.filled, k0 + values.size)
+            col[k0:end] = values[:end - k0]
+            values, k0 = values[end - k0:], end
         if k0 > self.filled:
-            self.column[self.filled:k0] = np.nan
-        self.column[k0:end] = values
-        self.filled = max(self.filled, end)
+            self.chunks.append(np.full(k0 - self.filled, np.nan))
+        if values.size:
+            self.chunks.append(values)
+        self.filled = max(self.filled, k0 + values.size)
+
+    def _joined(self) -> np.ndarray:
+        col = self.chunks[0] if len(self.chunks) == 1 else np.concatenate(self.chunks) if self.chunks else np.empty(0)
+        if not col.flags.writeable:
+            col = col.copy()
+        self.chunks = [col]
+        return col
 
     def finish(self, n: int) -> np.ndarray:
         """The column on ``n`` grid points (NaN past the last value)."""
-        if n > self.column.size:
+        if n > self.filled:
             self.put(n, np.empty(0))
-        self.column[self.filled:n] = np.nan
-        col = self.column[:n]
-        self.column, self.filled = np.empty(0), 0
+        col = self._joined()[:n]
+        self.chunks, self.filled = [], 0
         return col
 
     def stats(self) -> dict:
@@ -216,7 +232,10 @@ class TimePlan:
             vi = v[i0]
             u = vi + w * (v[i1] - vi)
             windows = np.lib.stride_tricks.sliding_window_view(u, h.size)[first::m][:count]
-            out[lo:lo + count] = windows @ h  # only the windows centred on output grid points
+            # only the windows centred on output grid points; einsum's sum-of-products loop takes
+            # the strided (overlapping) windows directly, where matmul cannot hand them to BLAS
+            # and falls back to a loop twice as slow (0.5 against 1.1 ms for 13,000 points, 101 taps)
+            out[lo:lo + count] = np.einsum("ij,j->i", windows, h)
         return out
 
     def values(self, v: np.ndarray, kind: str, src_hz: float) -> np.ndarray:
