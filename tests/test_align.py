@@ -124,3 +124,21 @@ def test_streaming_in_small_chunks_equals_one_pass():
     assert n1 == n2
     for k in c1:
         np.testing.assert_allclose(c2[k], c1[k], rtol=0, atol=1e-12, equal_nan=True)
+
+
+def test_column_chunks_match_a_plain_array_written_in_place():
+    """_ChannelState keeps grid values as chunks: in order, after a skip (NaN between), over a
+    rewrite of points already written, and finished longer than written, it equals a NaN array
+    written slice by slice."""
+    from vehest_cli.io.align import _ChannelState
+
+    rng = np.random.default_rng(5)
+    st = _ChannelState(ChannelSpec("x", "continuous"))
+    ref = np.full(400, np.nan)
+    for k0, n in ((0, 50), (50, 30), (120, 40), (100, 30), (160, 1), (150, 5), (200, 0)):
+        v = rng.normal(size=n)
+        st.put(k0, v)
+        ref[k0:k0 + n] = v
+    assert st.filled == 200  # an empty put at 200 fills the NaN up to it
+    np.testing.assert_array_equal(st.finish(400), ref)
+    assert st.filled == 0 and st.chunks == []
