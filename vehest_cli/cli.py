@@ -99,6 +99,24 @@ def _name(log) -> str:
     return str(log).rstrip("/").split("/")[-1]
 
 
+def _preload(module: str):
+    """Import ``module`` on a daemon thread and return the thread (``join`` before use).  The
+    import overlaps the read: the main thread spends much of it in numpy loops that release the
+    GIL (1 M-frame ``ingest --dbc``: 0.75 -> 0.71 s, median of 9 alternating runs).  A failure
+    is left to the real import, which reports it."""
+    import threading
+
+    def run():
+        try:
+            __import__(module)
+        except BaseException:  # noqa: BLE001 - the caller's own import raises it where it is handled
+            pass
+
+    thread = threading.Thread(target=run, name="vehest-preload", daemon=True)
+    thread.start()
+    return thread
+
+
 @contextmanager
 def _progress(label: str, enabled: bool):
     """A byte-based progress bar on stderr; silent when not a TTY or with --quiet."""
@@ -199,8 +217,10 @@ def ingest(log_file, config: str | None, dbc: tuple[Path, ...], output: Path, ra
             rows = sum(f["rows"] for f in index["files"].values())
             click.echo(f"{output}/: {len(index['files'])} tables, {rows} rows at their own timestamps")
         return
+    preload = _preload("pyarrow.parquet")  # the writer's (0.07 s), imported while the log is read
     with _progress(f"reading {_name(log_file)}", True) as progress:
         trip = ingest_log(log_file, cfg, list(dbc), progress, all_signals=True if all_signals else None)
+    preload.join()
     write_trip(trip, output)
     rep = trip.meta["reader"]
     _warn(trip.meta["warnings"])
