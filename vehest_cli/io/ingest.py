@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -397,13 +398,18 @@ def ingest_with_reads(path: Source, config: Config, reads=(), extra_dbc: list[Pa
         for b in builders:
             b.start(t0_ns)
 
-    content = read_log(path, config, extra_dbc, progress, sink=sink if sides else builder.can_sink,
-                       on_start=start, all_fields=all_signals)
-    rep = content.report
-    d = content.decoder
-    if d is not None and rep.data_frames and d.frames_decoded == 0 and not content.topics:
-        raise ConfigError(no_match_message(path, d))  # frames there, none the DBC knows: not damage
-    digest = sha256_of(path)
+    # a local log's hash on a thread beside the read, from its own handle (hashlib releases the
+    # GIL; 0.04 s of a 71 MB log).  A file object passed in is the reader's, and an fsspec file
+    # system may hand both opens one object (memory:// does): those are hashed after the read
+    with ThreadPoolExecutor(1, thread_name_prefix="vehest-hash") as pool:
+        hashing = pool.submit(sha256_of, path) if path.local is not None else None
+        content = read_log(path, config, extra_dbc, progress, sink=sink if sides else builder.can_sink,
+                           on_start=start, all_fields=all_signals)
+        rep = content.report
+        d = content.decoder
+        if d is not None and rep.data_frames and d.frames_decoded == 0 and not content.topics:
+            raise ConfigError(no_match_message(path, d))  # frames there, none the DBC knows: not damage
+        digest = hashing.result() if hashing is not None else sha256_of(path)
     trip = _table(path, config, builder, content, all_signals, digest)
     tables = {}
     for key, side in sides.items():
