@@ -139,3 +139,26 @@ def test_third_party_blf_cut_anywhere_keeps_at_least_what_python_can_reads(tmp_p
         ref = _python_can(p)
         assert len(got) >= len(ref), f"{name} cut at {cut}: python-can {len(ref)}, vehest {len(got)}"
         assert _keys(got) <= _keys(full)
+
+
+@pytest.mark.parametrize("accelerated", [True, False])
+def test_a_cut_between_two_containers_is_reported(tmp_path, accelerated):
+    """A file cut exactly after a container (a copy or download that stopped) holds nothing
+    damaged, so before the header's recorded size was compared, 11 of the demo log's 38 such
+    cuts read as complete logs.  Each is now truncated with a warning, keeps exactly the
+    frames of the complete file up to that point, and the complete file is not flagged."""
+    blob = DEMO.read_bytes()
+    full, rep = _ours(DEMO, accelerated)
+    assert not rep.truncated and not rep.warnings
+    in_order = [(int(t), int(i), bytes(d[:n])) for t, i, d, n in zip(full.t_ns, full.can_id, full.data, full.length)]
+    ends = [off + size + size % 4 for off, size in _containers(blob)][:-1]
+    assert len(ends) > 20
+    for end in ends if accelerated else ends[::5]:  # the pure-Python scan: every fifth (time)
+        p = tmp_path / "cut.blf"
+        p.write_bytes(blob[:end])
+        got, rep = _ours(p, accelerated)
+        assert rep.truncated, end
+        assert any("header records" in w or "incomplete" in w for w in rep.warnings), rep.warnings
+        assert 0 < len(got) < len(full)
+        upto = np.flatnonzero(full.t_ns <= got.t_ns.max())
+        assert _keys(got) == {in_order[i] for i in upto}  # the file's frames up to the cut, no more, no fewer

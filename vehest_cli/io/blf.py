@@ -189,6 +189,7 @@ class BlfReader(Reader):
             raise LogFormatError(f"{self.path}: not a BLF file (no 'LOGG' header)")
         header = FILE_HEADER.unpack(raw)
         self.header_size = header[1]
+        self.claimed_bytes = int(header[10])  # the file size the writer recorded at close (0: never closed)
         self.report.start_ns = systemtime_to_ns(header[14:22])
         if self.report.start_ns is None and any(header[14:22]):
             st = header[14:22]
@@ -333,6 +334,11 @@ class BlfReader(Reader):
                 yield from self._frames(b, pos, start)
             if len(tail) >= 16 and not self.report.truncated:
                 self._stop("file ends inside an object (last container incomplete)")
+            if not self.report.truncated and self.bytes_total and self.claimed_bytes > self.bytes_total:
+                # cut between two containers (a copy or download that stopped): nothing inside
+                # the file shows it, its header does
+                self._stop(f"the file has {self.bytes_total} bytes where its header records {self.claimed_bytes}: "
+                           "the rest of the log is missing")
 
     def _scan_c(self, buf: bytes, start_ns: int) -> tuple[list[FrameBatch], int, int]:
         """The C scanner over one working buffer: (batches, tail start, damage offset or -1)."""
