@@ -88,6 +88,35 @@ def test_a_trc_written_by_python_can_frame_for_frame(tmp_path):
     _same_as_python_can(got, list(can.TRCReader(str(p))), lambda c: c)
 
 
+def test_a_trc_cut_anywhere_in_its_last_lines_says_so_or_lost_nothing(tmp_path):
+    """A TRC cut at any byte of its last three frame lines: the frames of the complete lines
+    are read exactly, and unless the cut lost nothing (at a line's end, or only its newline),
+    the report is truncated with a warning.  Before, a cut line python-can could not parse (too
+    few fields) was skipped without a word."""
+    import can
+
+    msgs = [m for m in _random_messages(60, seed=4, fd=False) if not m.is_remote_frame]
+    p = tmp_path / "w.trc"
+    with can.TRCWriter(str(p)) as w:
+        for m in msgs:
+            w.on_message_received(m)
+    blob = p.read_bytes()
+    starts = [i + 1 for i in range(len(blob)) if blob[i:i + 1] == b"\n"]
+    frame_lines = [a for a in starts if blob[a:a + 20].strip() and not blob[a:a + 20].lstrip().startswith(b";")]
+    for a in frame_lines[-3:]:
+        complete = len(frame_lines) - frame_lines[::-1].index(a) - 1  # frame lines before this one
+        end = blob.index(b"\n", a) + 1
+        for cut in range(a, end):
+            q = tmp_path / "cut.trc"
+            q.write_bytes(blob[:cut])
+            got, rep = _frames(TrcReader(q))
+            rest = blob[a:cut].strip()
+            whole = cut >= end - 1  # the line with its \r (a complete line to universal newlines)
+            assert len(got) == complete + whole, (cut, rest)
+            if rest and not whole:
+                assert rep.truncated and any("ends inside line" in w for w in rep.warnings), (cut, rest)
+
+
 def test_a_candump_written_by_python_can_frame_for_frame(tmp_path):
     import can
 

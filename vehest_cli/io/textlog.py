@@ -34,6 +34,7 @@ class CountingText(io.TextIOWrapper):
 
     lineno = 0
     last_complete = True
+    cut_line = ""
     began = False
     ended = False
     long_lines = 0
@@ -115,6 +116,7 @@ class CountingText(io.TextIOWrapper):
             break
         self.lineno += 1
         self.last_complete = line.endswith("\n")
+        self.cut_line = "" if self.last_complete else line[:80]  # what a last line without its end held
         self._markers(line)
         return line
 
@@ -192,6 +194,7 @@ class TextLogReader(Reader):
         rows: list = []
         rows_line: list[int] = []
         skipped: dict[str, list[int]] = {}
+        parsed_line = 0
         it = iter(reader)
         while True:
             try:
@@ -203,6 +206,7 @@ class TextLogReader(Reader):
                 self.report.warnings.append(
                     f"{self.path.name}: reading stopped at line {text.lineno}: {exc}; frames before it were kept")
                 break
+            parsed_line = text.lineno  # the line of the newest message of any kind
             if self.report.start_ns is None:
                 self.report.start_ns = self._start_ns(reader)
             if msg.is_error_frame:
@@ -226,6 +230,13 @@ class TextLogReader(Reader):
             self.report.truncated = True
             self.report.warnings.append(f"{self.path.name}: the file ends inside line {text.lineno} (cut while "
                                         "writing?); that line was dropped, the frames before it were kept")
+        elif (not text.last_complete and _NON_BLANK.search(text.cut_line) and not text.ended
+              and parsed_line != text.lineno):
+            # a cut last line the parser could not make a frame of (python-can skips it without a word)
+            self.report.truncated = True
+            self.report.warnings.append(f"{self.path.name}: the file ends inside line {text.lineno} (cut while "
+                                        f"writing?): {text.cut_line.strip()[:40]!r} was not read, the frames "
+                                        "before it were kept")
         if rows:
             yield self._batch(rows)
         for why, lines in skipped.items():
