@@ -90,7 +90,7 @@ def test_a_trc_written_by_python_can_frame_for_frame(tmp_path):
 
 def test_a_trc_cut_anywhere_in_its_last_lines_says_so_or_lost_nothing(tmp_path):
     """A TRC cut at any byte of its last three frame lines: the frames of the complete lines
-    are read exactly, and unless the cut lost nothing (at a line's end, or only its newline),
+    are read exactly, and unless the cut lost nothing (at a line's end, or only its line feed),
     the report is truncated with a warning.  Before, a cut line python-can could not parse (too
     few fields) was skipped without a word."""
     import can
