@@ -378,7 +378,12 @@ class GroupAligner:
             if tc.size == 0:
                 continue
             if st.rate_hz == 0.0 and (tc.size >= 16 or final) and tc.size >= 2:
-                dt = float(np.median(np.diff(tc)))
+                if tc is t:  # the group's own times: one median for all its channels valid on every row
+                    if "median_dt" not in shared:
+                        shared["median_dt"] = float(np.median(np.diff(t)))
+                    dt = shared["median_dt"]
+                else:
+                    dt = float(np.median(np.diff(tc)))
                 st.rate_hz = 1e9 / dt if dt > 0 else 0.0
             raw_period = 1e9 / st.rate_hz if st.rate_hz else float(self.gap_ns)
             aa = st.spec.kind == "continuous" and st.rate_hz > 1.25 * self.grid.rate_hz
