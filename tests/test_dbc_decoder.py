@@ -230,3 +230,20 @@ def test_unloadable_dbc_is_a_config_error(tmp_path):
     bad.write_text("BO_ this is not a dbc\n")
     with pytest.raises(ConfigError, match="bad.dbc"):
         load_databases([bad])
+
+
+def test_a_double_signal_that_overflows_its_scale_is_inf_without_a_numpy_warning():
+    """A 64-bit IEEE signal whose value times the DBC's scale exceeds a double: inf, as cantools
+    decodes it, and no RuntimeWarning printed among the tool's own warnings."""
+    import struct
+    import warnings
+
+    text = ('VERSION ""\nBU_: ECU\nBO_ 100 BIG: 8 ECU\n SG_ V : 0|64@1- (1e10,0) [0|0] "" ECU\n'
+            'SIG_VALTYPE_ 100 V : 2;\n')
+    msg = cantools.database.load_string(text, "dbc").messages[0]
+    payload = struct.pack("<d", 1e300)
+    ref = msg.decode(payload, decode_choices=False)["V"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        values, _ = MessagePlan.from_cantools(msg).decode(np.frombuffer(payload, np.uint8)[None, :], np.array([8]))
+    assert math.isinf(ref) and values["V"][0] == ref

@@ -200,7 +200,9 @@ class SignalPlan:
         else:
             value = raw.astype(np.float64)
         if self.scale != 1.0 or self.offset != 0.0:
-            value = value * self.scale + self.offset
+            # a float signal's huge raw value times its scale is inf, as in cantools: no numpy warning on stderr
+            with np.errstate(over="ignore", invalid="ignore"):
+                value = value * self.scale + self.offset
         return value
 
 
