@@ -87,3 +87,32 @@ def test_the_bad_input_messages_say_where_in_json_too(capsys):
     code, _, err = _main(capsys, "--log-json", "estimate")
     (rec,) = [json.loads(ln) for ln in err.splitlines()]
     assert code == 2 and rec["level"] == "error" and re.search("LOG", rec["message"])
+
+
+def test_a_library_warning_is_one_warning_line_too(tmp_path, capsys, monkeypatch):
+    """``warnings.warn`` from inside a command (numpy's RuntimeWarning on a hostile value, a
+    library's deprecation) prints as ``warning: ...``, and as a JSON record with --log-json,
+    not as Python's ``path:line: Category: message`` and source line."""
+    import warnings
+
+    import numpy as np
+
+    import vehest_cli.io.ingest as ingest_mod
+
+    real = ingest_mod.ingest_log
+
+    def warning_ingest(*args, **kwargs):
+        with np.errstate(over="warn"):
+            np.float64(1e308) * 10.0  # noqa: B018 - the warning is the point
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ingest_mod, "ingest_log", warning_ingest)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        code, _, err = _main(capsys, "ingest", DEMO, "-c", DEFAULT_CONFIG, "-o", tmp_path / "t.parquet")
+        assert code == 0, err
+        lines = [ln for ln in err.splitlines() if "overflow" in ln]
+        assert len(lines) == 1 and lines[0].startswith("warning: overflow") and "RuntimeWarning" in lines[0], err
+        code, _, err = _main(capsys, "--log-json", "ingest", DEMO, "-c", DEFAULT_CONFIG, "-o", tmp_path / "u.parquet")
+    recs = [json.loads(ln) for ln in err.splitlines()]
+    assert code == 0 and any(r["level"] == "warning" and r.get("category") == "RuntimeWarning" for r in recs)

@@ -1,6 +1,6 @@
 """What the commands print on stderr, in one style: ``warning: ...``, ``error: ...`` and
-``config: ...`` lines (the libraries' own log records too, which Python's default format
-printed as ``WARNING name: ...``), or with ``--log-json`` one JSON object per line for cron and
+``config: ...`` lines (the libraries' own log records and ``warnings.warn`` too, which Python's
+default formats printed as ``WARNING name: ...`` and ``path:line: Category: ...``), or with ``--log-json`` one JSON object per line for cron and
 log collectors::
 
     {"level": "warning", "message": "...", "command": "estimate"}
@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import sys
+import warnings
 
 import click
 
@@ -64,6 +65,18 @@ def setup(debug: bool, quiet: bool, as_json: bool, command: str | None) -> None:
             root.removeHandler(h)
     root.addHandler(_Handler(debug))
     root.setLevel(logging.DEBUG if debug else (logging.ERROR if quiet else logging.WARNING))
+    warnings.showwarning = _PYTHON_SHOWWARNING if debug else _show_warning  # --debug: the path and source line
+
+
+_PYTHON_SHOWWARNING = warnings.showwarning
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A library's ``warnings.warn`` (numpy's RuntimeWarning on hostile values, a deprecation)
+    as an ``emit`` line, where Python printed ``path:line: Category: message`` and the source
+    line."""
+    where = f"{category.__name__}, {filename.rsplit('/', 1)[-1]}:{lineno}"
+    emit("warning", f"{message} ({where})", **({"category": category.__name__} if Style.json else {}))
 
 
 def is_tty() -> bool:
