@@ -378,8 +378,10 @@ def main() -> None:
                    for v in range(VEHICLES)]
         # each class at each patch speed (the route's nominal speeds; a segment's own speed rounded to the nearest)
         nominal = np.array(HELD_SPEEDS if proto == "held-out speeds" else sorted(TRAIN_SPEEDS + HELD_SPEEDS))
-        groups += [(f"{c} at {sp:g} m/s", lambda t, s, v, c=c, sp=sp: (t == c) & (
-            nominal[np.argmin(np.abs(s[:, None] - nominal[None, :]), axis=1)] == sp)) for c in TRAINED for sp in nominal]
+        def at_speed(c, sp):
+            return lambda t, s, v: (t == c) & (nominal[np.argmin(np.abs(s[:, None] - nominal[None, :]), axis=1)] == sp)
+
+        groups += [(f"{c} at {sp:g} m/s", at_speed(c, sp)) for c in TRAINED for sp in nominal]
         for gname, sel in groups:
             cells = []
             for truth, pred, sp, veh in (results[k] for k in cols):

@@ -1,7 +1,7 @@
 """What the commands print on stderr, in one style: ``warning: ...``, ``error: ...`` and
 ``config: ...`` lines (the libraries' own log records and ``warnings.warn`` too, which Python's
-default formats printed as ``WARNING name: ...`` and ``path:line: Category: ...``), or with ``--log-json`` one JSON object per line for cron and
-log collectors::
+default formats printed as ``WARNING name: ...`` and ``path:line: Category: ...``), or with
+``--log-json`` one JSON object per line for cron and log collectors::
 
     {"level": "warning", "message": "...", "command": "estimate"}
     {"level": "error", "message": "...", "command": "estimate", "exit_code": 2}
