@@ -115,6 +115,30 @@ def test_a_cut_unfinalised_log_keeps_what_asammdf_recovers_and_warns(tmp_path, f
     assert r.report.truncated and any("unfinalised" in w for w in r.report.warnings)
 
 
+def test_a_cut_that_leaves_a_partial_last_record_keeps_every_whole_one_and_prints_nothing(tmp_path, capfd):
+    """Cut an unfinalised CANedge log at 19 points: where the cut leaves the last record's
+    payload shorter than the time channel, asammdf's ``get`` refuses the whole group (and
+    prints a channel dump to stdout, which spoilt ``vehest info --json``); half the cuts read
+    0 frames.  Now every cut past the header keeps the frames of the whole records, equal to
+    the intact file's first ones (asammdf on the intact file is the reference), with a
+    warning, and stdout stays empty."""
+    for path in [p for p in FILES if p.read_bytes()[:7] == b"UnFinMF"][:2]:
+        blob = path.read_bytes()
+        t_full, id_full, data_full, _ = _asammdf_frames(path)
+        capfd.readouterr()
+        for frac in np.linspace(0.1, 0.95, 18):
+            p = tmp_path / "cut.mf4"
+            p.write_bytes(blob[: int(len(blob) * frac)])
+            r = open_reader(p)
+            got = FrameBatch.concat(list(r))
+            n = len(got)
+            assert 0 < n <= len(t_full) and r.report.truncated, (path.name, frac)
+            assert np.array_equal(got.t_ns, t_full[:n]) and np.array_equal(got.can_id, id_full[:n]), (path.name, frac)
+            assert np.array_equal(got.data[:, :8], data_full[:n, :8]), (path.name, frac)
+        out = capfd.readouterr().out
+        assert out == "", out[:200]
+
+
 def test_an_empty_or_finalised_but_cut_mf4_is_a_clean_exit_3(tmp_path):
     from asammdf import MDF
 
@@ -145,8 +169,8 @@ def test_a_cut_finalised_mf4_on_the_command_line_prints_one_line_no_traceback(tm
     with pytest.raises(SystemExit) as exc:
         main(["info", str(cut)])
     gc.collect()
-    err = capfd.readouterr().err
-    assert exc.value.code == 3 and "asammdf cannot read" in err and "Traceback" not in err
+    out, err = capfd.readouterr()
+    assert exc.value.code == 3 and "asammdf cannot read" in err and "Traceback" not in err + out
 
 
 @settings(max_examples=15, derandomize=True, deadline=None, database=None,

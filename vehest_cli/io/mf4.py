@@ -16,7 +16,8 @@ units the file declares; ``channels:`` maps them with ``{mdf_channel: NAME}``.
 
 Counted, not decoded: error and remote frames (as in BLF) and LIN frames (a warning says how
 many).  Damage: an unfinalised file (``UnFinMF``: the logger lost power or the card was pulled)
-is read as far as asammdf recovers it, with a warning; a file asammdf cannot open at all is
+is read as far as asammdf recovers it, with a warning (a group whose last record the cut left
+shorter in some fields than in the time channel: the whole records); a file asammdf cannot open at all is
 exit 3 with its reason.  A group whose declared size is beyond what the file can hold (a
 hostile or damaged cycle count, or compressed blocks inflating past ``INFLATE_LIMIT`` times
 the file) is skipped with a warning.
@@ -24,11 +25,13 @@ the file) is skipped with a warning.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import io
 import logging
 import sys
 from collections.abc import Iterator
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -40,6 +43,21 @@ INFLATE_LIMIT = 200  # records may be deflated (DZ blocks); CAN data compresses 
 INFLATE_FLOOR = 256 << 20
 MAX_TIME_S = 1e9  # record times are seconds from the file's start: beyond 31 years they are damage
 BUS_GROUPS = ("CAN_DataFrame", "CAN_ErrorFrame", "CAN_RemoteFrame", "LIN_Frame")
+
+
+@contextlib.contextmanager
+def _stdout_kept():
+    """asammdf prints a traceback or a channel's debug dump to stdout when a block is cut
+    (``MDF()``'s finalisation, ``MDF.get``): that would spoil ``vehest info --json`` and put a
+    traceback before the user.  While asammdf reads, stdout goes to a buffer, shown only as
+    debug logging (``--debug``); the reader's own warnings say what was lost."""
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(buf):
+            yield
+    finally:
+        if buf.getvalue():
+            logging.getLogger(__name__).debug("asammdf printed: %s", buf.getvalue()[:4000])
 
 
 def _asammdf():
@@ -78,10 +96,11 @@ class Mf4Reader(Reader):
         sys.unraisablehook = quiet
         try:
             try:
-                if self.src.local is not None:
-                    return asammdf.MDF(str(self.src.local))
-                with self.src.open() as f:
-                    return asammdf.MDF(io.BytesIO(f.read()))
+                with _stdout_kept():
+                    if self.src.local is not None:
+                        return asammdf.MDF(str(self.src.local))
+                    with self.src.open() as f:
+                        return asammdf.MDF(io.BytesIO(f.read()))
             except Exception as exc:  # noqa: BLE001 - asammdf raises many types on damaged files
                 what = ("cut: a block lies past the end of the file" if "seek" in str(exc)
                         else f"{type(exc).__name__}: {exc}")
@@ -142,7 +161,8 @@ class Mf4Reader(Reader):
             fields, units, t, skipped = {}, {}, None, []
             for i, name in picks:
                 try:
-                    sig = mdf.get(name, group=gi, index=i)
+                    with _stdout_kept():
+                        sig = mdf.get(name, group=gi, index=i)
                 except Exception as exc:  # noqa: BLE001 - one damaged channel: say so, keep the rest
                     self.report.warnings.append(f"{self.path.name}: group {gi} channel {name} unreadable "
                                                 f"({type(exc).__name__}: {exc}); skipped")
@@ -205,7 +225,7 @@ class Mf4Reader(Reader):
                 elif kind == "LIN_Frame":
                     lin += n
                 else:
-                    b = self._group(mdf, gi)
+                    b = self._group(mdf, gi, n)
                     if b is not None:
                         batches.append(b)
             if lin:
@@ -223,29 +243,54 @@ class Mf4Reader(Reader):
         self.bytes_done = self.bytes_total
         yield frames
 
-    def _group(self, mdf, gi: int) -> FrameBatch | None:
+    def _group(self, mdf, gi: int, declared: int) -> FrameBatch | None:
         """One ``CAN_DataFrame`` group as columns.  Each field is read by its group and index,
         as physical values: loggers store constant fields (the bus of a one-bus group, IDE of
         an 11-bit group) as MDF *virtual* channels, whose raw value is the record number."""
         g = "CAN_DataFrame"
         index = {ch.name: i for i, ch in enumerate(mdf.groups[gi].channels)}
 
-        def field(name: str):
+        names = ("ID", "DataBytes", "IDE", "DataLength", "DLC", "EDL", "BusChannel")
+
+        def field(name: str, samples_only: bool = False):
             i = index.get(f"{g}.{name}")
-            return None if i is None else mdf.get(f"{g}.{name}", group=gi, index=i)
+            if i is None:
+                return None
+            with _stdout_kept():
+                if samples_only:  # no check that the field's records match the time channel's
+                    return SimpleNamespace(samples=mdf.get(f"{g}.{name}", group=gi, index=i, samples_only=True)[0])
+                return mdf.get(f"{g}.{name}", group=gi, index=i)
 
         try:
-            ident, payload_sig = field("ID"), field("DataBytes")
-            if ident is None or payload_sig is None:
-                self.report.warnings.append(f"{self.path.name}: group {gi} ({g}) lacks the ID or DataBytes field; "
-                                            "skipped")
+            got = {k: field(k) for k in names}
+        except Exception as exc:  # noqa: BLE001 - a cut last record (fields of unequal length), or damage
+            try:  # the fields and the time channel as far as every one of them has records
+                got = {k: field(k, samples_only=True) for k in names}
+                with _stdout_kept():
+                    master = np.asarray(mdf.get_master(gi))
+                n = min([master.size] + [len(v.samples) for v in got.values() if v is not None])
+                for v in got.values():
+                    if v is not None:
+                        v.samples = v.samples[:n]
+                if got["ID"] is not None:
+                    got["ID"].timestamps = master[:n]
+                why = f"{type(exc).__name__}: {exc}"
+            except Exception as exc2:  # noqa: BLE001 - a damaged group: say so, keep the others
+                self.report.warnings.append(f"{self.path.name}: group {gi} ({g}) unreadable "
+                                            f"({type(exc2).__name__}: {exc2}); skipped")
                 return None
-            ide, length, dlc, edl, bus = field("IDE"), field("DataLength"), field("DLC"), field("EDL"), field("BusChannel")
-        except Exception as exc:  # noqa: BLE001 - a damaged group: say so, keep the others
-            self.report.warnings.append(f"{self.path.name}: group {gi} ({g}) unreadable ({type(exc).__name__}: {exc}); "
-                                        "skipped")
+        else:
+            why = "the rest of its data is cut or damaged"
+        ident, payload_sig = got["ID"], got["DataBytes"]
+        if ident is None or payload_sig is None:
+            self.report.warnings.append(f"{self.path.name}: group {gi} ({g}) lacks the ID or DataBytes field; skipped")
             return None
+        ide, length, dlc, edl, bus = (got[k] for k in names[2:])
         n = len(ident.samples)
+        if n < declared:  # asammdf stops at a cut or damaged data block (and prints why: kept off stdout)
+            self.report.truncated = True
+            self.report.warnings.append(f"{self.path.name}: group {gi} ({g}): {n} of the {declared} records it "
+                                        f"declares could be read ({why})")
         raw_id = np.asarray(ident.samples).astype(np.uint64)
         extended = (np.asarray(ide.samples).astype(bool) if ide is not None else np.zeros(n, bool)) \
             | ((raw_id & np.uint64(0x80000000)) != 0)
