@@ -210,3 +210,30 @@ def test_a_group_declaring_more_than_the_file_can_hold_is_skipped_with_a_warning
     got = FrameBatch.concat(list(r))
     assert len(got) < len(_asammdf_frames(path)[0])
     assert any("more than the file can hold" in w for w in r.report.warnings)
+
+
+def test_threads_reading_cut_mf4s_at_once_leave_stdout_as_it_was(tmp_path, capfd):
+    """asammdf's prints go to a buffer while it reads; three threads doing that at once (a
+    Dask worker's) used to restore each other's buffers: stdout ended as a dead buffer and
+    the dumps leaked (3 of 3 runs without the lock)."""
+    import sys
+    import threading
+
+    blob = (CSS / "LOG" / "2F6913DB" / "00000004" / "00000001.MF4").read_bytes()
+    p = tmp_path / "cut.mf4"
+    p.write_bytes(blob[: int(len(blob) * 0.9)])  # leaves DataBytes one record short of the time channel
+    before = sys.stdout
+    counts = []
+
+    def work():
+        for _ in range(5):
+            counts.append(len(FrameBatch.concat(list(open_reader(p)))))
+
+    threads = [threading.Thread(target=work) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sys.stdout is before
+    assert capfd.readouterr().out == ""
+    assert len(counts) == 15 and len(set(counts)) == 1 and counts[0] > 0

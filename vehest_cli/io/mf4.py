@@ -30,6 +30,7 @@ import gc
 import io
 import logging
 import sys
+import threading
 from collections.abc import Iterator
 from types import SimpleNamespace
 
@@ -52,12 +53,18 @@ def _stdout_kept():
     traceback before the user.  While asammdf reads, stdout goes to a buffer, shown only as
     debug logging (``--debug``); the reader's own warnings say what was lost."""
     buf = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(buf):
-            yield
-    finally:
-        if buf.getvalue():
-            logging.getLogger(__name__).debug("asammdf printed: %s", buf.getvalue()[:4000])
+    # sys.stdout is the process's: two threads reading MF4 at once (a Dask worker's) would
+    # restore each other's buffers, so one redirect at a time
+    with _STDOUT_LOCK:
+        try:
+            with contextlib.redirect_stdout(buf):
+                yield
+        finally:
+            if buf.getvalue():
+                logging.getLogger(__name__).debug("asammdf printed: %s", buf.getvalue()[:4000])
+
+
+_STDOUT_LOCK = threading.RLock()
 
 
 def _asammdf():
