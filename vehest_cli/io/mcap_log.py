@@ -32,7 +32,7 @@ from ..errors import LogFormatError
 from .cdr_columns import decode_blocks, plausible
 from .frames import FrameBatch, TopicData
 from .mcap_chunks import ChunkError, chunk_contents, top_records
-from .reader import Reader, ReaderOptions
+from .reader import Reader, ReaderOptions, library_stdout
 from .sources import Source
 
 log = logging.getLogger(__name__)
@@ -348,9 +348,6 @@ class McapLog(Reader):
         return columns, keep
 
     def _decoder(self, enc: str, schema):
-        import contextlib
-        import io
-
         if enc == "cdr":
             from mcap_ros2.decoder import DecoderFactory
         else:
@@ -358,7 +355,7 @@ class McapLog(Reader):
                 from mcap_protobuf.decoder import DecoderFactory
             except ImportError:
                 raise RuntimeError("protobuf topics need 'pip install mcap-protobuf-support'") from None
-        with contextlib.redirect_stdout(io.StringIO()):  # mcap_ros2 prints schema errors
+        with library_stdout("mcap_ros2"):  # it prints schema errors
             decoder = DecoderFactory().decoder_for(enc, schema)
         if decoder is None:
             raise RuntimeError(f"no decoder for schema '{getattr(schema, 'name', '?')}'")

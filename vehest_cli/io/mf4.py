@@ -25,12 +25,10 @@ the file) is skipped with a warning.
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import io
 import logging
 import sys
-import threading
 from collections.abc import Iterator
 from types import SimpleNamespace
 
@@ -38,33 +36,12 @@ import numpy as np
 
 from ..errors import LogFormatError
 from .frames import FrameBatch, TopicData
-from .reader import Reader
+from .reader import Reader, library_stdout
 
 INFLATE_LIMIT = 200  # records may be deflated (DZ blocks); CAN data compresses 5-10x, not 200x
 INFLATE_FLOOR = 256 << 20
 MAX_TIME_S = 1e9  # record times are seconds from the file's start: beyond 31 years they are damage
 BUS_GROUPS = ("CAN_DataFrame", "CAN_ErrorFrame", "CAN_RemoteFrame", "LIN_Frame")
-
-
-@contextlib.contextmanager
-def _stdout_kept():
-    """asammdf prints a traceback or a channel's debug dump to stdout when a block is cut
-    (``MDF()``'s finalisation, ``MDF.get``): that would spoil ``vehest info --json`` and put a
-    traceback before the user.  While asammdf reads, stdout goes to a buffer, shown only as
-    debug logging (``--debug``); the reader's own warnings say what was lost."""
-    buf = io.StringIO()
-    # sys.stdout is the process's: two threads reading MF4 at once (a Dask worker's) would
-    # restore each other's buffers, so one redirect at a time
-    with _STDOUT_LOCK:
-        try:
-            with contextlib.redirect_stdout(buf):
-                yield
-        finally:
-            if buf.getvalue():
-                logging.getLogger(__name__).debug("asammdf printed: %s", buf.getvalue()[:4000])
-
-
-_STDOUT_LOCK = threading.RLock()
 
 
 def _asammdf():
@@ -103,7 +80,7 @@ class Mf4Reader(Reader):
         sys.unraisablehook = quiet
         try:
             try:
-                with _stdout_kept():
+                with library_stdout("asammdf"):
                     if self.src.local is not None:
                         return asammdf.MDF(str(self.src.local))
                     with self.src.open() as f:
@@ -168,7 +145,7 @@ class Mf4Reader(Reader):
             fields, units, t, skipped = {}, {}, None, []
             for i, name in picks:
                 try:
-                    with _stdout_kept():
+                    with library_stdout("asammdf"):
                         sig = mdf.get(name, group=gi, index=i)
                 except Exception as exc:  # noqa: BLE001 - one damaged channel: say so, keep the rest
                     self.report.warnings.append(f"{self.path.name}: group {gi} channel {name} unreadable "
@@ -263,7 +240,7 @@ class Mf4Reader(Reader):
             i = index.get(f"{g}.{name}")
             if i is None:
                 return None
-            with _stdout_kept():
+            with library_stdout("asammdf"):
                 if samples_only:  # no check that the field's records match the time channel's
                     return SimpleNamespace(samples=mdf.get(f"{g}.{name}", group=gi, index=i, samples_only=True)[0])
                 return mdf.get(f"{g}.{name}", group=gi, index=i)
@@ -273,7 +250,7 @@ class Mf4Reader(Reader):
         except Exception as exc:  # noqa: BLE001 - a cut last record (fields of unequal length), or damage
             try:  # the fields and the time channel as far as every one of them has records
                 got = {k: field(k, samples_only=True) for k in names}
-                with _stdout_kept():
+                with library_stdout("asammdf"):
                     master = np.asarray(mdf.get_master(gi))
                 n = min([master.size] + [len(v.samples) for v in got.values() if v is not None])
                 for v in got.values():

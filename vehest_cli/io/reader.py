@@ -19,6 +19,10 @@ frames from a path and from a file object, a report, a sniff that knows its own 
 
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import ClassVar
@@ -67,3 +71,24 @@ class Reader:
 
     def __iter__(self) -> Iterator[FrameBatch]:  # pragma: no cover
         raise NotImplementedError
+
+
+@contextlib.contextmanager
+def library_stdout(library: str):
+    """Run a library that prints to stdout (asammdf's tracebacks and channel dumps on a cut
+    block, mcap_ros2's schema errors) with stdout in a buffer, shown only as debug logging
+    (``--debug``): on stdout it would spoil ``vehest info --json`` and put a traceback before the
+    user; the reader's own warnings say what was lost.  ``sys.stdout`` is the process's, so two
+    threads doing this at once (a Dask worker's) would restore each other's buffers: one at a
+    time."""
+    buf = io.StringIO()
+    with _STDOUT_LOCK:
+        try:
+            with contextlib.redirect_stdout(buf):
+                yield
+        finally:
+            if buf.getvalue():
+                logging.getLogger(__name__).debug("%s printed: %s", library, buf.getvalue()[:4000])
+
+
+_STDOUT_LOCK = threading.RLock()
