@@ -150,7 +150,6 @@ def test_a_cut_between_two_containers_is_reported(tmp_path, accelerated):
     blob = DEMO.read_bytes()
     full, rep = _ours(DEMO, accelerated)
     assert not rep.truncated and not rep.warnings
-    in_order = [(int(t), int(i), bytes(d[:n])) for t, i, d, n in zip(full.t_ns, full.can_id, full.data, full.length)]
     ends = [off + size + size % 4 for off, size in _containers(blob)][:-1]
     assert len(ends) > 20
     for end in ends if accelerated else ends[::5]:  # the pure-Python scan: every fifth (time)
@@ -160,5 +159,5 @@ def test_a_cut_between_two_containers_is_reported(tmp_path, accelerated):
         assert rep.truncated, end
         assert any("header records" in w or "incomplete" in w for w in rep.warnings), rep.warnings
         assert 0 < len(got) < len(full)
-        upto = np.flatnonzero(full.t_ns <= got.t_ns.max())
-        assert _keys(got) == {in_order[i] for i in upto}  # the file's frames up to the cut, no more, no fewer
+        upto = full.take(np.flatnonzero(full.t_ns <= got.t_ns.max()))
+        assert _keys(got) == _keys(upto)  # the file's frames up to the cut, no more, no fewer

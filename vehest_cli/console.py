@@ -57,6 +57,9 @@ class _Handler(logging.Handler):
         emit(level, msg, **({"logger": record.name} if Style.json else {}))
 
 
+_PYTHON_SHOWWARNING = warnings.showwarning
+
+
 def setup(debug: bool, quiet: bool, as_json: bool, command: str | None) -> None:
     Style.quiet, Style.json, Style.command = quiet, as_json, command
     root = logging.getLogger()
@@ -66,9 +69,6 @@ def setup(debug: bool, quiet: bool, as_json: bool, command: str | None) -> None:
     root.addHandler(_Handler(debug))
     root.setLevel(logging.DEBUG if debug else (logging.ERROR if quiet else logging.WARNING))
     warnings.showwarning = _PYTHON_SHOWWARNING if debug else _show_warning  # --debug: the path and source line
-
-
-_PYTHON_SHOWWARNING = warnings.showwarning
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

@@ -121,7 +121,8 @@ class _ChannelState:
         self.filled = max(self.filled, k0 + values.size)
 
     def _joined(self) -> np.ndarray:
-        col = self.chunks[0] if len(self.chunks) == 1 else np.concatenate(self.chunks) if self.chunks else np.empty(0)
+        """The chunks as one writable column (kept as the only chunk)."""
+        col = self.chunks[0] if len(self.chunks) == 1 else np.concatenate([np.empty(0), *self.chunks])
         if not col.flags.writeable:
             col = col.copy()
         self.chunks = [col]
