@@ -142,3 +142,5 @@ def test_column_chunks_match_a_plain_array_written_in_place():
     assert st.filled == 200  # an empty put at 200 fills the NaN up to it
     np.testing.assert_array_equal(st.finish(400), ref)
     assert st.filled == 0 and st.chunks == []
+    assert st.finish(0).size == 0  # a channel that never got a value: an empty column, then all NaN
+    np.testing.assert_array_equal(st.finish(3), np.full(3, np.nan))
