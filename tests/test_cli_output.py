@@ -116,3 +116,17 @@ def test_a_library_warning_is_one_warning_line_too(tmp_path, capsys, monkeypatch
         code, _, err = _main(capsys, "--log-json", "ingest", DEMO, "-c", DEFAULT_CONFIG, "-o", tmp_path / "u.parquet")
     recs = [json.loads(ln) for ln in err.splitlines()]
     assert code == 0 and any(r["level"] == "warning" and r.get("category") == "RuntimeWarning" for r in recs)
+
+
+def test_a_preload_that_fails_says_nothing_and_leaves_the_real_import_to_report(capfd):
+    """``ingest`` imports pyarrow on a thread while it reads: a module that cannot be imported
+    there prints no thread traceback (the command's own import reports it, in its style)."""
+    from vehest_cli.cli import _preload
+
+    t = _preload("vehest_no_such_module")
+    t.join(timeout=10)
+    out, err = capfd.readouterr()
+    assert not t.is_alive() and out == "" and err == ""
+    t = _preload("json")
+    t.join(timeout=10)
+    assert not t.is_alive() and "json" in __import__("sys").modules
