@@ -118,15 +118,20 @@ def test_a_library_warning_is_one_warning_line_too(tmp_path, capsys, monkeypatch
     assert code == 0 and any(r["level"] == "warning" and r.get("category") == "RuntimeWarning" for r in recs)
 
 
-def test_a_preload_that_fails_says_nothing_and_leaves_the_real_import_to_report(capfd):
+def test_a_preload_that_fails_says_nothing_and_leaves_the_real_import_to_report(capfd, monkeypatch):
     """``ingest`` imports pyarrow on a thread while it reads: a module that cannot be imported
-    there prints no thread traceback (the command's own import reports it, in its style)."""
+    there raises nothing out of the thread (Python would print its traceback; the command's own
+    import reports it, in its style)."""
+    import threading
+
     from vehest_cli.cli import _preload
 
+    escaped = []
+    monkeypatch.setattr(threading, "excepthook", escaped.append)
     t = _preload("vehest_no_such_module")
     t.join(timeout=10)
     out, err = capfd.readouterr()
-    assert not t.is_alive() and out == "" and err == ""
+    assert not t.is_alive() and out == "" and err == "" and escaped == []
     t = _preload("json")
     t.join(timeout=10)
     assert not t.is_alive() and "json" in __import__("sys").modules
