@@ -2,7 +2,8 @@
 realisations and speeds, on terrain families, against the paper's plain pipeline.
 
     python benchmarks/bench_terrain_random.py            # the set the features were chosen on
-    python benchmarks/bench_terrain_random.py --fresh    # new vehicles and roads, never looked at
+    python benchmarks/bench_terrain_random.py --fresh    # new vehicles and roads (looked at for a few choices since)
+    python benchmarks/bench_terrain_random.py --unseen   # a third set, scored once with the final chain
     python benchmarks/bench_terrain_random.py --variant ideal   # the same with part of the chain ideal
     python benchmarks/bench_terrain_random.py --shipped-only    # without the paper's pipeline (diagnosis only)
     python benchmarks/bench_terrain_random.py --shipped-only --told-own   # the inverse told each car's own quarter car
@@ -36,9 +37,15 @@ the scores count the segments inside one patch.  Each fold's training also repor
 as ``train-terrain`` groups it by labels.csv's ``group`` column, beside the held-out score it
 should predict.
 
-The coherence bands, the augmentation factors and the level augmentation's 3 dB were chosen
-looking at the default set's held-out scores; ``--fresh`` draws four other vehicles and three other road realisations
-(other seeds), which no choice was made on.
+Each class's correct share comes with a 95 % interval from a bootstrap over the class's
+patches (``class_share``): whole patches go wrong together, and with 24 patches of a class per
+protocol one patch moves the share by about 4 points.
+
+The coherence bands, the augmentation factors, the level augmentation's 3 dB and the band's
+lower edge were chosen looking at the default set's held-out scores; ``--fresh`` draws four
+other vehicles and three other road realisations (other seeds), which was looked at to confirm
+some of those choices (the level copies, the band's edge: docs/benchmarks.md); ``--unseen``
+draws a third set (seed offset 100), scored once, with the chain as it was shipped then.
 
 ``--variant``: the same draws with one part of the measurement chain taken out, in its own
 cache: ``ideal_sensors`` (no noise, no bias, rigid mounts), ``linear_dampers`` (symmetric,
@@ -61,18 +68,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 REPO = Path(__file__).resolve().parents[1]
 FRESH = "--fresh" in sys.argv
+# --unseen: a third set, drawn in the sixteenth session and scored once with the chain as shipped then
+# (the fresh set had been looked at for several choices by then)
+UNSEEN = "--unseen" in sys.argv and not FRESH
 # --variant NAME: the same vehicles and roads with part of the measurement chain made ideal
 # (a diagnosis of where the accuracy goes, bench_terrain_ceiling.py being the road side alone)
 VARIANTS = ("ideal_sensors", "linear_dampers", "ideal", "dlpf")
 VARIANT = sys.argv[sys.argv.index("--variant") + 1] if "--variant" in sys.argv else None
 if VARIANT is not None and VARIANT not in VARIANTS:
     sys.exit(f"--variant: one of {', '.join(VARIANTS)}")
-CACHE = REPO / "benchmarks" / ".cache" / ("terrain_random" + ("_fresh" if FRESH else "")
+CACHE = REPO / "benchmarks" / ".cache" / ("terrain_random" + ("_fresh" if FRESH else "_unseen" if UNSEEN else "")
                                           + (f"_{VARIANT}" if VARIANT else ""))
 # --told-own: the inverse told each trip's own quarter car instead of the preset's (a diagnosis of
 # what a per-trip calibration of the quarter car could gain at most)
 TOLD_OWN = "--told-own" in sys.argv
-SEED_OFFSET = 50 if FRESH else 0  # vehicle and road draws of the fresh set
+SEED_OFFSET = 50 if FRESH else 100 if UNSEEN else 0  # vehicle and road draws of the fresh and unseen sets
 TRAINED = ("smooth_asphalt", "rough_asphalt", "gravel", "brick", "dirt_road")
 UNTRAINED = "grass"
 TRAIN_SPEEDS = (4.0, 9.0, 16.0, 25.0)
@@ -168,8 +178,9 @@ def build(args) -> str:
 def features(name: str, settings: dict) -> dict:
     """Every classified segment of one trip under one pipeline's settings, in road order: X,
     labels ("" where a segment straddles two patches), speeds, which patch (training or
-    held-out speed) each began in, its start and end and its place in the trip's segment list
-    (what its chain along the road follows from), as ``vehest classify`` would see the trip."""
+    held-out speed) each began in and its number on the route, its start and end and its place
+    in the trip's segment list (what its chain along the road follows from), as ``vehest
+    classify`` would see the trip."""
     from vehest_cli.config import load_config
     from vehest_cli.io.ingest import read_channels
     from vehest_cli.terrain.features import FeatureSettings, band_for
@@ -196,7 +207,7 @@ def features(name: str, settings: dict) -> dict:
     tt = analyse(cols, rate, qc, fs, ImpulseSettings(enabled=True), settings["channels"],
                  copy_factors=settings["augment"] if fs.coherence else ())
     speeds = json.loads((d / "speeds.json").read_text())
-    X, y, v, held, x, x_end, pos = [], [], [], [], [], [], []
+    X, y, v, held, x, x_end, pos, patch = [], [], [], [], [], [], [], []
     faster = {f: [] for f in tt.coherence_at}  # the speed copies' coherence, as train-terrain makes it
     k = 0
     for at, (t0, t1, x0, x1, vel, reason) in enumerate(tt.info):
@@ -210,12 +221,14 @@ def features(name: str, settings: dict) -> dict:
         y.append("" if lab is None else lab)
         v.append(vel)
         held.append(speeds[seg] in HELD_SPEEDS)
+        patch.append(seg)
         x.append(x0)
         x_end.append(x1)
         pos.append(at)
         k += 1
     return {"X": np.array(X), "y": np.array(y, dtype=object), "speed": np.array(v), "held": np.array(held),
             "x": np.array(x), "x_end": np.array(x_end), "at": np.array(pos), "settings": fs,
+            "patch": np.array(patch),
             "vehicle": int(name[1:].split("_")[0]), "faster": {f: np.array(c) for f, c in faster.items()}}
 
 
@@ -281,7 +294,20 @@ def fit_predict(args):
     own, _ = label(P, gated.classes_, 0.65, nt)
     tx, tc = _road(test, m)
     labels, best = label(smooth(P, tx, tc, change_m), gated.classes_, 0.65, nt)
-    return test["y"][m], labels, test["speed"][m], float(np.mean(cv_labels == y)), own, best, nt
+    return test["y"][m], labels, test["speed"][m], float(np.mean(cv_labels == y)), own, best, nt, test["patch"][m]
+
+
+def class_share(truth, pred, patch, c: str, draws: int = 2000) -> tuple[float, float, float]:
+    """Share of class ``c``'s segments labelled ``c``, and its 95 % interval by a bootstrap over
+    the class's patches (a patch's segments are not independent draws: whole patches go wrong
+    together, so the patch is the unit of resampling)."""
+    sel = truth == c
+    ids, inv = np.unique(patch[sel], return_inverse=True)
+    right = np.bincount(inv, weights=(pred[sel] == c).astype(float), minlength=ids.size)
+    total = np.bincount(inv, minlength=ids.size).astype(float)
+    pick = np.random.default_rng(0).integers(0, ids.size, (draws, ids.size))
+    boot = right[pick].sum(axis=1) / total[pick].sum(axis=1)
+    return float(right.sum() / total.sum()), float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))
 
 
 def score(truth, pred) -> dict:
@@ -308,7 +334,7 @@ def main() -> None:
     t2 = time.perf_counter()
     print(f"{len(names)} trips ({VEHICLES} vehicles x {SEEDS} road realisations) built in {t1 - t0:.0f} s, "
           f"features in {t2 - t1:.0f} s\n")
-    results, cv_pred, sweeps = {}, {}, {}
+    results, cv_pred, sweeps, patches = {}, {}, {}, {}
     with ProcessPoolExecutor(2) as pool:
         for pname, settings in PIPELINES.items():
             F = feats[pname]
@@ -321,22 +347,27 @@ def main() -> None:
                 truth, speed, veh = (np.concatenate(x) for x in ([o[0] for o in out], [o[2] for o in out],
                                                                   [np.full(o[0].size, v) for o, (v, _r) in zip(out, pairs)]))
                 results[(pname, proto)] = (truth, np.concatenate([o[1] for o in out]), speed, veh)
+                # each segment's patch, numbered across the trips (the bootstrap's unit)
+                patches[(pname, proto)] = np.concatenate([o[7] + 1000 * i for i, o in enumerate(out)])
                 sweeps[(pname, proto)] = (np.concatenate([o[5] for o in out]),
                                           None if out[0][6] is None else np.concatenate([o[6] for o in out]))
                 cv_pred[(pname, proto)] = float(np.mean([o[3] for o in out]))
                 if settings["change_m"]:  # the same classifier, each segment on its own (no continuity prior)
                     results[(f"{pname}, each segment", proto)] = (truth, np.concatenate([o[4] for o in out]), speed, veh)
                     cv_pred[(f"{pname}, each segment", proto)] = float("nan")
-    print(f"{'fresh set' if FRESH else 'default set'}{f', variant {VARIANT}' if VARIANT else ''}; training and scoring: {time.perf_counter() - t2:.0f} s\n")
+                    patches[(f"{pname}, each segment", proto)] = patches[(pname, proto)]
+    print(f"{'fresh set' if FRESH else 'unseen set' if UNSEEN else 'default set'}{f', variant {VARIANT}' if VARIANT else ''}; training and scoring: {time.perf_counter() - t2:.0f} s\n")
     print("| pipeline | protocol | segments | correct | unknown | of labelled correct | grass unknown | worst class "
           "| training's grouped CV |")
     print("|---|---|---:|---:|---:|---:|---:|---|---:|")
     for (pname, proto), (truth, pred, _, _) in results.items():
         s = score(truth, pred)
-        per = {c: float(np.mean(pred[truth == c] == c)) for c in TRAINED if (truth == c).any()}
-        worst = min(per, key=per.get)
+        per = {c: class_share(truth, pred, patches[(pname, proto)], c) for c in TRAINED if (truth == c).any()}
+        worst = min(per, key=lambda c: per[c][0])
+        share, lo, hi = per[worst]
         print(f"| {pname} | {proto} | {s['n']} | {100 * s['correct']:.1f} % | {100 * s['unknown']:.1f} % | "
-              f"{100 * s['of_labelled']:.1f} % | {100 * s['grass_unknown']:.0f} % | {worst} {100 * per[worst]:.0f} % | "
+              f"{100 * s['of_labelled']:.1f} % | {100 * s['grass_unknown']:.0f} % | {worst} {100 * share:.0f} % "
+              f"[{100 * lo:.0f}-{100 * hi:.0f}] | "
               + ("- |" if np.isnan(cv_pred[(pname, proto)]) else f"{100 * cv_pred[(pname, proto)]:.1f} % |"))
     print("\nwhat the trained classes are taken for (share of each class's segments; the three largest per row)\n")
     print("| pipeline | protocol | " + " | ".join(TRAINED) + " |")
@@ -384,9 +415,15 @@ def main() -> None:
         groups += [(f"{c} at {sp:g} m/s", at_speed(c, sp)) for c in TRAINED for sp in nominal]
         for gname, sel in groups:
             cells = []
-            for truth, pred, sp, veh in (results[k] for k in cols):
+            for k in cols:
+                truth, pred, sp, veh = results[k]
                 m = sel(truth, sp, veh)
-                cells.append(f"{100 * np.mean(pred[m] == truth[m]):.0f} % ({m.sum()})" if m.any() else "-")
+                if gname.startswith("class ") and m.any():  # with its 95 % interval over the class's patches
+                    _share, lo, hi = class_share(truth, pred, patches[k], gname[6:])
+                    cells.append(f"{100 * np.mean(pred[m] == truth[m]):.0f} % [{100 * lo:.0f}-{100 * hi:.0f}] "
+                                 f"({m.sum()})")
+                else:
+                    cells.append(f"{100 * np.mean(pred[m] == truth[m]):.0f} % ({m.sum()})" if m.any() else "-")
             if any(c != "-" for c in cells):
                 print(f"| {gname} | " + " | ".join(cells) + " |")
 
