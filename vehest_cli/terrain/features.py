@@ -147,11 +147,20 @@ def bins_for(s: FeatureSettings) -> int:
     return max(2, min(s.n_bins, lines))
 
 
+LOWEST_CPM = 0.125  # the band's lowest edge [cycles/m]: 8 m waves, 0.5 Hz (the profile's high-pass) at 4 m/s
+
+
 def band_for(usable_hz: float, max_speed_mps: float, segment_m: float, lo: float | None = None) -> tuple[float, float]:
     """The spatial band every speed up to ``max_speed_mps`` resolves with an accelerometer
-    resolving ``usable_hz``."""
+    resolving ``usable_hz``.  Its lower edge is the segment's first periodogram line,
+    ``1 / segment_m`` (Ward and Iagnemma's ``f_min = 1 / L``), but not below ``LOWEST_CPM``:
+    longer waves are the paper's "small hills and slopes", and at walking pace they fall under the
+    profile's high-pass.  The edge was the second line before (``2 / segment_m``, at least 0.25;
+    a model keeps the band it was trained with): on the randomised benchmark the first line raised
+    each segment's own accuracy by 1.3-2.4 points on both sets, and the held-out and held-out-speed
+    scores by 0-1.3 (docs/benchmarks.md)."""
     hi = min(usable_hz / max_speed_mps, 25.0)
-    lo = max(2.0 / segment_m, 0.25) if lo is None else lo
+    lo = max(1.0 / segment_m, LOWEST_CPM) if lo is None else lo
     if hi <= lo * 1.5:
         raise ConfigError(f"terrain: resolving {usable_hz:g} Hz and up to {max_speed_mps:g} m/s the band "
                           f"[{lo:.2f}, {hi:.2f}] cycles/m is too narrow; raise resample.rate_hz, lower "
