@@ -108,6 +108,25 @@ def test_features_are_speed_invariant_on_the_simulators_road():
     assert speed_shift < 0.2 * class_gap
 
 
+@pytest.mark.parametrize("segment_m", [8.0, 4.0])
+def test_the_band_starts_at_the_segments_first_line(segment_m):
+    """One wave per segment (the first periodogram line, Ward and Iagnemma's f_min = 1/L) reads
+    in the lowest PSD bin at its analytic level: a Hann-windowed sinusoid of amplitude A on a
+    line has the one-sided PSD A^2 L / 3 there (its variance A^2 / 2 spread 1/3 : 1/6 : 1/6 over
+    the line and its two neighbours), the profile's high-pass divided out."""
+    from vehest_cli.terrain.features import _highpass_gain, band_for
+
+    lo, hi = band_for(175.0, 33.0, segment_m)
+    assert lo == pytest.approx(1.0 / segment_m)
+    s = FeatureSettings(segment_m=segment_m, band_lo=lo, band_hi=hi, n_bins=12)
+    x = np.arange(int(round(segment_m / s.dx))) * s.dx
+    amplitude, v = 0.01, 20.0
+    z = amplitude * np.sin(2 * np.pi * x / segment_m)
+    gain = _highpass_gain(np.array([1.0 / segment_m]), np.array([v]), s)[0, 0]
+    expected = np.log10(amplitude ** 2 * segment_m / 3 / gain ** 2)
+    assert features(z, v, s)[0] == pytest.approx(expected, abs=0.02)
+
+
 # -- labels --------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("rows,expect", [
