@@ -127,6 +127,17 @@ def test_the_band_starts_at_the_segments_first_line(segment_m):
     assert features(z, v, s)[0] == pytest.approx(expected, abs=0.02)
 
 
+def test_an_accelerometer_too_slow_for_the_band_is_refused(tmp_path, capsys):
+    """At 20 Hz the accelerometer resolves 7 Hz (``usable_fraction`` 0.35), 0.21 cycles/m up to
+    33 m/s: not even the third line (0.375 cycles/m) of an 8 m segment.  ``train-terrain`` refuses
+    it as a config error (exit 2) saying how to fix it, no traceback, no model folder."""
+    from .conftest import run_cli
+
+    code, _, err = run_cli(capsys, "train-terrain", REPO / "sample_logs" / "terrain", "-c", DEFAULT_CONFIG,
+                           "-o", tmp_path / "m", "--exclude", "grass", "--rate", "20")
+    assert code == 2 and "too narrow" in err and "Traceback" not in err and not (tmp_path / "m").exists()
+
+
 # -- labels --------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("rows,expect", [

@@ -161,7 +161,7 @@ def band_for(usable_hz: float, max_speed_mps: float, segment_m: float, lo: float
     scores by 0-1.3 (docs/benchmarks.md)."""
     hi = min(usable_hz / max_speed_mps, 25.0)
     lo = max(1.0 / segment_m, LOWEST_CPM) if lo is None else lo
-    if hi <= lo * 1.5:
+    if hi < lo * 3:  # fewer than three lines of a 1/lo segment: the limit 1.5x the second line set before
         raise ConfigError(f"terrain: resolving {usable_hz:g} Hz and up to {max_speed_mps:g} m/s the band "
                           f"[{lo:.2f}, {hi:.2f}] cycles/m is too narrow; raise resample.rate_hz, lower "
                           "max_speed_mps or use longer segments")
