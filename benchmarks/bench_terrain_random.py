@@ -419,9 +419,8 @@ def main() -> None:
                 truth, pred, sp, veh = results[k]
                 m = sel(truth, sp, veh)
                 if gname.startswith("class ") and m.any():  # with its 95 % interval over the class's patches
-                    _share, lo, hi = class_share(truth, pred, patches[k], gname[6:])
-                    cells.append(f"{100 * np.mean(pred[m] == truth[m]):.0f} % [{100 * lo:.0f}-{100 * hi:.0f}] "
-                                 f"({m.sum()})")
+                    share, lo, hi = class_share(truth, pred, patches[k], gname[6:])
+                    cells.append(f"{100 * share:.0f} % [{100 * lo:.0f}-{100 * hi:.0f}] ({m.sum()})")
                 else:
                     cells.append(f"{100 * np.mean(pred[m] == truth[m]):.0f} % ({m.sum()})" if m.any() else "-")
             if any(c != "-" for c in cells):
